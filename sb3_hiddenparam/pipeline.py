@@ -44,6 +44,9 @@ class PipelineConfig:
     :param hidden_size: GRU memory size
     :param invariant_size: split memory for the time-invariant model: only this many units are
         time-invariant, the rest a regular memory (the paper's alternative; default: all units)
+    :param ordinary_loss_weight: for the time-invariant model, the weight of the loss with the
+        true memory beside the permuted-memory loss (the paper: 1; 0: permuted memories only)
+    :param decoder_sizes: hidden layers of the world models' decoder MLP
     :param n_epochs: world-model training epochs
     :param batch_size: trajectories per world-model step
     :param learning_rate: world-model Adam learning rate
@@ -66,6 +69,8 @@ class PipelineConfig:
     hold_probability: float = 0.8
     hidden_size: int = 32
     invariant_size: int | None = None
+    ordinary_loss_weight: float = 1.0
+    decoder_sizes: tuple[int, ...] = (64, 64)
     n_epochs: int = 120
     batch_size: int = 256
     learning_rate: float = 3e-3
@@ -81,7 +86,9 @@ class PipelineConfig:
 
     def to_dict(self) -> dict[str, Any]:
         """The settings as JSON-serialisable data."""
-        return dataclasses.asdict(self)
+        data = dataclasses.asdict(self)
+        data["decoder_sizes"] = [int(size) for size in self.decoder_sizes]
+        return data
 
     def evaluation_kwargs(self) -> dict[str, Any]:
         """Keyword arguments of ``evaluate_hidden_param_estimation`` for these settings."""
@@ -235,6 +242,7 @@ def run_pipeline(
     task = parameter_task(data.metadata.get("hidden_param_prior"), parameter)
     model_kwargs: dict[str, Any] = {
         "hidden_size": config.hidden_size,
+        "decoder_sizes": tuple(config.decoder_sizes),
         "n_epochs": config.n_epochs,
         "batch_size": config.batch_size,
         "learning_rate": config.learning_rate,
@@ -249,6 +257,7 @@ def run_pipeline(
         data.action_space,
         time_invariant=True,
         invariant_size=config.invariant_size,
+        ordinary_loss_weight=config.ordinary_loss_weight,
         **model_kwargs,
     )
     timed("fit_world_models", lambda: fit_concurrently([baseline, time_invariant], data))

@@ -47,7 +47,10 @@ class TimeInvariantWorldModel:
     time step of the same trajectory, ``h_{p(t)}`` for a random permutation ``p``, so that only
     information that holds for the whole trajectory (the hidden parameters) pays to keep.
     ``invariant_size=k`` is the paper's alternative: only the first ``k`` memory units are
-    permuted (time-invariant), the rest are a regular memory.
+    permuted (time-invariant), the rest are a regular memory. ``ordinary_loss_weight`` weighs
+    the loss with the memory of the right time step against the permuted one: 1 is the paper's
+    sum; 0 trains on permuted memories only, so that the memory cannot keep transient
+    information that helps the next prediction (such as the last state change) at all.
 
     Like SB3's models, the constructor builds the network; ``fit`` learns the weights and the
     normalisation (attributes ending in ``_``) and returns ``self``.
@@ -57,6 +60,8 @@ class TimeInvariantWorldModel:
     :param hidden_size: GRU memory size
     :param time_invariant: add the permuted-memory loss
     :param invariant_size: size of the time-invariant part of the memory (default: all of it)
+    :param ordinary_loss_weight: weight of the loss with the true (unpermuted) memory; the
+        permuted loss has weight 1 (the paper: 1; 0: permuted memories only)
     :param memory_input: what the GRU reads at step t: ``"transition"`` (s_t, a_t, s_{t+1} - s_t),
         so that memory index t summarises exactly t transitions, or ``"state_action"``
         (s_t, a_t), the paper's literal equations
@@ -81,6 +86,7 @@ class TimeInvariantWorldModel:
         hidden_size: int = 32,
         time_invariant: bool = True,
         invariant_size: int | None = None,
+        ordinary_loss_weight: float = 1.0,
         memory_input: str = "transition",
         encoder_sizes: Sequence[int] = (64,),
         decoder_sizes: Sequence[int] = (64, 64),
@@ -101,6 +107,15 @@ class TimeInvariantWorldModel:
             raise ValueError(
                 f"invariant_size must lie in [1, hidden_size={hidden_size}], got {invariant_size}"
             )
+        if not (math.isfinite(ordinary_loss_weight) and ordinary_loss_weight >= 0):
+            raise ValueError(
+                f"ordinary_loss_weight must be a finite number >= 0, got {ordinary_loss_weight!r}"
+            )
+        if not time_invariant and ordinary_loss_weight == 0:
+            raise ValueError(
+                "ordinary_loss_weight=0 leaves a baseline model (time_invariant=False) nothing to "
+                "train on; use a positive weight"
+            )
         if memory_input not in _MEMORY_INPUTS:
             raise ValueError(f"memory_input must be one of {_MEMORY_INPUTS}, got {memory_input!r}")
         if not 0.0 <= validation_fraction < 1.0:
@@ -110,6 +125,7 @@ class TimeInvariantWorldModel:
         self.hidden_size = int(hidden_size)
         self.time_invariant = bool(time_invariant)
         self.invariant_size = int(invariant_size or hidden_size)
+        self.ordinary_loss_weight = float(ordinary_loss_weight)
         self.memory_input = memory_input
         self.encoder_sizes = tuple(int(s) for s in encoder_sizes)
         self.decoder_sizes = tuple(int(s) for s in decoder_sizes)
@@ -149,6 +165,7 @@ class TimeInvariantWorldModel:
             "hidden_size": self.hidden_size,
             "time_invariant": self.time_invariant,
             "invariant_size": self.invariant_size,
+            "ordinary_loss_weight": self.ordinary_loss_weight,
             "memory_input": self.memory_input,
             "encoder_sizes": list(self.encoder_sizes),
             "decoder_sizes": list(self.decoder_sizes),
@@ -293,7 +310,10 @@ class TimeInvariantWorldModel:
                 rows = order[step * self.batch_size : (step + 1) * self.batch_size]
                 batch = {key: value[rows] for key, value in tensors.items()}
                 loss, loss_perm = self._losses(batch, generator)
-                total = loss if loss_perm is None else loss + loss_perm
+                if loss_perm is None:
+                    total = loss
+                else:  # the paper's sum for weight 1 (multiplying by 1.0 is exact)
+                    total = self.ordinary_loss_weight * loss + loss_perm
                 optimizer.zero_grad(set_to_none=True)
                 total.backward()
                 th.nn.utils.clip_grad_norm_(self.network.parameters(), self.max_grad_norm)

@@ -121,6 +121,9 @@ def test_seeded_fit_is_reproducible(hp_data, wm_kwargs):
         ({"invariant_size": 9}, "invariant_size"),
         ({"memory_input": "observation"}, "memory_input"),
         ({"validation_fraction": 1.0}, "validation_fraction"),
+        ({"ordinary_loss_weight": -0.5}, "ordinary_loss_weight"),
+        ({"ordinary_loss_weight": float("nan")}, "ordinary_loss_weight"),
+        ({"ordinary_loss_weight": 0.0, "time_invariant": False}, "ordinary_loss_weight"),
     ],
 )
 def test_bad_settings(hp_data, wm_kwargs, changes, field):
@@ -163,6 +166,30 @@ def test_split_memory(split_model, hp_data):
     assert invariant.shape == (len(hp_data), hp_data.horizon + 1, 3)
     np.testing.assert_array_equal(invariant, memory[..., :3])
     assert "train_loss_permuted" in split_model.history_.columns
+
+
+class _ZeroOrdinaryLoss(TimeInvariantWorldModel):
+    """The paper's sum with the true-memory loss multiplied by 0 by hand."""
+
+    def _losses(self, batch, generator):
+        loss, loss_perm = super()._losses(batch, generator)
+        return (loss * 0.0 if self.network.training else loss), loss_perm
+
+
+def test_ordinary_loss_weight(hp_data, wm_kwargs, ti_model, tmp_path):
+    """Weight 1 is the paper's sum (the default, bit for bit); weight 0 drops the true-memory
+    loss from training and keeps the permuted one (the history still reports both)."""
+    paper = make_model(hp_data, wm_kwargs, ordinary_loss_weight=1.0).fit(hp_data)
+    np.testing.assert_array_equal(paper.memory(hp_data), ti_model.memory(hp_data))
+    only_permuted = make_model(hp_data, wm_kwargs, ordinary_loss_weight=0.0).fit(hp_data)
+    by_hand = _ZeroOrdinaryLoss(hp_data.observation_space, hp_data.action_space, **wm_kwargs)
+    by_hand.fit(hp_data)
+    np.testing.assert_array_equal(only_permuted.memory(hp_data), by_hand.memory(hp_data))
+    assert not np.array_equal(only_permuted.memory(hp_data), paper.memory(hp_data))
+    assert (only_permuted.history_["train_loss"] > 0).all()
+    only_permuted.save(tmp_path / "m.safetensors")
+    loaded = TimeInvariantWorldModel.load(tmp_path / "m.safetensors")
+    assert loaded.get_params()["ordinary_loss_weight"] == 0.0
 
 
 def test_invariant_only_without_split_is_everything(ti_model, hp_data):

@@ -250,8 +250,11 @@ class TimeInvariantWorldModel:
         mask = (th.arange(t, device=obs.device)[None, :] < lengths[:, None]).float()
         denom = mask.sum() * self.obs_dim
         projected_input = net.project_input(obs, act)  # (n, t, D): the skip connection
-        pred = net.decode_projected(net.project_memory(memory[:, :t]) + projected_input)
-        loss = ((pred - delta).abs().sum(-1) * mask).sum() / denom
+        # with weight 0 the true-memory loss is only reported: no graph (a third less work)
+        report_only = self.time_invariant and self.ordinary_loss_weight == 0 and net.training
+        with th.set_grad_enabled(th.is_grad_enabled() and not report_only):
+            pred = net.decode_projected(net.project_memory(memory[:, :t]) + projected_input)
+            loss = ((pred - delta).abs().sum(-1) * mask).sum() / denom
         if not self.time_invariant:
             return loss, None
         # p(t): a random permutation of the valid memory indices {0..L}, one per trajectory,

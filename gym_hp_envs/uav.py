@@ -30,7 +30,7 @@ PARAM_NAMES: tuple[str, str] = ("payload_mass", "ambient_temperature")
 #: The default priors: continuous uniform ranges (kg, degC), drawn at every reset.
 DEFAULT_HIDDEN_PARAM_RANGES: dict[str, tuple[float, float]] = {
     "payload_mass": (0.0, 0.5),
-    "ambient_temperature": (-10.0, 40.0),
+    "ambient_temperature": (-20.0, 20.0),
 }
 #: Values the model is valid for; priors and reset overrides outside them raise ``ValueError``.
 #: They are also the observation bounds of the visible parameter.
@@ -604,7 +604,7 @@ class HPUAVEnv(Env):
     |-----------------------|--------------------|--------------|----------------------------|
     | `payload_mass`        | U[0, 0.5] kg       | [0, 2] kg    | mass, inertia, centre of   |
     |                       |                    |              | mass                       |
-    | `ambient_temperature` | U[-10, 40] °C      | [-40, 60] °C | battery resistance and     |
+    | `ambient_temperature` | U[-20, 20] °C      | [-40, 60] °C | battery resistance and     |
     |                       |                    |              | capacity, air density      |
 
     - `hidden="payload_mass"` (default) or `hidden="ambient_temperature"` picks the hidden one;
@@ -621,8 +621,15 @@ class HPUAVEnv(Env):
       that of the visible one.
     - Ranges: 0-0.5 kg is a typical sensor payload for a 1.5 kg quadrotor, keeps the thrust
       margin above 2 and keeps a random policy's altitude drift (about 10 m in 50 steps at the
-      ends of the range) inside the flight area. -10 to 40 °C is the range such vehicles are
-      flown in and spans most of the Li-ion temperature effect above freezing and below it.
+      ends of the range) inside the flight area. -20 to 20 °C is where the temperature
+      matters: above about 20 °C the pack's resistance and capacity change little and the
+      thinner warm air costs about as much rotor power as the lower resistance saves, so the
+      charge used is nearly the same from 20 to 40 °C (0.074 vs 0.071 over 50 sticky-random
+      steps, against 0.119 at -10 °C and 0.126 at -20 °C): no estimator can tell those
+      temperatures apart from a flight, and a prior over them would only measure that. Below
+      about -12 °C the voltage sag also caps the thrust (see the battery model): at -20 °C
+      with 0.5 kg the vehicle sinks (mean vertical velocity -4.2 m/s) and 14 % of 50-step
+      sticky-random episodes end early (landing or crash), against under 1 % elsewhere.
     - Measured with a random policy (2000 episodes of 50 steps, same seeds): with 0 vs 0.5 kg
       the mean vertical velocity is +2.4 vs -2.1 m/s (std 1.2 vs 1.1) and the mean pitch -4.2°
       vs +3.1° (std 4.6°), while the battery drop is the same (0.075); at -10 vs 40 °C the

@@ -109,7 +109,13 @@ class PipelineConfig:
 ENV_PRESETS: dict[str, dict[str, Any]] = {
     "HP-MountainCar-v0": {"horizon": 50, "hidden_size": 32, "n_epochs": 120},
     "HP-Pusher-v0": {"horizon": 30, "hidden_size": 64, "n_epochs": 120},
-    "HP-UAV-v0": {"horizon": 50, "hidden_size": 64, "n_epochs": 120},
+    "HP-UAV-v0": {
+        "horizon": 50,
+        "hidden_size": 64,
+        "n_epochs": 120,
+        "decoder_sizes": (256, 256),
+        "ordinary_loss_weight": 0.0,
+    },
 }
 
 #: A tiny budget for smoke tests (``--quick``).

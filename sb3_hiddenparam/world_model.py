@@ -61,7 +61,8 @@ class TimeInvariantWorldModel:
     :param time_invariant: add the permuted-memory loss
     :param invariant_size: size of the time-invariant part of the memory (default: all of it)
     :param ordinary_loss_weight: weight of the loss with the true (unpermuted) memory; the
-        permuted loss has weight 1 (the paper: 1; 0: permuted memories only)
+        permuted loss has weight 1 (the paper: 1; 0: permuted memories only; the history then has no
+        ``train_loss``, which is not computed, but ``val_loss`` as always)
     :param memory_input: what the GRU reads at step t: ``"transition"`` (s_t, a_t, s_{t+1} - s_t),
         so that memory index t summarises exactly t transitions, or ``"state_action"``
         (s_t, a_t), the paper's literal equations
@@ -250,9 +251,11 @@ class TimeInvariantWorldModel:
         mask = (th.arange(t, device=obs.device)[None, :] < lengths[:, None]).float()
         denom = mask.sum() * self.obs_dim
         projected_input = net.project_input(obs, act)  # (n, t, D): the skip connection
-        # with weight 0 the true-memory loss is only reported: no graph (a third less work)
-        report_only = self.time_invariant and self.ordinary_loss_weight == 0 and net.training
-        with th.set_grad_enabled(th.is_grad_enabled() and not report_only):
+        if self.time_invariant and self.ordinary_loss_weight == 0 and net.training:
+            # weight 0: the true-memory loss is not trained on, so it is not computed either
+            # (a quarter less work); the validation loss still reports it
+            loss = th.full((), float("nan"), device=obs.device)
+        else:
             pred = net.decode_projected(net.project_memory(memory[:, :t]) + projected_input)
             loss = ((pred - delta).abs().sum(-1) * mask).sum() / denom
         if not self.time_invariant:
@@ -315,6 +318,8 @@ class TimeInvariantWorldModel:
                 loss, loss_perm = self._losses(batch, generator)
                 if loss_perm is None:
                     total = loss
+                elif self.ordinary_loss_weight == 0:
+                    total = loss_perm
                 else:  # the paper's sum for weight 1 (multiplying by 1.0 is exact)
                     total = self.ordinary_loss_weight * loss + loss_perm
                 optimizer.zero_grad(set_to_none=True)
@@ -323,7 +328,9 @@ class TimeInvariantWorldModel:
                 optimizer.step()
                 scheduler.step()
                 sums += [loss.item(), 0.0 if loss_perm is None else loss_perm.item()]
-            record = {"epoch": epoch + 1, "train_loss": sums[0] / steps_per_epoch}
+            record = {"epoch": epoch + 1}
+            if not (self.time_invariant and self.ordinary_loss_weight == 0):
+                record["train_loss"] = sums[0] / steps_per_epoch
             if self.time_invariant:
                 record["train_loss_permuted"] = sums[1] / steps_per_epoch
             if val_tensors is not None:

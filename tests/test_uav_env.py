@@ -539,7 +539,7 @@ def test_vector_info_and_draws_per_sub_env():
     t = info["hidden_params"]["ambient_temperature"]
     assert list(info["hidden_params"]) == ["ambient_temperature"]
     assert t.shape == (32,) and t.dtype == np.float64
-    assert np.unique(t).size == 32 and np.all((t >= -10) & (t <= 40))
+    assert np.unique(t).size == 32 and np.all((t >= -20) & (t <= 20))
     payload = envs.visible_params["payload_mass"]
     np.testing.assert_array_equal(obs[:, 13], payload.astype(np.float32))
     *_, info = envs.step(np.zeros((32, 4)))

@@ -186,7 +186,8 @@ def test_ordinary_loss_weight(hp_data, wm_kwargs, ti_model, tmp_path):
     by_hand.fit(hp_data)
     np.testing.assert_array_equal(only_permuted.memory(hp_data), by_hand.memory(hp_data))
     assert not np.array_equal(only_permuted.memory(hp_data), paper.memory(hp_data))
-    assert (only_permuted.history_["train_loss"] > 0).all()
+    assert "train_loss" not in only_permuted.history_  # not computed
+    assert (only_permuted.history_[["val_loss", "val_loss_permuted"]] > 0).all().all()
     only_permuted.save(tmp_path / "m.safetensors")
     loaded = TimeInvariantWorldModel.load(tmp_path / "m.safetensors")
     assert loaded.get_params()["ordinary_loss_weight"] == 0.0

@@ -112,7 +112,7 @@ ENV_PRESETS: dict[str, dict[str, Any]] = {
     "HP-UAV-v0": {
         "horizon": 50,
         "hidden_size": 64,
-        "n_epochs": 120,
+        "n_epochs": 80,
         "decoder_sizes": (256, 256),
         "ordinary_loss_weight": 0.0,
     },

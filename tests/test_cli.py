@@ -359,16 +359,19 @@ def test_quick_run_on_the_other_envs(tmp_path, env_id, env_kwargs, figure, metri
     ],
 )
 def test_paper_ordering_at_full_scale_other_envs(tmp_path, env_id, env_kwargs):
-    """Pusher: accuracy ordered at step 15; UAV: the embedding's error at least halves the
-    baseline's at the last step."""
+    """The issue's targets. Pusher: accuracy >= 0.95 and ordered at step 15; UAV: the
+    embedding's error <= 0.05 of the prior's range and at most half the baseline's at the last
+    step."""
     config = default_config(env_id, env_kwargs=env_kwargs)
     summary = run_pipeline(config, tmp_path, progress_bar=False).summary
     if env_id == "HP-Pusher-v0":
         at = summary[summary["step"] == 15].set_index("features")["mean"]
         assert at["Baseline"] < at["Time-Invariant"] < at["Time-Invariant + Embedding"]
+        assert at["Time-Invariant + Embedding"] >= 0.95
     else:
         at = summary[summary["step"] == summary["step"].max()].set_index("features")["mean"]
         assert at["Time-Invariant + Embedding"] <= 0.5 * at["Baseline"]
+        assert at["Time-Invariant + Embedding"] <= 0.05
 
 
 def test_pipeline_with_a_split_memory(tmp_path):

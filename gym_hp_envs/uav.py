@@ -625,8 +625,9 @@ class HPUAVEnv(Env):
       matters: above about 20 °C the pack's resistance and capacity change little and the
       thinner warm air costs about as much rotor power as the lower resistance saves, so the
       charge used is nearly the same from 20 to 40 °C (0.074 vs 0.071 over 50 sticky-random
-      steps, against 0.119 at -10 °C and 0.126 at -20 °C): no estimator can tell those
-      temperatures apart from a flight, and a prior over them would only measure that. Below
+      steps, against 0.119 at -10 °C and 0.126 at -20 °C), so a flight tells those
+      temperatures apart only by a difference of a few percent in the charge used, and a prior
+      over them mostly measures that. Below
       about -12 °C the voltage sag also caps the thrust (see the battery model): at -20 °C
       with 0.5 kg the vehicle sinks (mean vertical velocity -4.2 m/s) and 14 % of 50-step
       sticky-random episodes end early (landing or crash), against under 1 % elsewhere.

@@ -549,6 +549,11 @@ class HPPusherVectorEnv(VectorEnv):
         "render_fps": 50,
         "autoreset_mode": AutoresetMode.NEXT_STEP,
     }
+    #: Sub-envs per batch that ``sb3_hiddenparam.collect_trajectories`` builds by default. Each
+    #: sub-env costs about 1.5 ms to build (an ``MjModel`` copy and an ``MjData``) while
+    #: ``mujoco.rollout`` is as fast with 256 trajectories per call as with 1024: collecting
+    #: 5000 x 30 steps takes 2.0 s with 256 sub-envs against 3.5 s with 1024.
+    preferred_num_envs: int = 256
 
     def __init__(
         self,

@@ -14,8 +14,31 @@ from tqdm.auto import tqdm
 
 from sb3_hiddenparam.data import TrajectoryDataset
 
-#: Largest number of sub-envs stepped together.
+#: Largest number of sub-envs stepped together (unless the vector env prefers fewer).
 MAX_NUM_ENVS = 1024
+
+
+def default_num_envs(env_id: str, n_trajectories: int) -> int:
+    """
+    Sub-envs per batch: ``min(n_trajectories, cap)``, the cap being :data:`MAX_NUM_ENVS` or the
+    registered vector env class's ``preferred_num_envs`` (an env whose sub-envs are costly to
+    build, such as MuJoCo ones, can ask for smaller batches).
+
+    :param env_id: a registered env id
+    :param n_trajectories: trajectories to collect
+    :return: the number of sub-envs
+    """
+    cap = MAX_NUM_ENVS
+    try:
+        entry_point = gym.spec(env_id).vector_entry_point
+        if isinstance(entry_point, str):
+            entry_point = gym.envs.registration.load_env_creator(entry_point)
+        preferred = getattr(entry_point, "preferred_num_envs", None)
+        if isinstance(preferred, int) and preferred >= 1:
+            cap = min(cap, preferred)
+    except (gym.error.Error, ModuleNotFoundError, AttributeError, ValueError):
+        pass  # an unknown id is reported by gym.make_vec with the usual message
+    return min(n_trajectories, cap)
 
 
 def make_policy(
@@ -155,7 +178,7 @@ def collect_trajectories(
     :param policy: ``"random"``, ``"sticky"``, a callable ``policy(obs, rng)`` or an SB3 model
     :param seed: seed of the env resets and of the policy's randomness
     :param env_kwargs: keyword arguments for the env (e.g. ``hidden_param_values``)
-    :param num_envs: sub-envs stepped together (default: ``min(n_trajectories, 1024)``)
+    :param num_envs: sub-envs stepped together (default: :func:`default_num_envs`)
     :param hold_probability: for the ``"sticky"`` policy
     :param use_rollout: for open-loop policies (``"random"``, ``"sticky"``), use the vector env's
         batched ``rollout_open_loop(actions)`` when it has one (same trajectories as ``step``)
@@ -167,7 +190,7 @@ def collect_trajectories(
     if not isinstance(horizon, (int, np.integer)) or horizon < 1:
         raise ValueError(f"horizon must be a positive integer, got {horizon!r}")
     env_kwargs = dict(env_kwargs or {})
-    num_envs = int(num_envs or min(n_trajectories, MAX_NUM_ENVS))
+    num_envs = int(num_envs or default_num_envs(env_id, int(n_trajectories)))
     try:
         envs = gym.make_vec(env_id, num_envs=num_envs, **env_kwargs)
     except (gym.error.Error, ModuleNotFoundError) as error:

@@ -342,3 +342,22 @@ def test_open_loop_rollout_matches_step_path(rollout_env_id, policy):
     np.testing.assert_array_equal(rolled.observations, stepped.observations)
     np.testing.assert_array_equal(rolled.actions, stepped.actions)
     pd.testing.assert_frame_equal(rolled.hidden_params, stepped.hidden_params)
+
+
+def test_default_num_envs_follows_the_vector_env():
+    """A vector env class can ask for smaller batches (MuJoCo sub-envs are costly to build);
+    the default stays min(n, MAX_NUM_ENVS) otherwise, and unknown ids fall through to make_vec's
+    error."""
+    from gym_hp_envs.pusher import HPPusherVectorEnv
+    from sb3_hiddenparam.collect import MAX_NUM_ENVS, default_num_envs
+
+    assert default_num_envs("HP-Pusher-v0", 5000) == HPPusherVectorEnv.preferred_num_envs == 256
+    assert default_num_envs("HP-Pusher-v0", 100) == 100
+    assert default_num_envs("HP-MountainCar-v0", 5000) == MAX_NUM_ENVS
+    assert default_num_envs("CartPole-v1", 5000) == MAX_NUM_ENVS  # no native vector env
+    assert default_num_envs("No-Such-Env-v0", 7) == 7
+    data = collect_trajectories("HP-Pusher-v0", 300, 3, seed=0, progress_bar=False)
+    explicit = collect_trajectories(
+        "HP-Pusher-v0", 300, 3, seed=0, num_envs=256, progress_bar=False
+    )
+    np.testing.assert_array_equal(data.observations, explicit.observations)

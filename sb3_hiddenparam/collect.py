@@ -30,7 +30,7 @@ def default_num_envs(env_id: str, n_trajectories: int) -> int:
     """
     cap = MAX_NUM_ENVS
     try:
-        entry_point = gym.spec(env_id).vector_entry_point
+        entry_point: Any = gym.spec(env_id).vector_entry_point
         if isinstance(entry_point, str):
             entry_point = gym.envs.registration.load_env_creator(entry_point)
         preferred = getattr(entry_point, "preferred_num_envs", None)

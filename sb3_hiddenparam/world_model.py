@@ -242,8 +242,9 @@ class TimeInvariantWorldModel:
 
     def _losses(
         self, batch: dict[str, th.Tensor], generator: th.Generator | None
-    ) -> tuple[th.Tensor, th.Tensor | None]:
-        """Masked L1 losses: with the true memory, and with permuted memory (or None)."""
+    ) -> tuple[th.Tensor | None, th.Tensor | None]:
+        """Masked L1 losses: with the true memory (None in training with weight 0, where it is
+        not trained on and so not computed), and with permuted memory (or None)."""
         obs, act, delta, lengths = batch["obs"], batch["act"], batch["delta"], batch["lengths"]
         n, t = obs.shape[:2]
         net = self.network
@@ -251,11 +252,8 @@ class TimeInvariantWorldModel:
         mask = (th.arange(t, device=obs.device)[None, :] < lengths[:, None]).float()
         denom = mask.sum() * self.obs_dim
         projected_input = net.project_input(obs, act)  # (n, t, D): the skip connection
-        if self.time_invariant and self.ordinary_loss_weight == 0 and net.training:
-            # weight 0: the true-memory loss is not trained on, so it is not computed either
-            # (a quarter less work); the validation loss still reports it
-            loss = th.full((), float("nan"), device=obs.device)
-        else:
+        loss = None  # weight 0: a quarter less work; the validation loss still reports it
+        if self.ordinary_loss_weight > 0 or not net.training:
             pred = net.decode_projected(net.project_memory(memory[:, :t]) + projected_input)
             loss = ((pred - delta).abs().sum(-1) * mask).sum() / denom
         if not self.time_invariant:
@@ -316,20 +314,19 @@ class TimeInvariantWorldModel:
                 rows = order[step * self.batch_size : (step + 1) * self.batch_size]
                 batch = {key: value[rows] for key, value in tensors.items()}
                 loss, loss_perm = self._losses(batch, generator)
-                if loss_perm is None:
-                    total = loss
-                elif self.ordinary_loss_weight == 0:
-                    total = loss_perm
+                if loss is None or loss_perm is None:
+                    total = loss_perm if loss is None else loss
                 else:  # the paper's sum for weight 1 (multiplying by 1.0 is exact)
                     total = self.ordinary_loss_weight * loss + loss_perm
+                assert total is not None
                 optimizer.zero_grad(set_to_none=True)
                 total.backward()
                 th.nn.utils.clip_grad_norm_(self.network.parameters(), self.max_grad_norm)
                 optimizer.step()
                 scheduler.step()
-                sums += [loss.item(), 0.0 if loss_perm is None else loss_perm.item()]
+                sums += [0.0 if x is None else x.item() for x in (loss, loss_perm)]
             record = {"epoch": epoch + 1}
-            if not (self.time_invariant and self.ordinary_loss_weight == 0):
+            if loss is not None:
                 record["train_loss"] = sums[0] / steps_per_epoch
             if self.time_invariant:
                 record["train_loss_permuted"] = sums[1] / steps_per_epoch
@@ -353,7 +350,7 @@ class TimeInvariantWorldModel:
             loss, loss_perm = self._losses(tensors, generator)
         finally:
             self.time_invariant = was_invariant
-        assert loss_perm is not None
+        assert loss is not None and loss_perm is not None
         return {"val_loss": loss.item(), "val_loss_permuted": loss_perm.item()}
 
     # ------------------------------------------------------------------ inference

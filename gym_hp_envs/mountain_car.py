@@ -14,6 +14,7 @@ from gymnasium.error import ResetNeeded
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from gym_hp_envs.checks import check_positive_int, check_render_mode
 from gym_hp_envs.hidden_params import HiddenParamPrior, hidden_params_option
 
 __all__ = [
@@ -41,14 +42,6 @@ def _check_start_distribution(start_distribution: Any) -> tuple[float, float]:
             f"got {start_distribution!r}"
         )
     return START_DISTRIBUTIONS[start_distribution]
-
-
-def _check_render_mode(render_mode: Any, render_modes: Sequence[str]) -> None:
-    """Raise a ``ValueError`` if ``render_mode`` is neither ``None`` nor a supported mode."""
-    if render_mode is not None and render_mode not in render_modes:
-        raise ValueError(
-            f"render_mode must be None or one of {list(render_modes)}, got {render_mode!r}"
-        )
 
 
 def _parse_reset_options(
@@ -179,7 +172,7 @@ class HPMountainCarEnv(MountainCarEnv):
         hidden_param_range: Mapping[str, tuple[float, float]] | None = None,
         start_distribution: str = "track",
     ) -> None:
-        _check_render_mode(render_mode, self.metadata["render_modes"])
+        check_render_mode(render_mode, self.metadata["render_modes"])
         self._start_low, self._start_high = _check_start_distribution(start_distribution)
         self.hidden_param_prior = HiddenParamPrior.from_kwargs(
             DEFAULT_HIDDEN_PARAM_VALUES, hidden_param_values, hidden_param_range
@@ -288,15 +281,9 @@ class HPMountainCarVectorEnv(VectorEnv):
         hidden_param_range: Mapping[str, tuple[float, float]] | None = None,
         start_distribution: str = "track",
     ) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
-            raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
-        if (
-            isinstance(max_episode_steps, bool)
-            or not isinstance(max_episode_steps, int | np.integer)
-            or max_episode_steps < 1
-        ):
-            raise ValueError(f"max_episode_steps must be a positive int, got {max_episode_steps!r}")
-        _check_render_mode(render_mode, self.metadata["render_modes"])
+        num_envs = check_positive_int("num_envs", num_envs)
+        max_episode_steps = check_positive_int("max_episode_steps", max_episode_steps)
+        check_render_mode(render_mode, self.metadata["render_modes"])
         self._start_low, self._start_high = _check_start_distribution(start_distribution)
         self.hidden_param_prior = HiddenParamPrior.from_kwargs(
             DEFAULT_HIDDEN_PARAM_VALUES, hidden_param_values, hidden_param_range

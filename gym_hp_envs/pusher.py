@@ -17,6 +17,7 @@ from gymnasium.error import ResetNeeded
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from gym_hp_envs.checks import check_positive_int, check_render_mode
 from gym_hp_envs.hidden_params import HiddenParamPrior, hidden_params_option
 
 __all__ = [
@@ -56,21 +57,6 @@ _TARGET_RADIUS: Final = (0.05, 0.2)
 _TARGET_BALL_DISTANCE: Final = 0.05
 _MJ_MAXVAL: Final = float(mujoco.mjMAXVAL)  # MuJoCo's "bad value" threshold (mju_isBad)
 _FULLPHYSICS: Final = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
-
-
-def _check_render_mode(render_mode: Any, render_modes: Sequence[str]) -> None:
-    """Raise a ``ValueError`` if ``render_mode`` is neither ``None`` nor a supported mode."""
-    if render_mode is not None and render_mode not in render_modes:
-        raise ValueError(
-            f"render_mode must be None or one of {list(render_modes)}, got {render_mode!r}"
-        )
-
-
-def _check_positive_int(field: str, value: Any) -> int:
-    """Return ``value`` as an int or raise a ``ValueError`` naming ``field``."""
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
-        raise ValueError(f"{field} must be a positive int, got {value!r}")
-    return int(value)
 
 
 def _parse_reset_options(options: Mapping[str, Any] | None) -> Any:
@@ -286,8 +272,8 @@ class HPPusherEnv(MujocoEnv, utils.EzPickle):
             render_mode=render_mode,
             **kwargs,
         )
-        frame_skip = _check_positive_int("frame_skip", frame_skip)
-        _check_render_mode(render_mode, self.metadata["render_modes"])
+        frame_skip = check_positive_int("frame_skip", frame_skip)
+        check_render_mode(render_mode, self.metadata["render_modes"])
         self.hidden_param_prior = HiddenParamPrior.from_kwargs(
             DEFAULT_HIDDEN_PARAM_VALUES, hidden_param_values, hidden_param_range
         )
@@ -565,9 +551,9 @@ class HPPusherVectorEnv(VectorEnv):
         hidden_param_range: Mapping[str, tuple[float, float]] | None = None,
         **env_kwargs: Any,
     ) -> None:
-        self.num_envs = _check_positive_int("num_envs", num_envs)
-        self.max_episode_steps = _check_positive_int("max_episode_steps", max_episode_steps)
-        _check_render_mode(render_mode, self.metadata["render_modes"])
+        self.num_envs = check_positive_int("num_envs", num_envs)
+        self.max_episode_steps = check_positive_int("max_episode_steps", max_episode_steps)
+        check_render_mode(render_mode, self.metadata["render_modes"])
         self.hidden_param_prior = HiddenParamPrior.from_kwargs(
             DEFAULT_HIDDEN_PARAM_VALUES, hidden_param_values, hidden_param_range
         )

@@ -13,6 +13,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from gym_hp_envs.battery import BatteryModel, BatteryParams
+from gym_hp_envs.checks import check_positive_int
 from gym_hp_envs.hidden_params import HiddenParamPrior, hidden_params_option
 
 __all__ = [
@@ -452,6 +453,43 @@ def _build_priors(
     return hidden_name, visible_name, full, hidden_prior, visible_prior
 
 
+class _UAVParams:
+    """What both UAV envs set up from the same kwargs (the parameters and the spaces)."""
+
+    hidden_param_name: str
+    visible_param_name: str
+    _prior: HiddenParamPrior
+    hidden_param_prior: HiddenParamPrior
+    visible_param_prior: HiddenParamPrior
+    render_mode: str | None
+    _obs_low: np.ndarray
+    _obs_high: np.ndarray
+
+    def _configure(
+        self,
+        render_mode: Any,
+        hidden: Any,
+        hidden_param_values: Any,
+        hidden_param_range: Any,
+    ) -> tuple[spaces.Box, spaces.Box]:
+        """Validate the shared kwargs and set the attributes above.
+
+        :return: the single-env observation and action spaces
+        """
+        _check_render_mode(render_mode)
+        (
+            self.hidden_param_name,
+            self.visible_param_name,
+            self._prior,
+            self.hidden_param_prior,
+            self.visible_param_prior,
+        ) = _build_priors(hidden, hidden_param_values, hidden_param_range)
+        self.render_mode = render_mode
+        self._obs_low, self._obs_high = _observation_bounds(self.visible_param_name)
+        observation_space = spaces.Box(self._obs_low, self._obs_high, dtype=np.float32)
+        return observation_space, spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
+
+
 def _parse_reset_options(options: Any) -> Any:
     """Return ``options["hidden_params"]`` (or ``None``), checking the container types."""
     return hidden_params_option(options, "{'payload_mass': 0.3}")
@@ -474,7 +512,7 @@ def _check_render_mode(render_mode: Any) -> None:
         )
 
 
-class HPUAVEnv(Env):
+class HPUAVEnv(_UAVParams, Env):
     """
     ## Description
 
@@ -710,18 +748,9 @@ class HPUAVEnv(Env):
         hidden_param_values: Mapping[str, Sequence[float]] | None = None,
         hidden_param_range: Mapping[str, tuple[float, float]] | None = None,
     ) -> None:
-        _check_render_mode(render_mode)
-        (
-            self.hidden_param_name,
-            self.visible_param_name,
-            self._prior,
-            self.hidden_param_prior,
-            self.visible_param_prior,
-        ) = _build_priors(hidden, hidden_param_values, hidden_param_range)
-        self.render_mode = render_mode
-        self._obs_low, self._obs_high = _observation_bounds(self.visible_param_name)
-        self.observation_space = spaces.Box(self._obs_low, self._obs_high, dtype=np.float32)
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
+        self.observation_space, self.action_space = self._configure(
+            render_mode, hidden, hidden_param_values, hidden_param_range
+        )
         self.hidden_params: dict[str, float] = {}
         self.visible_params: dict[str, float] = {}
         self._state: np.ndarray | None = None  # (13, 1)
@@ -794,7 +823,7 @@ class HPUAVEnv(Env):
         return obs[0], self._info()
 
 
-class HPUAVVectorEnv(VectorEnv):
+class HPUAVVectorEnv(_UAVParams, VectorEnv):
     """A native NumPy vector version of :class:`HPUAVEnv`.
 
     Every sub-env has its own payload mass and ambient temperature, drawn from the vector env's
@@ -832,29 +861,12 @@ class HPUAVVectorEnv(VectorEnv):
         hidden_param_values: Mapping[str, Sequence[float]] | None = None,
         hidden_param_range: Mapping[str, tuple[float, float]] | None = None,
     ) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
-            raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
-        if (
-            isinstance(max_episode_steps, bool)
-            or not isinstance(max_episode_steps, int | np.integer)
-            or max_episode_steps < 1
-        ):
-            raise ValueError(f"max_episode_steps must be a positive int, got {max_episode_steps!r}")
-        _check_render_mode(render_mode)
-        (
-            self.hidden_param_name,
-            self.visible_param_name,
-            self._prior,
-            self.hidden_param_prior,
-            self.visible_param_prior,
-        ) = _build_priors(hidden, hidden_param_values, hidden_param_range)
-        self.num_envs = int(num_envs)
-        self.max_episode_steps = int(max_episode_steps)
-        self.render_mode = render_mode
-        self._obs_low, self._obs_high = _observation_bounds(self.visible_param_name)
-        self.single_observation_space = spaces.Box(self._obs_low, self._obs_high, dtype=np.float32)
+        self.num_envs = check_positive_int("num_envs", num_envs)
+        self.max_episode_steps = check_positive_int("max_episode_steps", max_episode_steps)
+        self.single_observation_space, self.single_action_space = self._configure(
+            render_mode, hidden, hidden_param_values, hidden_param_range
+        )
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
 
         n = self.num_envs

@@ -1,0 +1,25 @@
+"""Argument checks shared by the envs: clear ``ValueError``s naming the field."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+__all__ = ["check_positive_int", "check_render_mode"]
+
+
+def check_positive_int(field: str, value: Any) -> int:
+    """Return ``value`` as an int or raise a ``ValueError`` naming ``field`` (bools refused)."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+        raise ValueError(f"{field} must be a positive int, got {value!r}")
+    return int(value)
+
+
+def check_render_mode(render_mode: Any, render_modes: Sequence[str]) -> None:
+    """Raise a ``ValueError`` if ``render_mode`` is neither ``None`` nor one of ``render_modes``."""
+    if render_mode is not None and render_mode not in render_modes:
+        raise ValueError(
+            f"render_mode must be None or one of {list(render_modes)}, got {render_mode!r}"
+        )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import json
 from collections.abc import Callable, Mapping
 from typing import Any, cast
@@ -30,7 +31,11 @@ def default_num_envs(env_id: str, n_trajectories: int) -> int:
     """
     cap = MAX_NUM_ENVS
     try:
-        entry_point: Any = gym.spec(env_id).vector_entry_point
+        # "module:EnvId" as in gym.make: import the module, then look the id up
+        module, _, name = env_id.rpartition(":")
+        if module:
+            importlib.import_module(module)
+        entry_point: Any = gym.spec(name).vector_entry_point
         if isinstance(entry_point, str):
             entry_point = gym.envs.registration.load_env_creator(entry_point)
         preferred = getattr(entry_point, "preferred_num_envs", None)

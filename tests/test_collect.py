@@ -353,6 +353,7 @@ def test_default_num_envs_follows_the_vector_env():
 
     assert default_num_envs("HP-Pusher-v0", 5000) == HPPusherVectorEnv.preferred_num_envs == 256
     assert default_num_envs("HP-Pusher-v0", 100) == 100
+    assert default_num_envs("gym_hp_envs:HP-Pusher-v0", 5000) == 256  # same data either way
     assert default_num_envs("HP-MountainCar-v0", 5000) == MAX_NUM_ENVS
     assert default_num_envs("CartPole-v1", 5000) == MAX_NUM_ENVS  # no native vector env
     assert default_num_envs("No-Such-Env-v0", 7) == 7

@@ -4,15 +4,23 @@ from __future__ import annotations
 
 import math
 import numbers
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
 
-__all__ = ["HiddenParamPrior", "ParamKind", "hidden_params_option"]
+__all__ = [
+    "HiddenParamPrior",
+    "NextStepAutoreset",
+    "OverrideCheck",
+    "ParamKind",
+    "hidden_params_option",
+]
 
 ParamKind = Literal["discrete", "uniform"]
+#: A further check of a validated reset override (e.g. physical limits); raises ``ValueError``.
+OverrideCheck = Callable[[Mapping[str, Any]], None]
 
 
 @dataclass(frozen=True)
@@ -359,6 +367,91 @@ class HiddenParamPrior:
             out[name] = array
         return out
 
+    def _example(self) -> str:
+        """An example override for error messages, e.g. ``{'gravity_scale': 0.75}``."""
+        if not self._names:
+            return "{}"
+        name = self._names[0]
+        return f"{{{name!r}: {self._params[name].low!r}}}"
+
+    def parse_options(
+        self, options: Mapping[str, Any] | None, check: OverrideCheck | None = None
+    ) -> dict[str, float]:
+        """Validate the hidden-parameter override of a single env's ``reset(options=...)``.
+
+        :param options: the ``options`` passed to ``reset`` (``None``, or a dict whose
+            ``"hidden_params"`` fixes some or all parameters for one episode).
+        :param check: a further check of the validated override (e.g. physical limits).
+        :return: the override as python floats, by name (empty without one).
+        :raises ValueError: on a malformed ``options``, an unknown name or a bad value.
+        """
+        hidden_params = hidden_params_option(options, self._example())
+        override = {} if hidden_params is None else self.resolve_override(hidden_params)
+        if check is not None:
+            check(override)
+        return override
+
+    def parse_options_batch(
+        self, options: Mapping[str, Any] | None, n: int, check: OverrideCheck | None = None
+    ) -> dict[str, np.ndarray]:
+        """Validate the hidden-parameter override of a vector env's ``reset(options=...)``.
+
+        :param options: as in :meth:`parse_options`, each value a scalar or an array ``(n,)``.
+        :param n: the number of sub-environments.
+        :param check: a further check of the validated override (e.g. physical limits).
+        :return: float64 arrays of shape ``(n,)``, by name (empty without an override).
+        :raises ValueError: on a malformed ``options``, an unknown name or a bad value or shape.
+        """
+        hidden_params = hidden_params_option(options, self._example())
+        override = {} if hidden_params is None else self.resolve_override_batch(hidden_params, n)
+        if check is not None:
+            check(override)
+        return override
+
+    def draw(
+        self,
+        rng: np.random.Generator,
+        options: Mapping[str, Any] | None = None,
+        check: OverrideCheck | None = None,
+    ) -> dict[str, float]:
+        """The parameters of a new episode: the reset contract of a single env in one call.
+
+        Validates the override in ``options`` (:meth:`parse_options`), then always draws every
+        parameter from ``rng`` (so that what is drawn next, e.g. the start state, does not
+        depend on the override), then replaces the drawn values by the override.
+
+        :param rng: the env's ``np_random``.
+        :param options: the ``options`` passed to ``reset``.
+        :param check: a further check of the validated override (e.g. physical limits).
+        :return: one python float per parameter, by name, in draw order.
+        """
+        override = self.parse_options(options, check)
+        params = self.sample(rng)
+        params.update(override)
+        return params
+
+    def draw_batch(
+        self,
+        rng: np.random.Generator,
+        n: int,
+        options: Mapping[str, Any] | None = None,
+        check: OverrideCheck | None = None,
+    ) -> dict[str, np.ndarray]:
+        """The parameters of ``n`` new episodes: the reset contract of a vector env in one call.
+
+        As :meth:`draw`, with :meth:`parse_options_batch` and :meth:`sample_batch`.
+
+        :param rng: the vector env's ``np_random``.
+        :param n: the number of sub-environments.
+        :param options: the ``options`` passed to ``reset``.
+        :param check: a further check of the validated override (e.g. physical limits).
+        :return: float64 arrays of shape ``(n,)``, by name, in draw order.
+        """
+        override = self.parse_options_batch(options, n, check)
+        params = self.sample_batch(rng, n)
+        params.update(override)
+        return params
+
     def to_dict(self) -> dict[str, dict[str, Any]]:
         """A JSON-serialisable description of the prior, rebuilt by :meth:`from_dict`.
 
@@ -443,3 +536,65 @@ def hidden_params_option(options: Mapping[str, Any] | None, example: str) -> Any
             f"e.g. {example}, got {hidden_params!r} ({type(hidden_params).__name__})"
         )
     return hidden_params
+
+
+class NextStepAutoreset:
+    """The episode bookkeeping of a native vector env with ``AutoresetMode.NEXT_STEP``.
+
+    The step after a sub-env's episode ends resets that sub-env: its action is ignored, its
+    reward is 0, ``terminated`` and ``truncated`` are ``False``, and new parameters are drawn
+    for it from ``param_prior`` with the vector env's ``np_random`` (before its start state).
+    A vector env that mixes this in (before ``gymnasium.vector.VectorEnv``):
+
+    - sets ``num_envs``, ``max_episode_steps`` and ``param_prior`` (the prior of every
+      parameter that a reset draws, hidden or not);
+    - calls :meth:`_begin_episodes` at the end of ``reset()``;
+    - calls ``truncated = self._end_step(reward, terminated)`` in ``step()``, after the
+      physics (the sub-envs in ``prev_done`` may be stepped or not: they are restarted);
+    - implements :meth:`_start_episodes`, which starts new episodes with given parameters.
+
+    ``steps`` (int64) counts each sub-env's steps in its episode and ``prev_done`` (bool)
+    says which episodes ended at the last step, both of shape ``(num_envs,)``.
+    """
+
+    num_envs: int
+    max_episode_steps: int
+    param_prior: HiddenParamPrior
+    np_random: np.random.Generator
+
+    def _begin_episodes(self) -> None:
+        """Start counting: every sub-env is at step 0 of a running episode."""
+        self.steps = np.zeros(self.num_envs, dtype=np.int64)
+        self._set_done(np.zeros(self.num_envs, dtype=np.bool_))
+
+    def _set_done(self, done: np.ndarray) -> None:
+        """Record which episodes have just ended (they restart at the next step)."""
+        self.prev_done = done
+        self._any_prev_done = bool(done.any())
+
+    def _end_step(self, reward: np.ndarray, terminated: np.ndarray) -> np.ndarray:
+        """Count the step, restart the episodes that ended at the previous step.
+
+        :param reward: the step's rewards, changed in place (0 for restarted sub-envs).
+        :param terminated: the step's terminations, changed in place (``False`` likewise).
+        :return: ``truncated``, bool ``(num_envs,)``: ``max_episode_steps`` reached.
+        """
+        self.steps += 1
+        truncated = self.steps >= self.max_episode_steps
+        if self._any_prev_done:
+            idx = np.flatnonzero(self.prev_done)
+            self._start_episodes(idx, self.param_prior.sample_batch(self.np_random, idx.size))
+            self.steps[idx] = 0
+            reward[idx] = 0.0
+            terminated[idx] = False
+            truncated[idx] = False
+        self._set_done(terminated | truncated)
+        return truncated
+
+    def _start_episodes(self, idx: np.ndarray, params: dict[str, np.ndarray]) -> None:
+        """Start new episodes in the sub-envs ``idx`` with the parameters ``params``.
+
+        :param idx: the sub-env indices.
+        :param params: float64 arrays of shape ``(len(idx),)``, by name.
+        """
+        raise NotImplementedError

@@ -15,7 +15,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from gym_hp_envs.checks import check_positive_int, check_render_mode
-from gym_hp_envs.hidden_params import HiddenParamPrior, hidden_params_option
+from gym_hp_envs.hidden_params import HiddenParamPrior, NextStepAutoreset
 
 __all__ = [
     "DEFAULT_HIDDEN_PARAM_VALUES",
@@ -44,21 +44,21 @@ def _check_start_distribution(start_distribution: Any) -> tuple[float, float]:
     return START_DISTRIBUTIONS[start_distribution]
 
 
-def _parse_reset_options(
+def _start_bounds(
     options: Mapping[str, Any] | None, default_low: float, default_high: float
-) -> tuple[Any, float, float]:
-    """Split reset options into the hidden-parameter override and the start bounds.
+) -> tuple[float, float]:
+    """The starting-position bounds of a reset: ``options["low"]``/``["high"]`` or the defaults.
 
-    :param options: the ``options`` passed to ``reset``.
-    :param default_low: the lower start-position bound when ``options`` has no ``"low"``.
-    :param default_high: the upper start-position bound when ``options`` has no ``"high"``.
-    :return: ``(hidden_params or None, low, high)``.
+    :param options: the ``options`` passed to ``reset`` (a non-dict is left to
+        :meth:`HiddenParamPrior.draw`, which rejects it).
+    :param default_low: the lower bound when ``options`` has no ``"low"``.
+    :param default_high: the upper bound when ``options`` has no ``"high"``.
+    :return: ``(low, high)``.
     """
-    hidden_params = hidden_params_option(options, "{'gravity_scale': 0.9}")
-    if options is None:
-        return None, default_low, default_high
+    if not isinstance(options, Mapping):
+        return default_low, default_high
     low, high = utils.maybe_parse_reset_bounds(dict(options), default_low, default_high)
-    return hidden_params, low, high
+    return low, high
 
 
 class HPMountainCarEnv(MountainCarEnv):
@@ -177,6 +177,8 @@ class HPMountainCarEnv(MountainCarEnv):
         self.hidden_param_prior = HiddenParamPrior.from_kwargs(
             DEFAULT_HIDDEN_PARAM_VALUES, hidden_param_values, hidden_param_range
         )
+        #: The prior that ``reset()`` draws from: here the hidden parameter's own.
+        self.param_prior = self.hidden_param_prior
         super().__init__(render_mode=render_mode, goal_velocity=goal_velocity)
         self.start_distribution = start_distribution
         self.hidden_params: dict[str, float] = {}
@@ -225,14 +227,12 @@ class HPMountainCarEnv(MountainCarEnv):
             this episode; ``"low"``/``"high"`` override the starting-position bounds.
         :return: the observation and ``{"hidden_params": {...}}``.
         """
+        # Seed through gymnasium.Env.reset, skipping MountainCarEnv.reset: that one draws the
+        # start from np_random with Gymnasium's bounds before we could draw the gravity scale
+        # (the contract draws the parameters first), and renders a state we then replace.
         super(MountainCarEnv, self).reset(seed=seed)
-        hidden_params, low, high = _parse_reset_options(options, self._start_low, self._start_high)
-        override = (
-            {} if hidden_params is None else self.hidden_param_prior.resolve_override(hidden_params)
-        )
-        # Always draw every parameter, so the start state does not depend on the override.
-        params = self.hidden_param_prior.sample(self.np_random)
-        params.update(override)
+        low, high = _start_bounds(options, self._start_low, self._start_high)
+        params = self.param_prior.draw(self.np_random, options)
         self.hidden_params = params
         self._neg_gravity = -self.gravity * params["gravity_scale"]
         self.state = np.array([self.np_random.uniform(low=low, high=high), 0.0])
@@ -242,7 +242,7 @@ class HPMountainCarEnv(MountainCarEnv):
         return np.array(self.state, dtype=np.float32), {"hidden_params": dict(params)}
 
 
-class HPMountainCarVectorEnv(VectorEnv):
+class HPMountainCarVectorEnv(NextStepAutoreset, VectorEnv):
     """A native NumPy vector version of :class:`HPMountainCarEnv`.
 
     Every sub-env has its own gravity scale, drawn from the vector env's ``np_random`` at
@@ -288,6 +288,7 @@ class HPMountainCarVectorEnv(VectorEnv):
         self.hidden_param_prior = HiddenParamPrior.from_kwargs(
             DEFAULT_HIDDEN_PARAM_VALUES, hidden_param_values, hidden_param_range
         )
+        self.param_prior = self.hidden_param_prior
 
         self.num_envs = int(num_envs)
         self.max_episode_steps = int(max_episode_steps)
@@ -312,9 +313,7 @@ class HPMountainCarVectorEnv(VectorEnv):
         n = self.num_envs
         self.state: np.ndarray | None = None
         self.hidden_params: dict[str, np.ndarray] = {}
-        self.steps = np.zeros(n, dtype=np.int32)
-        self.prev_done = np.zeros(n, dtype=np.bool_)
-        self._any_prev_done = False
+        self._begin_episodes()
         self._reset_low, self._reset_high = self._start_low, self._start_high
         self._neg_gravity = np.full(n, -self.gravity)
         # (action - 1) * force, looked up by action
@@ -374,33 +373,20 @@ class HPMountainCarVectorEnv(VectorEnv):
 
         terminated = pos >= self.goal_position
         terminated &= vel >= self.goal_velocity
-        self.steps += 1
-        truncated = self.steps >= self.max_episode_steps
         reward = self._reward_template.copy()
-
-        if self._any_prev_done:
-            self._autoreset(np.flatnonzero(self.prev_done), reward, terminated, truncated)
-
-        np.logical_or(terminated, truncated, out=self.prev_done)
-        self._any_prev_done = bool(self.prev_done.any())
+        truncated = self._end_step(reward, terminated)
         return self._observation(), reward, terminated, truncated, self._info()
 
-    def _autoreset(
-        self, idx: np.ndarray, reward: np.ndarray, terminated: np.ndarray, truncated: np.ndarray
-    ) -> None:
-        """Start new episodes in the sub-envs ``idx`` (those whose episode ended last step)."""
-        k = idx.size
-        drawn = self.hidden_param_prior.sample_batch(self.np_random, k)
-        for name, values in drawn.items():
+    def _start_episodes(self, idx: np.ndarray, params: dict[str, np.ndarray]) -> None:
+        """Start new episodes in the sub-envs ``idx`` (autoreset), with the parameters drawn."""
+        for name, values in params.items():
             self.hidden_params[name][idx] = values
-        self._neg_gravity[idx] = -self.gravity * drawn["gravity_scale"]
+        self._neg_gravity[idx] = -self.gravity * params["gravity_scale"]
         assert self.state is not None
-        self.state[0, idx] = self.np_random.uniform(self._reset_low, self._reset_high, size=k)
+        self.state[0, idx] = self.np_random.uniform(
+            self._reset_low, self._reset_high, size=idx.size
+        )
         self.state[1, idx] = 0.0
-        self.steps[idx] = 0
-        reward[idx] = 0.0
-        terminated[idx] = False
-        truncated[idx] = False
 
     def _observation(self) -> np.ndarray:
         """The float32 observations, shape ``(num_envs, 2)``."""
@@ -426,23 +412,15 @@ class HPMountainCarVectorEnv(VectorEnv):
         :return: the observations, shape ``(num_envs, 2)``, and ``{"hidden_params": {...}}``.
         """
         super().reset(seed=seed)
-        hidden_params, low, high = _parse_reset_options(options, self._start_low, self._start_high)
-        override = (
-            {}
-            if hidden_params is None
-            else self.hidden_param_prior.resolve_override_batch(hidden_params, self.num_envs)
-        )
-        params = self.hidden_param_prior.sample_batch(self.np_random, self.num_envs)
-        params.update(override)
+        low, high = _start_bounds(options, self._start_low, self._start_high)
+        params = self.param_prior.draw_batch(self.np_random, self.num_envs, options)
         self.hidden_params = params
         self._neg_gravity = -self.gravity * params["gravity_scale"]
         self._reset_low, self._reset_high = low, high
         state = np.zeros((2, self.num_envs), dtype=np.float64)
         state[0] = self.np_random.uniform(low, high, size=self.num_envs)
         self.state = state
-        self.steps = np.zeros(self.num_envs, dtype=np.int32)
-        self.prev_done = np.zeros(self.num_envs, dtype=np.bool_)
-        self._any_prev_done = False
+        self._begin_episodes()
         return self._observation(), self._info()
 
     def render(self) -> tuple[np.ndarray, ...] | None:

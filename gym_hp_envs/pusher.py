@@ -18,7 +18,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from gym_hp_envs.checks import check_positive_int, check_render_mode
-from gym_hp_envs.hidden_params import HiddenParamPrior, hidden_params_option
+from gym_hp_envs.hidden_params import HiddenParamPrior, NextStepAutoreset
 
 __all__ = [
     "DEFAULT_CAMERA_CONFIG",
@@ -57,11 +57,6 @@ _TARGET_RADIUS: Final = (0.05, 0.2)
 _TARGET_BALL_DISTANCE: Final = 0.05
 _MJ_MAXVAL: Final = float(mujoco.mjMAXVAL)  # MuJoCo's "bad value" threshold (mju_isBad)
 _FULLPHYSICS: Final = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
-
-
-def _parse_reset_options(options: Mapping[str, Any] | None) -> Any:
-    """Return the hidden-parameter override of the reset ``options`` (``None`` if not given)."""
-    return hidden_params_option(options, "{'torque_strength': 0.6}")
 
 
 def _observations(qpos: np.ndarray, qvel: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -277,6 +272,8 @@ class HPPusherEnv(MujocoEnv, utils.EzPickle):
         self.hidden_param_prior = HiddenParamPrior.from_kwargs(
             DEFAULT_HIDDEN_PARAM_VALUES, hidden_param_values, hidden_param_range
         )
+        #: The prior that ``reset()`` draws from: here the hidden parameter's own.
+        self.param_prior = self.hidden_param_prior
         self._reward_near_weight = float(reward_near_weight)
         self._reward_dist_weight = float(reward_dist_weight)
         self._reward_control_weight = float(reward_control_weight)
@@ -310,7 +307,7 @@ class HPPusherEnv(MujocoEnv, utils.EzPickle):
         self.hidden_params: dict[str, float] = {}
         #: The target's (x, y) position in this episode.
         self.target = np.zeros(2)
-        self._override: dict[str, float] = {}
+        self._reset_options: dict[str, Any] | None = None
         self._last_obs: np.ndarray | None = None  # None until the first reset
         self._last_reward_terms = (0.0, 0.0)
         self._physics_error = False
@@ -423,12 +420,9 @@ class HPPusherEnv(MujocoEnv, utils.EzPickle):
             for this episode; other keys are ignored.
         :return: the observation and ``{"hidden_params": {...}}``.
         """
-        hidden_params = _parse_reset_options(options)
-        self._override = (
-            {} if hidden_params is None else self.hidden_param_prior.resolve_override(hidden_params)
-        )
-        obs, info = super().reset(seed=seed, options=options)
-        return obs, info
+        self.param_prior.parse_options(options)  # bad options raise before anything changes
+        self._reset_options = options  # for reset_model, which draws after the seeding
+        return super().reset(seed=seed, options=options)
 
     def _initialize_simulation(self) -> tuple[mujoco.MjModel, mujoco.MjData]:
         """As ``MujocoEnv``'s, but copying a cached compiled model (parsing the XML costs more
@@ -442,10 +436,8 @@ class HPPusherEnv(MujocoEnv, utils.EzPickle):
         return model, mujoco.MjData(model)
 
     def reset_model(self) -> np.ndarray:
-        # Always draw every parameter, so the start state does not depend on the override.
-        params = self.hidden_param_prior.sample(self.np_random)
-        params.update(self._override)
-        self._override = {}
+        params = self.param_prior.draw(self.np_random, self._reset_options)
+        self._reset_options = None
         self.hidden_params = params
         self.model.actuator_gear[:, 0] = self._base_gear * params["torque_strength"]
         qpos, self.target = self._sample_start()
@@ -500,7 +492,7 @@ class HPPusherEnv(MujocoEnv, utils.EzPickle):
             mujoco.mj_forward(self.model, self.data)
 
 
-class HPPusherVectorEnv(VectorEnv):
+class HPPusherVectorEnv(NextStepAutoreset, VectorEnv):
     """A native vector version of :class:`HPPusherEnv`, with batched open-loop rollouts.
 
     Holds ``num_envs`` :class:`HPPusherEnv` instances (attribute ``envs``, one ``MjModel`` and
@@ -557,6 +549,7 @@ class HPPusherVectorEnv(VectorEnv):
         self.hidden_param_prior = HiddenParamPrior.from_kwargs(
             DEFAULT_HIDDEN_PARAM_VALUES, hidden_param_values, hidden_param_range
         )
+        self.param_prior = self.hidden_param_prior
         self.render_mode = render_mode
         self.envs = [
             HPPusherEnv(
@@ -580,8 +573,7 @@ class HPPusherVectorEnv(VectorEnv):
         self.hidden_params: dict[str, np.ndarray] = {}
         #: The seeds of the sub-envs' ``np_random`` at the last ``reset()``.
         self.sub_env_seeds = np.zeros(n, dtype=np.int64)
-        self.steps = np.zeros(n, dtype=np.int64)
-        self.prev_done = np.zeros(n, dtype=np.bool_)
+        self._begin_episodes()
         self._is_reset = False
         self._act_dim = int(first.model.nu)
         self._action_shape = (n, self._act_dim)
@@ -614,11 +606,21 @@ class HPPusherVectorEnv(VectorEnv):
             info["physics_error"] = physics_error
         return info
 
-    def _reset_sub_env(self, i: int, seed: int | None) -> np.ndarray:
-        """Reset sub-env ``i`` with its current hidden parameters; return its observation."""
+    def _reset_sub_env(self, i: int, seed: int | None) -> None:
+        """Reset sub-env ``i`` with its current hidden parameters."""
         params = {name: float(v[i]) for name, v in self.hidden_params.items()}
-        obs, _ = self.envs[i].reset(seed=seed, options={"hidden_params": params})
-        return obs
+        self.envs[i].reset(seed=seed, options={"hidden_params": params})
+
+    def _observations(self) -> np.ndarray:
+        """The sub-envs' current observations, float32 ``(num_envs, 12)``."""
+        return np.stack([env._last_obs for env in self.envs])  # type: ignore[misc]
+
+    def _start_episodes(self, idx: np.ndarray, params: dict[str, np.ndarray]) -> None:
+        """Reset the sub-envs ``idx`` (autoreset) with the parameters drawn for them."""
+        for name, values in params.items():
+            self.hidden_params[name][idx] = values
+        for i in idx:
+            self._reset_sub_env(int(i), None)
 
     # ------------------------------------------------------------------ Gymnasium API
     def reset(
@@ -632,23 +634,13 @@ class HPPusherVectorEnv(VectorEnv):
         :return: the observations, shape ``(num_envs, 12)``, and ``{"hidden_params": {...}}``.
         """
         super().reset(seed=seed)
-        hidden_params = _parse_reset_options(options)
-        override = (
-            {}
-            if hidden_params is None
-            else self.hidden_param_prior.resolve_override_batch(hidden_params, self.num_envs)
-        )
-        params = self.hidden_param_prior.sample_batch(self.np_random, self.num_envs)
-        params.update(override)
-        self.hidden_params = params
+        self.hidden_params = self.param_prior.draw_batch(self.np_random, self.num_envs, options)
         self.sub_env_seeds = self.np_random.integers(2**32, size=self.num_envs, dtype=np.int64)
-        obs = np.empty((self.num_envs, _OBS_DIM), dtype=np.float32)
         for i in range(self.num_envs):
-            obs[i] = self._reset_sub_env(i, int(self.sub_env_seeds[i]))
-        self.steps[:] = 0
-        self.prev_done[:] = False
+            self._reset_sub_env(i, int(self.sub_env_seeds[i]))
+        self._begin_episodes()
         self._is_reset = True
-        return obs, self._info()
+        return self._observations(), self._info()
 
     def step(
         self, actions: np.ndarray
@@ -657,26 +649,16 @@ class HPPusherVectorEnv(VectorEnv):
         if not self._is_reset:
             raise ResetNeeded("Cannot call step() before reset(); call envs.reset() first.")
         n = self.num_envs
-        if self.prev_done.any():
-            idx = np.flatnonzero(self.prev_done)
-            drawn = self.hidden_param_prior.sample_batch(self.np_random, idx.size)
-            for name, values in drawn.items():
-                self.hidden_params[name][idx] = values
-        obs = np.empty((n, _OBS_DIM), dtype=np.float32)
         reward = np.zeros(n, dtype=np.float64)
         terminated = np.zeros(n, dtype=np.bool_)
         physics_error = np.zeros(n, dtype=np.bool_)
         for i, env in enumerate(self.envs):
             if self.prev_done[i]:
-                obs[i] = self._reset_sub_env(i, None)
-                self.steps[i] = 0
-                continue
-            obs[i], reward[i], terminated[i], _, info = env.step(a[i])
+                continue  # restarted by _end_step (each sub-env has its own np_random)
+            _, reward[i], terminated[i], _, info = env.step(a[i])
             physics_error[i] = info["physics_error"]
-            self.steps[i] += 1
-        truncated = self.steps >= self.max_episode_steps
-        np.logical_or(terminated, truncated, out=self.prev_done)
-        return obs, reward, terminated, truncated, self._info(physics_error)
+        truncated = self._end_step(reward, terminated)
+        return self._observations(), reward, terminated, truncated, self._info(physics_error)
 
     def rollout_open_loop(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Apply open-loop action sequences to all sub-envs at once, with ``mujoco.rollout``.
@@ -766,7 +748,7 @@ class HPPusherVectorEnv(VectorEnv):
             last_valid = qpos[i, first - 1] if first > 0 else None
             env._set_episode_state(observations[i, -1], last_valid, physics_error=True)
         self.steps += horizon
-        self.prev_done[:] = terminated[:, -1] | truncated[:, -1]
+        self._set_done(terminated[:, -1] | truncated[:, -1])
         return observations, terminated, truncated
 
     def _get_rollout(self) -> mujoco.rollout.Rollout:

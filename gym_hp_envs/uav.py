@@ -14,7 +14,7 @@ from gymnasium.vector.utils import batch_space
 
 from gym_hp_envs.battery import BatteryModel, BatteryParams
 from gym_hp_envs.checks import check_positive_int
-from gym_hp_envs.hidden_params import HiddenParamPrior, hidden_params_option
+from gym_hp_envs.hidden_params import HiddenParamPrior, NextStepAutoreset
 
 __all__ = [
     "DEFAULT_HIDDEN_PARAM_RANGES",
@@ -453,12 +453,12 @@ def _build_priors(
     return hidden_name, visible_name, full, hidden_prior, visible_prior
 
 
-class _UAVParams:
+class _UAVSetup:
     """What both UAV envs set up from the same kwargs (the parameters and the spaces)."""
 
     hidden_param_name: str
     visible_param_name: str
-    _prior: HiddenParamPrior
+    param_prior: HiddenParamPrior
     hidden_param_prior: HiddenParamPrior
     visible_param_prior: HiddenParamPrior
     render_mode: str | None
@@ -480,7 +480,7 @@ class _UAVParams:
         (
             self.hidden_param_name,
             self.visible_param_name,
-            self._prior,
+            self.param_prior,
             self.hidden_param_prior,
             self.visible_param_prior,
         ) = _build_priors(hidden, hidden_param_values, hidden_param_range)
@@ -488,11 +488,6 @@ class _UAVParams:
         self._obs_low, self._obs_high = _observation_bounds(self.visible_param_name)
         observation_space = spaces.Box(self._obs_low, self._obs_high, dtype=np.float32)
         return observation_space, spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
-
-
-def _parse_reset_options(options: Any) -> Any:
-    """Return ``options["hidden_params"]`` (or ``None``), checking the container types."""
-    return hidden_params_option(options, "{'payload_mass': 0.3}")
 
 
 def _check_override_limits(override: Mapping[str, Any]) -> None:
@@ -512,7 +507,7 @@ def _check_render_mode(render_mode: Any) -> None:
         )
 
 
-class HPUAVEnv(_UAVParams, Env):
+class HPUAVEnv(_UAVSetup, Env):
     """
     ## Description
 
@@ -805,12 +800,7 @@ class HPUAVEnv(_UAVParams, Env):
         :return: the observation and ``{"hidden_params": {hidden_name: value}}``.
         """
         super().reset(seed=seed)
-        hidden_params = _parse_reset_options(options)
-        override = {} if hidden_params is None else self._prior.resolve_override(hidden_params)
-        _check_override_limits(override)
-        # always draw everything, so the start does not depend on the override
-        params = self._prior.sample(self.np_random)
-        params.update(override)
+        params = self.param_prior.draw(self.np_random, options, check=_check_override_limits)
         state, target = _sample_starts(self.np_random, 1)
         self.hidden_params = {self.hidden_param_name: params[self.hidden_param_name]}
         self.visible_params = {self.visible_param_name: params[self.visible_param_name]}
@@ -823,7 +813,7 @@ class HPUAVEnv(_UAVParams, Env):
         return obs[0], self._info()
 
 
-class HPUAVVectorEnv(_UAVParams, VectorEnv):
+class HPUAVVectorEnv(_UAVSetup, NextStepAutoreset, VectorEnv):
     """A native NumPy vector version of :class:`HPUAVEnv`.
 
     Every sub-env has its own payload mass and ambient temperature, drawn from the vector env's
@@ -876,9 +866,7 @@ class HPUAVVectorEnv(_UAVParams, VectorEnv):
         self.visible_params: dict[str, np.ndarray] = {}
         self._params: dict[str, np.ndarray] = {}
         self._consts = np.zeros((_N_CONSTS, n))
-        self.steps = np.zeros(n, dtype=np.int32)
-        self.prev_done = np.zeros(n, dtype=np.bool_)
-        self._any_prev_done = False
+        self._begin_episodes()
         self._action_shape = (n, 4)
 
     def _check_actions(self, actions: Any) -> np.ndarray:
@@ -901,13 +889,8 @@ class HPUAVVectorEnv(_UAVParams, VectorEnv):
             raise ResetNeeded("Cannot call step() before reset(); call envs.reset() first.")
         a = self._check_actions(actions)
         reward, terminated = _simulate(self.state, self._consts, a)
-        self.steps += 1
-        truncated = self.steps >= self.max_episode_steps
-        if self._any_prev_done:
-            self._autoreset(np.flatnonzero(self.prev_done), reward, terminated, truncated)
+        truncated = self._end_step(reward, terminated)
         obs = self._observation(bool(terminated.any()))
-        np.logical_or(terminated, truncated, out=self.prev_done)
-        self._any_prev_done = bool(self.prev_done.any())
         return obs, reward, terminated, truncated, self._info()
 
     def _set_params(self, idx: np.ndarray | slice, params: Mapping[str, np.ndarray]) -> None:
@@ -917,20 +900,13 @@ class HPUAVVectorEnv(_UAVParams, VectorEnv):
             params["payload_mass"], params["ambient_temperature"]
         )
 
-    def _autoreset(
-        self, idx: np.ndarray, reward: np.ndarray, terminated: np.ndarray, truncated: np.ndarray
-    ) -> None:
-        """Start new episodes in the sub-envs ``idx`` (those whose episode ended last step)."""
-        k = idx.size
-        self._set_params(idx, self._prior.sample_batch(self.np_random, k))
-        state, target = _sample_starts(self.np_random, k)
+    def _start_episodes(self, idx: np.ndarray, params: dict[str, np.ndarray]) -> None:
+        """Start new episodes in the sub-envs ``idx`` (autoreset), with the parameters drawn."""
+        self._set_params(idx, params)
+        state, target = _sample_starts(self.np_random, idx.size)
         assert self.state is not None
         self.state[:, idx] = state
         self.target[:, idx] = target
-        self.steps[idx] = 0
-        reward[idx] = 0.0
-        terminated[idx] = False
-        truncated[idx] = False
 
     def _observation(self, clip: bool) -> np.ndarray:
         assert self.state is not None
@@ -955,23 +931,15 @@ class HPUAVVectorEnv(_UAVParams, VectorEnv):
         :return: the observations, shape ``(num_envs, 14)``, and ``{"hidden_params": {...}}``.
         """
         super().reset(seed=seed)
-        hidden_params = _parse_reset_options(options)
-        override = (
-            {}
-            if hidden_params is None
-            else self._prior.resolve_override_batch(hidden_params, self.num_envs)
-        )
-        _check_override_limits(override)
-        params = self._prior.sample_batch(self.np_random, self.num_envs)
-        params.update(override)
         n = self.num_envs
+        params = self.param_prior.draw_batch(
+            self.np_random, n, options, check=_check_override_limits
+        )
         self._params = {name: np.empty(n) for name in PARAM_NAMES}
         self._set_params(slice(None), params)
         # views: autoresets update them in place
         self.hidden_params = {self.hidden_param_name: self._params[self.hidden_param_name]}
         self.visible_params = {self.visible_param_name: self._params[self.visible_param_name]}
         self.state, self.target = _sample_starts(self.np_random, n)
-        self.steps = np.zeros(n, dtype=np.int32)
-        self.prev_done = np.zeros(n, dtype=np.bool_)
-        self._any_prev_done = False
+        self._begin_episodes()
         return self._observation(False), self._info()

@@ -4,7 +4,7 @@ import pickle
 import numpy as np
 import pytest
 
-from gym_hp_envs.hidden_params import HiddenParamPrior
+from gym_hp_envs.hidden_params import HiddenParamPrior, NextStepAutoreset
 
 DEFAULTS = {"gravity_scale": [0.75, 1.0, 1.25], "mass": [1.0, 2.0]}
 
@@ -275,3 +275,100 @@ def test_resolve_override_batch_validates(override, match):
     prior = HiddenParamPrior.from_kwargs(DEFAULTS)
     with pytest.raises(ValueError, match=match):
         prior.resolve_override_batch(override, 3)
+
+
+# ---------------------------------------------------------------- the reset contract
+def test_draw_always_draws_every_parameter_then_merges():
+    prior = HiddenParamPrior.from_kwargs(DEFAULTS, hidden_param_range={"mass": (1.0, 3.0)})
+    plain = prior.draw(np.random.default_rng(0))
+    assert plain == prior.sample(np.random.default_rng(0))
+    assert prior.draw(np.random.default_rng(0), {"hidden_params": {}}) == plain
+    rng = np.random.default_rng(0)
+    fixed = prior.draw(rng, {"hidden_params": {"mass": 9}, "other": 1})
+    assert fixed == {"gravity_scale": plain["gravity_scale"], "mass": 9.0}
+    assert type(fixed["mass"]) is float
+    # the override does not change what is drawn next
+    after = np.random.default_rng(0)
+    prior.sample(after)
+    assert rng.random() == after.random()
+
+
+def test_draw_batch_always_draws_every_parameter_then_merges():
+    prior = HiddenParamPrior.from_kwargs(DEFAULTS)
+    plain = prior.draw_batch(np.random.default_rng(1), 5)
+    expected = prior.sample_batch(np.random.default_rng(1), 5)
+    for name in prior.names:
+        np.testing.assert_array_equal(plain[name], expected[name])
+    rng = np.random.default_rng(1)
+    fixed = prior.draw_batch(rng, 5, {"hidden_params": {"gravity_scale": np.arange(5.0)}})
+    np.testing.assert_array_equal(fixed["gravity_scale"], np.arange(5.0))
+    np.testing.assert_array_equal(fixed["mass"], plain["mass"])
+    after = np.random.default_rng(1)
+    prior.sample_batch(after, 5)
+    assert rng.random() == after.random()
+
+
+@pytest.mark.parametrize(
+    ("options", "match"),
+    [
+        ([("hidden_params", {})], "options must be a dict or None"),
+        ({"hidden_params": 0.9}, r"options\['hidden_params'\] must be a dict.*'gravity_scale'"),
+        ({"hidden_params": {"gravty": 1.0}}, r"'gravty'.*known"),
+        ({"hidden_params": {"mass": np.nan}}, r"\['mass'\].*finite"),
+        ({"hidden_params": {"mass": -1.0}}, "mass must be positive"),
+    ],
+)
+def test_draw_validates_before_drawing(options, match):
+    def positive_mass(override):
+        if np.any(np.asarray(override.get("mass", 1.0)) <= 0):
+            raise ValueError(f"mass must be positive, got {override['mass']}")
+
+    prior = HiddenParamPrior.from_kwargs(DEFAULTS)
+    rng = np.random.default_rng(0)
+    state = rng.bit_generator.state
+    with pytest.raises(ValueError, match=match):
+        prior.draw(rng, options, check=positive_mass)
+    with pytest.raises(ValueError, match=match):
+        prior.draw_batch(rng, 3, options, check=positive_mass)
+    assert rng.bit_generator.state == state  # nothing drawn
+
+
+class CountingVectorEnv(NextStepAutoreset):
+    """A minimal NEXT_STEP vector env: the state counts the steps since its episode began."""
+
+    def __init__(self, num_envs, max_episode_steps):
+        self.num_envs, self.max_episode_steps = num_envs, max_episode_steps
+        self.param_prior = HiddenParamPrior(ranges={"mass": (0.0, 1.0)})
+        self.np_random = np.random.default_rng(0)
+
+    def reset(self, options=None):
+        self.mass = self.param_prior.draw_batch(self.np_random, self.num_envs, options)["mass"]
+        self.count = np.zeros(self.num_envs)
+        self._begin_episodes()
+
+    def step(self, terminate):
+        self.count += 1
+        reward, terminated = np.ones(self.num_envs), np.array(terminate)
+        truncated = self._end_step(reward, terminated)
+        return reward, terminated, truncated
+
+    def _start_episodes(self, idx, params):
+        self.mass[idx] = params["mass"]
+        self.count[idx] = 0
+
+
+def test_next_step_autoreset_bookkeeping():
+    envs = CountingVectorEnv(3, max_episode_steps=2)
+    envs.reset(options={"hidden_params": {"mass": [5.0, 6.0, 7.0]}})
+    assert envs.steps.tolist() == [0, 0, 0] and not envs.prev_done.any()
+    reward, terminated, truncated = envs.step([True, False, False])
+    assert reward.tolist() == [1, 1, 1] and terminated.tolist() == [True, False, False]
+    assert not truncated.any() and envs.prev_done.tolist() == [True, False, False]
+    reward, terminated, truncated = envs.step([False, False, False])  # sub-env 0 restarts
+    assert reward.tolist() == [0, 1, 1] and not terminated.any()
+    assert truncated.tolist() == [False, True, True]
+    assert envs.steps.tolist() == [0, 2, 2] and envs.count.tolist() == [0, 2, 2]
+    assert 0 <= envs.mass[0] <= 1 and envs.mass[1:].tolist() == [6.0, 7.0]
+    reward, terminated, truncated = envs.step([False, False, False])  # 1 and 2 restart
+    assert reward.tolist() == [1, 0, 0] and not truncated.any()
+    assert envs.steps.tolist() == [1, 0, 0] and np.all(envs.mass <= 1)

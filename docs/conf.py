@@ -1,0 +1,60 @@
+"""Sphinx configuration of the sb3-hiddenparam docs (``make docs``).
+
+The API reference (``api/``) and one page per environment (``environments/<id>.md``) are
+generated from the code at every build by ``_ext/hp_docs.py``; the other pages are the Markdown
+files in this folder (MyST). This file imports nothing beyond the standard library.
+"""
+
+from __future__ import annotations
+
+import sys
+from importlib import metadata
+from pathlib import Path
+
+DOCS = Path(__file__).resolve().parent
+sys.path.insert(0, str(DOCS / "_ext"))
+sys.path.insert(0, str(DOCS.parent))  # the packages, also from a checkout without install
+
+project = "sb3-hiddenparam"
+author = "sb3-hiddenparam contributors"
+copyright = "sb3-hiddenparam contributors"
+try:
+    release = metadata.version("sb3-hiddenparam")
+except metadata.PackageNotFoundError:  # not installed: read the source
+    release = (DOCS.parent / "sb3_hiddenparam" / "version.py").read_text().split('"')[1]
+version = release
+
+extensions = [
+    "myst_parser",
+    "sphinx.ext.autodoc",
+    "sphinx.ext.viewcode",
+    "hp_docs",
+]
+
+source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
+root_doc = "index"
+exclude_patterns = ["_build", "Thumbs.db", ".DS_Store"]
+templates_path: list[str] = []
+
+# MyST: $...$ is not used; ::: fences and heading anchors (#section links) are.
+myst_enable_extensions = ["colon_fence", "deflist", "html_image"]
+myst_heading_anchors = 3
+
+# autodoc: every object once, in the module that defines it; SB3-style :param: fields.
+autodoc_default_options = {
+    "members": True,
+    "show-inheritance": True,
+    "member-order": "bysource",
+    "ignore-module-all": True,
+}
+autodoc_typehints = "description"
+autodoc_typehints_description_target = "documented_params"
+autodoc_class_signature = "mixed"
+autoclass_content = "class"
+# The docs never load optional packages; import errors are real errors (-W).
+autodoc_mock_imports: list[str] = []
+
+html_theme = "furo"
+html_title = f"sb3-hiddenparam {release}"
+html_static_path = ["_static"]
+html_show_sourcelink = False

@@ -6,17 +6,29 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 TORCH_VERSION ?= 2.13.0
 DEMO_OUT ?= runs/mountain_car
+comma := ,
 
-.PHONY: install demo demo-quick test test-slow lint type bench clean
+.PHONY: install install-docs demo demo-quick test test-slow lint type bench docs doc clean
 
-$(VENV)/.installed: setup.cfg pyproject.toml
+# Set up $(VENV) with the project and the extras $(1): torch first (CPU wheel), only when missing.
+define setup_venv
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -c "import torch" 2>/dev/null || $(PY) -m pip install --quiet torch==$(TORCH_VERSION)
-	$(PY) -m pip install --quiet -e ".[dev]"
+	$(PY) -m pip install --quiet -e ".[$(1)]"
+endef
+
+$(VENV)/.installed: setup.cfg pyproject.toml
+	$(call setup_venv,dev)
+	touch $@
+
+$(VENV)/.installed-docs: setup.cfg pyproject.toml
+	$(call setup_venv,dev$(comma)docs)
 	touch $@
 
 install: $(VENV)/.installed
+
+install-docs: $(VENV)/.installed-docs
 
 demo: install
 	$(VENV)/bin/hp-analyze run --env HP-MountainCar-v0 --out $(DEMO_OUT)
@@ -41,5 +53,13 @@ bench: install
 	$(PY) benchmarks/bench_mountain_car.py
 	$(PY) benchmarks/bench_envs.py
 
+# The Sphinx site, warnings as errors (-E: a fresh read, so no warning hides in a cached page);
+# the environment pages and the API reference are generated from the code at every build.
+docs: install-docs
+	$(VENV)/bin/sphinx-build -E -W --keep-going -b html docs docs/_build/html
+	@echo "Docs: docs/_build/html/index.html"
+
+doc: docs
+
 clean:
-	rm -rf $(VENV) build dist *.egg-info .pytest_cache .ruff_cache .mypy_cache
+	rm -rf $(VENV) build dist *.egg-info .pytest_cache .ruff_cache .mypy_cache docs/_build docs/api docs/environments

@@ -6,8 +6,9 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+from gymnasium import logger
 
-__all__ = ["check_positive_int", "check_render_mode"]
+__all__ = ["check_positive_int", "check_render_mode", "warn_no_render_mode"]
 
 
 def check_positive_int(field: str, value: Any) -> int:
@@ -23,3 +24,16 @@ def check_render_mode(render_mode: Any, render_modes: Sequence[str]) -> None:
         raise ValueError(
             f"render_mode must be None or one of {list(render_modes)}, got {render_mode!r}"
         )
+
+
+def warn_no_render_mode(env_id: str, make: str = "make") -> None:
+    """Gymnasium's warning for ``render()`` on an env made without a render mode.
+
+    :param env_id: the env id shown in the advice, e.g. ``"HP-UAV-v0"``.
+    :param make: ``"make"`` for a single env, ``"make_vec"`` for a vector env.
+    """
+    logger.warn(
+        "You are calling render method without specifying any render mode. "
+        "You can specify the render_mode at initialization, "
+        f'e.g. gym.{make}("{env_id}", render_mode="rgb_array")'
+    )

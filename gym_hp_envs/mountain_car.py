@@ -7,14 +7,14 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
-from gymnasium import logger, spaces
+from gymnasium import spaces
 from gymnasium.envs.classic_control import utils
 from gymnasium.envs.classic_control.mountain_car import MountainCarEnv
 from gymnasium.error import ResetNeeded
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from gym_hp_envs.checks import check_positive_int, check_render_mode
+from gym_hp_envs.checks import check_positive_int, check_render_mode, warn_no_render_mode
 from gym_hp_envs.hidden_params import HiddenParamPrior, NextStepAutoreset
 
 __all__ = [
@@ -135,15 +135,25 @@ class HPMountainCarEnv(MountainCarEnv):
     - `reset(options={"hidden_params": {"gravity_scale": 0.9}})` fixes the value for one episode
       (any finite value, inside the prior or not).
     - The true value is in `info["hidden_params"]` (`{"gravity_scale": float}`) on reset and at
-      every step, and in the attribute `hidden_params`; the prior is in `hidden_param_prior`.
+      every step, and in the attribute `hidden_params`; the prior is in `hidden_param_prior`
+      (and in `param_prior`, the prior that `reset()` draws from: the same one here).
+
+    ## Rendering
+
+    Gymnasium's mountain-car drawing (pygame): `render_mode="rgb_array"` returns a 400 x 600
+    RGB frame (an offscreen surface), `render_mode="human"` shows it in a window.
 
     ## Arguments
 
-    - `render_mode`: `None`, `"human"` or `"rgb_array"` (rendering is Gymnasium's).
-    - `goal_velocity`: the velocity needed at the goal to terminate (default 0).
-    - `hidden_param_values`: discrete value sets that replace the default prior, by name.
-    - `hidden_param_range`: continuous `(low, high)` ranges that replace the default prior.
-    - `start_distribution`: `"track"` (default) or `"classic"`, see Starting State.
+    | Argument              | Default   | Description                                          |
+    |-----------------------|-----------|------------------------------------------------------|
+    | `render_mode`         | `None`    | `None`, `"human"` or `"rgb_array"`                   |
+    | `goal_velocity`       | `0`       | the velocity needed at the goal to terminate         |
+    | `hidden_param_values` | `None`    | discrete value sets that replace the default prior,  |
+    |                       |           | by name                                              |
+    | `hidden_param_range`  | `None`    | continuous `(low, high)` ranges that replace the     |
+    |                       |           | default prior, by name                               |
+    | `start_distribution`  | `"track"` | `"track"` or `"classic"`, see Starting State         |
 
     ```python
     >>> import gymnasium as gym
@@ -429,11 +439,7 @@ class HPMountainCarVectorEnv(NextStepAutoreset, VectorEnv):
         :return: one RGB frame per sub-env, or ``None`` without a render mode.
         """
         if self.render_mode is None:
-            logger.warn(
-                "You are calling render method without specifying any render mode. "
-                "You can specify the render_mode at initialization, e.g. gym.make_vec("
-                '"HP-MountainCar-v0", render_mode="rgb_array")'
-            )
+            warn_no_render_mode("HP-MountainCar-v0", "make_vec")
             return None
         if self.state is None:
             raise ResetNeeded("Cannot call render() before reset(); call envs.reset() first.")

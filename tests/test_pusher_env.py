@@ -19,7 +19,8 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import gym_hp_envs
 from gym_hp_envs import HiddenParamPrior
-from gym_hp_envs.pusher import XML_PATH, HPPusherEnv, HPPusherVectorEnv
+from gym_hp_envs.pusher import XML_PATH, HPPusherEnv
+from gym_hp_envs.pusher_vector import HPPusherVectorEnv
 
 ENV_ID = "HP-Pusher-v0"
 STRENGTHS = (0.5, 0.75, 1.0)
@@ -90,7 +91,7 @@ def test_package_metadata_and_spaces():
     spec = gym.spec(ENV_ID)
     assert spec.max_episode_steps == 100
     assert spec.entry_point == "gym_hp_envs.pusher:HPPusherEnv"
-    assert spec.vector_entry_point == "gym_hp_envs.pusher:HPPusherVectorEnv"
+    assert spec.vector_entry_point == "gym_hp_envs.pusher_vector:HPPusherVectorEnv"
     env = gym.make(ENV_ID)
     assert env.action_space == spaces.Box(-1, 1, (2,), np.float32)
     space = env.observation_space

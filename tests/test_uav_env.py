@@ -246,13 +246,6 @@ def test_bad_kwargs(kwargs, match):
         gym.make_vec(ENV_ID, num_envs=2, **kwargs)
 
 
-def test_no_rendering():
-    with pytest.raises(ValueError, match="render_mode must be None"):
-        HPUAVEnv(render_mode="human")
-    with pytest.raises(ValueError, match="render_mode must be None"):
-        HPUAVVectorEnv(render_mode="rgb_array")
-
-
 @pytest.mark.parametrize("bad", [0, -1, 1.5, True])
 def test_vector_env_validates_sizes(bad):
     with pytest.raises(ValueError, match="num_envs must be a positive int"):

@@ -13,25 +13,24 @@ __all__ = ["HiddenParamPrior", "__version__"]
 # set before any gym_hp_envs module imports MuJoCo.
 default_mujoco_gl()
 
-# String entry points: the env modules are imported only when an env is made.
-if "HP-MountainCar-v0" not in registry:
-    register(
-        id="HP-MountainCar-v0",
-        entry_point="gym_hp_envs.mountain_car:HPMountainCarEnv",
-        vector_entry_point="gym_hp_envs.mountain_car:HPMountainCarVectorEnv",
-        max_episode_steps=200,
-    )
-if "HP-Pusher-v0" not in registry:
-    register(
-        id="HP-Pusher-v0",
-        entry_point="gym_hp_envs.pusher:HPPusherEnv",
-        vector_entry_point="gym_hp_envs.pusher_vector:HPPusherVectorEnv",
-        max_episode_steps=100,
-    )
-if "HP-UAV-v0" not in registry:
-    register(
-        id="HP-UAV-v0",
-        entry_point="gym_hp_envs.uav:HPUAVEnv",
-        vector_entry_point="gym_hp_envs.uav:HPUAVVectorEnv",
-        max_episode_steps=400,
-    )
+#: (id, entry point, vector entry point, max_episode_steps) of every env of the package:
+#: strings, so that the env modules are imported only when an env is made.
+_ENVS = (
+    (
+        "HP-MountainCar-v0",
+        "mountain_car:HPMountainCarEnv",
+        "mountain_car:HPMountainCarVectorEnv",
+        200,
+    ),
+    ("HP-Pusher-v0", "pusher:HPPusherEnv", "pusher_vector:HPPusherVectorEnv", 100),
+    ("HP-UAV-v0", "uav:HPUAVEnv", "uav:HPUAVVectorEnv", 400),
+)
+
+for _id, _entry_point, _vector_entry_point, _max_episode_steps in _ENVS:
+    if _id not in registry:  # importing the package again must not register twice
+        register(
+            id=_id,
+            entry_point=f"gym_hp_envs.{_entry_point}",
+            vector_entry_point=f"gym_hp_envs.{_vector_entry_point}",
+            max_episode_steps=_max_episode_steps,
+        )

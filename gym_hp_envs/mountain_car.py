@@ -61,7 +61,38 @@ def _start_bounds(
     return low, high
 
 
-class HPMountainCarEnv(MountainCarEnv):
+class _MountainCarSetup:
+    """The set-up that both mountain-car envs share: the kwargs, the start and the prior."""
+
+    metadata: dict[str, Any]
+    start_distribution: str
+    hidden_param_prior: HiddenParamPrior
+    #: The prior that ``reset()`` draws from: here the hidden parameter's own.
+    param_prior: HiddenParamPrior
+    _start_low: float
+    _start_high: float
+
+    def _configure(
+        self,
+        render_mode: Any,
+        start_distribution: Any,
+        hidden_param_values: Any,
+        hidden_param_range: Any,
+    ) -> None:
+        """Validate the shared kwargs and set the attributes above.
+
+        :raises ValueError: on a bad render mode, start distribution or prior.
+        """
+        check_render_mode(render_mode, self.metadata["render_modes"])
+        self._start_low, self._start_high = _check_start_distribution(start_distribution)
+        self.start_distribution = start_distribution
+        self.hidden_param_prior = HiddenParamPrior.from_kwargs(
+            DEFAULT_HIDDEN_PARAM_VALUES, hidden_param_values, hidden_param_range
+        )
+        self.param_prior = self.hidden_param_prior
+
+
+class HPMountainCarEnv(_MountainCarSetup, MountainCarEnv):
     """
     ## Description
 
@@ -182,15 +213,8 @@ class HPMountainCarEnv(MountainCarEnv):
         hidden_param_range: Mapping[str, tuple[float, float]] | None = None,
         start_distribution: str = "track",
     ) -> None:
-        check_render_mode(render_mode, self.metadata["render_modes"])
-        self._start_low, self._start_high = _check_start_distribution(start_distribution)
-        self.hidden_param_prior = HiddenParamPrior.from_kwargs(
-            DEFAULT_HIDDEN_PARAM_VALUES, hidden_param_values, hidden_param_range
-        )
-        #: The prior that ``reset()`` draws from: here the hidden parameter's own.
-        self.param_prior = self.hidden_param_prior
+        self._configure(render_mode, start_distribution, hidden_param_values, hidden_param_range)
         super().__init__(render_mode=render_mode, goal_velocity=goal_velocity)
-        self.start_distribution = start_distribution
         self.hidden_params: dict[str, float] = {}
         # float64 array (position, velocity); Gymnasium annotates a tuple
         self.state: np.ndarray | None = None  # type: ignore[assignment]
@@ -251,8 +275,21 @@ class HPMountainCarEnv(MountainCarEnv):
             self.render()
         return np.array(self.state, dtype=np.float32), {"hidden_params": dict(params)}
 
+    def render(self) -> np.ndarray | None:
+        """Gymnasium's mountain-car drawing (see Rendering).
 
-class HPMountainCarVectorEnv(NextStepAutoreset, VectorEnv):
+        :return: the RGB frame for ``"rgb_array"``; ``None`` for ``"human"``, or with a
+            warning without a render mode (also for an env made without ``gymnasium.make``).
+        """
+        if self.render_mode is None:
+            warn_no_render_mode("HP-MountainCar-v0")
+            return None
+        if self.state is None:
+            raise ResetNeeded("Cannot call render() before reset(); call env.reset() first.")
+        return super().render()
+
+
+class HPMountainCarVectorEnv(_MountainCarSetup, NextStepAutoreset, VectorEnv):
     """A native NumPy vector version of :class:`HPMountainCarEnv`.
 
     Every sub-env has its own gravity scale, drawn from the vector env's ``np_random`` at
@@ -293,17 +330,10 @@ class HPMountainCarVectorEnv(NextStepAutoreset, VectorEnv):
     ) -> None:
         num_envs = check_positive_int("num_envs", num_envs)
         max_episode_steps = check_positive_int("max_episode_steps", max_episode_steps)
-        check_render_mode(render_mode, self.metadata["render_modes"])
-        self._start_low, self._start_high = _check_start_distribution(start_distribution)
-        self.hidden_param_prior = HiddenParamPrior.from_kwargs(
-            DEFAULT_HIDDEN_PARAM_VALUES, hidden_param_values, hidden_param_range
-        )
-        self.param_prior = self.hidden_param_prior
-
+        self._configure(render_mode, start_distribution, hidden_param_values, hidden_param_range)
         self.num_envs = int(num_envs)
         self.max_episode_steps = int(max_episode_steps)
         self.render_mode = render_mode
-        self.start_distribution = start_distribution
 
         self.min_position = -1.2
         self.max_position = 0.6
@@ -448,10 +478,12 @@ class HPMountainCarVectorEnv(NextStepAutoreset, VectorEnv):
                 HPMountainCarEnv(render_mode=self.render_mode, goal_velocity=self.goal_velocity)
                 for _ in range(self.num_envs)
             ]
-        frames = []
+        frames: list[np.ndarray] = []
         for i, env in enumerate(self._render_envs):
             env.state = self.state[:, i].copy()
-            frames.append(env.render())
+            frame = env.render()
+            assert frame is not None  # rgb_array
+            frames.append(frame)
         return tuple(frames)
 
     def close_extras(self, **kwargs: Any) -> None:

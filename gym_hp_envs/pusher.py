@@ -14,7 +14,7 @@ from gymnasium import spaces, utils
 from gymnasium.envs.mujoco import MujocoEnv
 from gymnasium.error import ResetNeeded
 
-from gym_hp_envs.checks import check_positive_int, check_render_mode
+from gym_hp_envs.checks import check_positive_int, check_render_mode, warn_no_render_mode
 from gym_hp_envs.headless import has_display
 from gym_hp_envs.hidden_params import HiddenParamPrior
 
@@ -470,8 +470,13 @@ class HPPusherEnv(MujocoEnv, utils.EzPickle):
     def render(self) -> Any:
         """Render as Gymnasium's ``MujocoEnv`` (see Rendering).
 
+        :return: the frame (``None`` for ``"human"``, or with a warning without a render mode,
+            as Gymnasium's classic-control envs; ``MujocoEnv`` would raise).
         :raises RuntimeError: for ``render_mode="human"`` without a display.
         """
+        if self.render_mode is None:
+            warn_no_render_mode("HP-Pusher-v0")
+            return None
         if self.render_mode == "human" and not has_display():
             raise RuntimeError(
                 "render_mode='human' opens a window and needs a display, but DISPLAY and "

@@ -48,6 +48,7 @@ _TRAIL = (150, 170, 225)
 _VEHICLE = (30, 60, 190)
 _COLLECTING = (20, 140, 20)
 _WARNING = (200, 60, 40)
+_BATTERY = ((70, 170, 90), (220, 150, 30), _WARNING)  # above 50 %, above 20 %, below
 
 _TOP = (10, 10, 380, 380)  # x, y, width, height of the panels
 _SIDE = (400, 10, 310, 250)
@@ -222,7 +223,7 @@ class UAVRenderer:
         left, top, width, _ = _INFO
         soc = float(np.clip(state[12], 0.0, 1.0))
         gauge = (left + 80, top + 10, width - 95, 18)
-        color = _COLLECTING if soc > 0.5 else (220, 150, 30) if soc > 0.2 else _WARNING
+        color = _BATTERY[0] if soc > 0.5 else _BATTERY[1] if soc > 0.2 else _BATTERY[2]
         pygame.draw.rect(surface, _GRID, gauge)
         pygame.draw.rect(surface, color, (gauge[0], gauge[1], round(gauge[2] * soc), gauge[3]))
         pygame.draw.rect(surface, _TEXT, gauge, 1)

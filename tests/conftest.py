@@ -1,5 +1,11 @@
 """Shared fixtures: one tiny HP-MountainCar dataset, two tiny world models and an embedder."""
 
+import os
+
+# Rendering in the tests needs no display: set before pygame or MuJoCo is imported.
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")  # pygame "human" windows, offscreen
+os.environ.setdefault("MUJOCO_GL", "egl")  # MuJoCo offscreen rendering (else GLFW, a window)
+
 from types import MappingProxyType
 
 import pytest

@@ -1,6 +1,96 @@
-"""Helpers shared by the environment tests."""
+"""Helpers shared by the environment tests: the env ids, their kwargs variants, rollouts."""
 
+import contextlib
+import functools
+import os
+import re
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import gymnasium as gym
 import numpy as np
+import pytest
+from gymnasium.envs.mujoco import MujocoEnv
+from gymnasium.utils.env_checker import check_env
+from stable_baselines3.common import env_checker as sb3_checker
+
+import gym_hp_envs
+from gym_hp_envs.headless import has_display
+
+ROOT = Path(gym_hp_envs.__file__).resolve().parents[1]
+
+
+def registered_env_ids():
+    """The ids of the envs that ``gym_hp_envs`` registers, from ``gymnasium.registry``.
+
+    Every spec whose entry point and native vector entry point are in ``gym_hp_envs`` (a
+    test's own registration of one of our classes, without a native vector env, is left out).
+    """
+    return sorted(
+        spec.id
+        for spec in gym.registry.values()
+        if isinstance(spec.entry_point, str)
+        and spec.entry_point.startswith("gym_hp_envs.")
+        and isinstance(spec.vector_entry_point, str)
+        and spec.vector_entry_point.startswith("gym_hp_envs.")
+    )
+
+
+ENV_IDS = registered_env_ids()
+
+#: Env-specific constructor kwargs, each tested like the defaults (an env not listed: none).
+EXTRA_KWARGS = {
+    "HP-MountainCar-v0": [{"start_distribution": "classic"}],
+    "HP-UAV-v0": [{"hidden": "ambient_temperature"}],
+}
+
+#: Warnings that ``check_env`` may give: Gymnasium's advice against infinite Box bounds
+#: (velocities have none, as in Gymnasium's MuJoCo envs, whose own tests ignore it too).
+EXPECTED_WARNINGS = (r"A Box observation space (minimum|maximum) value is -?infinity",)
+
+
+def default_prior(env_id, **kwargs):
+    """The hidden-parameter prior of ``env_id`` made with ``kwargs``."""
+    env = gym.make(env_id, **kwargs)
+    prior = env.unwrapped.hidden_param_prior
+    env.close()
+    return prior
+
+
+def prior_kwargs(env_id, **kwargs):
+    """``kwargs`` variants that set the prior: the default, a discrete set and a range."""
+    prior = default_prior(env_id, **kwargs)
+    name = prior.names[0]
+    low, high = prior.bounds(name)
+    return [
+        dict(kwargs),
+        {**kwargs, "hidden_param_values": {name: [low, high]}},
+        {**kwargs, "hidden_param_range": {name: (low, high)}},
+    ]
+
+
+def kwargs_variants(env_id):
+    """Every kwargs variant of ``env_id``: the prior variants and the env-specific ones."""
+    return prior_kwargs(env_id) + EXTRA_KWARGS.get(env_id, [])
+
+
+def variant_cases():
+    """``(env_id, kwargs)`` pairs of every env and variant, for ``pytest.mark.parametrize``."""
+    return [(env_id, kwargs) for env_id in ENV_IDS for kwargs in kwargs_variants(env_id)]
+
+
+def fixed_value(prior, name):
+    """A value for a reset override, inside the bounds of ``prior`` but in no discrete set."""
+    low, high = prior.bounds(name)
+    return low + 0.37 * (high - low) if high > low else low + 0.5
+
+
+def actions(space, n, seed):
+    """``n`` random actions of ``space`` (a single or a batched space), seeded."""
+    space.seed(seed)
+    return [space.sample() for _ in range(n)]
 
 
 def rollout(env, seed, actions, options=None):
@@ -16,3 +106,98 @@ def rollout(env, seed, actions, options=None):
             observations.append(obs)
             infos.append(info)
     return np.stack(observations), infos
+
+
+def run_python(code, env=None):
+    """Run ``code`` in a fresh interpreter, warnings as errors; return the completed process."""
+    pythonpath = os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p)
+    return subprocess.run(
+        [sys.executable, "-W", "error", "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "PYTHONPATH": pythonpath, **(env or {})},
+    )
+
+
+def needs_window(env):
+    """Whether ``render_mode="human"`` of ``env`` opens a real window (MuJoCo's GLFW viewer);
+    pygame's windows open headless with ``SDL_VIDEODRIVER=dummy`` (set by ``conftest.py``)."""
+    return isinstance(env.unwrapped, MujocoEnv)
+
+
+def uses_mujoco(env_id):
+    return gym.spec(env_id).entry_point.startswith("gym_hp_envs.pusher")
+
+
+@functools.cache
+def mujoco_render_error():
+    """Why MuJoCo cannot render offscreen here (``None`` if it can), probed in a subprocess."""
+    code = (
+        "import mujoco\n"
+        'model = mujoco.MjModel.from_xml_string(\'<mujoco><worldbody><geom size=".1"/>'
+        "</worldbody></mujoco>')\n"
+        "with mujoco.Renderer(model, 8, 8) as renderer:\n"
+        "    renderer.update_scene(mujoco.MjData(model))\n"
+        "    renderer.render()\n"
+    )
+    result = run_python(code)
+    if result.returncode == 0:
+        return None
+    last = (result.stderr.strip().splitlines() or ["(no message)"])[-1]
+    return f"MuJoCo cannot render offscreen with MUJOCO_GL={os.environ.get('MUJOCO_GL')}: {last}"
+
+
+def render_modes_here(env):
+    """The render modes of ``env`` that can be tested on this machine.
+
+    ``"human"`` of an env that opens a real window needs a display; every other mode renders
+    offscreen (pygame surfaces, or MuJoCo with the ``MUJOCO_GL`` backend).
+    """
+    modes = list(env.metadata["render_modes"])
+    if needs_window(env) and not has_display():
+        modes.remove("human")
+    return modes
+
+
+def check_warnings(records, expected=EXPECTED_WARNINGS):
+    """Fail on any recorded warning that matches none of ``expected`` (regular expressions)."""
+    unexpected = [
+        f"{w.category.__name__}: {w.message}"
+        for w in records
+        if not any(re.search(pattern, str(w.message)) for pattern in expected)
+    ]
+    assert not unexpected, unexpected
+
+
+@contextlib.contextmanager
+def recording_warnings():
+    """Record every warning given inside (repeats included), as a list."""
+    with warnings.catch_warnings(record=True) as records:
+        warnings.simplefilter("always")
+        yield records
+
+
+def gym_check_env(env_id, render_modes=None, **kwargs):
+    """Gymnasium's ``check_env`` on ``gym.make(env_id, **kwargs).unwrapped``, render check on.
+
+    The render check opens every mode in ``render_modes`` (default: :func:`render_modes_here`);
+    a warning not in ``EXPECTED_WARNINGS`` fails.
+    """
+    if uses_mujoco(env_id) and mujoco_render_error():
+        pytest.skip(mujoco_render_error())
+    env = gym.make(env_id, **kwargs).unwrapped
+    modes = render_modes_here(env) if render_modes is None else list(render_modes)
+    if modes != list(env.metadata["render_modes"]):
+        env.metadata = {**env.metadata, "render_modes": modes}  # this instance only
+    with recording_warnings() as records:
+        check_env(env)
+    env.close()
+    check_warnings(records)
+
+
+def sb3_check_env(env_id, **kwargs):
+    """SB3's ``check_env`` on ``gym.make(env_id, **kwargs)``; any warning fails."""
+    with recording_warnings() as records:
+        sb3_checker.check_env(gym.make(env_id, **kwargs))
+    check_warnings(records, expected=())

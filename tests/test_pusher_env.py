@@ -1,8 +1,11 @@
-import os
+"""HP-Pusher-v0's own behaviour: the MuJoCo model, the torque strength, physics errors, the
+start state, the vector env's sub-envs and its batched open-loop rollouts.
+
+The contract every env keeps (checkers, the hidden-parameter options, make_vec, determinism,
+pickling, rendering) is tested in ``test_env_contract.py`` and ``test_rendering.py``.
+"""
+
 import pickle
-import subprocess
-import sys
-import warnings
 from pathlib import Path
 
 import gymnasium as gym
@@ -13,22 +16,13 @@ from env_helpers import rollout
 from gymnasium import spaces
 from gymnasium.envs.mujoco.utils import check_mujoco_reset_state
 from gymnasium.error import ResetNeeded
-from gymnasium.utils.env_checker import check_env as gym_check_env
-from gymnasium.vector import AutoresetMode
-from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import gym_hp_envs
-from gym_hp_envs import HiddenParamPrior
 from gym_hp_envs.pusher import XML_PATH, HPPusherEnv
 from gym_hp_envs.pusher_vector import HPPusherVectorEnv
 
 ENV_ID = "HP-Pusher-v0"
 STRENGTHS = (0.5, 0.75, 1.0)
-PRIOR_KWARGS = [
-    {},
-    {"hidden_param_values": {"torque_strength": [0.4, 2.0]}},
-    {"hidden_param_range": {"torque_strength": (0.5, 1.5)}},
-]
 
 
 def random_actions(seed, shape):
@@ -46,37 +40,7 @@ def in_tmp_path(tmp_path, monkeypatch):
     return tmp_path
 
 
-def run_python(code, env=None):
-    """Run ``code`` in a fresh interpreter, warnings as errors; return the completed process."""
-    root = str(Path(gym_hp_envs.__file__).resolve().parents[1])
-    pythonpath = os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p)
-    return subprocess.run(
-        [sys.executable, "-W", "error", "-c", code],
-        capture_output=True,
-        text=True,
-        timeout=60,
-        env={**os.environ, "PYTHONPATH": pythonpath, **(env or {})},
-    )
-
-
-# ---------------------------------------------------------------- checkers and metadata
-@pytest.mark.parametrize("kwargs", PRIOR_KWARGS)
-def test_gymnasium_check_env(kwargs):
-    env = gym.make(ENV_ID, **kwargs)
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        # Velocities and the ball's position are unbounded, as in Gymnasium's MuJoCo envs.
-        warnings.filterwarnings("ignore", ".*A Box observation space m.* is .?infinity")
-        gym_check_env(env.unwrapped, skip_render_check=True)
-
-
-@pytest.mark.parametrize("kwargs", PRIOR_KWARGS[:2])
-def test_sb3_check_env(kwargs):
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        sb3_check_env(gym.make(ENV_ID, **kwargs))
-
-
+# ---------------------------------------------------------------- model and metadata
 @pytest.mark.parametrize(
     "state_type", [mujoco.mjtState.mjSTATE_INTEGRATION, mujoco.mjtState.mjSTATE_FULLPHYSICS]
 )
@@ -114,23 +78,6 @@ def test_xml_is_found_from_the_package_path():
     assert env.model.nq == 4 and env.model.nu == 2
 
 
-def test_make_with_module_prefix_needs_no_import():
-    result = run_python(
-        "import sys, gymnasium as gym\n"
-        "assert 'gym_hp_envs' not in sys.modules\n"
-        "env = gym.make('gym_hp_envs:HP-Pusher-v0')\n"
-        "obs, info = env.reset(seed=0)\n"
-        "assert obs.shape == (12,) and set(info['hidden_params']) == {'torque_strength'}\n"
-    )
-    assert result.returncode == 0, result.stderr
-    result = run_python(
-        "import sys, gymnasium as gym, gym_hp_envs\n"
-        "assert 'HP-Pusher-v0' in gym.registry\n"
-        "assert 'gym_hp_envs.pusher' not in sys.modules and 'mujoco' not in sys.modules\n"
-    )
-    assert result.returncode == 0, result.stderr
-
-
 def test_construction_needs_no_gl_context():
     for render_mode in (None, "rgb_array"):
         env = HPPusherEnv(render_mode=render_mode)
@@ -140,61 +87,33 @@ def test_construction_needs_no_gl_context():
         env.close()
 
 
-def test_render_rgb_array():
-    code = (
-        "import gymnasium as gym, gym_hp_envs, numpy as np\n"
-        "env = gym.make('HP-Pusher-v0', render_mode='rgb_array', width=64, height=48)\n"
-        "env.reset(seed=0)\n"
-        "frame = env.render()\n"
-        "assert frame.shape == (48, 64, 3) and frame.dtype == np.uint8 and frame.std() > 0\n"
-        "env.close()\n"
-        "envs = gym.make_vec('HP-Pusher-v0', num_envs=2, render_mode='rgb_array', width=32, "
-        "height=32)\n"
-        "envs.reset(seed=0)\n"
-        "frames = envs.render()\n"
-        "assert len(frames) == 2 and frames[0].shape == (32, 32, 3)\n"
-        "envs.close()\n"
-    )
-    errors = []
-    for backend in ("egl", "osmesa"):
-        result = run_python(code, env={"MUJOCO_GL": backend, "PYOPENGL_PLATFORM": backend})
-        if result.returncode == 0:
-            return
-        errors.append(f"{backend}: {result.stderr.strip().splitlines()[-1:]}")
-    pytest.skip(f"no headless OpenGL backend for MuJoCo: {errors}")
+def test_old_import_path_of_the_vector_env():
+    from gym_hp_envs import pusher
+
+    assert pusher.HPPusherVectorEnv is HPPusherVectorEnv
+    with pytest.raises(AttributeError, match="no_such_name"):
+        _ = pusher.no_such_name
 
 
-# ---------------------------------------------------------------- hidden-parameter contract
-def test_info_contract_on_reset_and_every_step():
+# ---------------------------------------------------------------- the torque strength
+def test_strength_scales_the_gears_and_reward_terms_add_up():
     env = gym.make(ENV_ID)
     obs, info = env.reset(seed=1)
-    assert obs.dtype == np.float32 and obs.shape == (12,)
     s = strength_of(info)
-    assert info == {"hidden_params": {"torque_strength": s}}
-    assert type(s) is float and s in STRENGTHS
+    assert s in STRENGTHS
     unwrapped = env.unwrapped
-    assert unwrapped.hidden_params == {"torque_strength": s}
-    assert unwrapped.hidden_param_prior == HiddenParamPrior.from_kwargs(
-        {"torque_strength": list(STRENGTHS)}
-    )
     np.testing.assert_array_equal(unwrapped.model.actuator_gear[:, 0], [0.3 * s, 0.3 * s])
     np.testing.assert_array_equal(obs[10:], unwrapped.target.astype(np.float32))
-    for t in range(100):  # noqa: B007  (t is checked after the loop)
+    for _ in range(20):
         action = env.action_space.sample()
-        obs, reward, terminated, truncated, info = env.step(action)
-        assert info["hidden_params"] == {"torque_strength": s}
-        assert type(strength_of(info)) is float
+        _, reward, terminated, _, info = env.step(action)
         assert info["physics_error"] is False and not terminated
         assert reward == pytest.approx(
             info["reward_near"] + info["reward_dist"] + info["reward_ctrl"]
         )
         assert info["reward_ctrl"] == pytest.approx(-0.1 * np.sum(np.square(action)))
-        assert env.observation_space.contains(obs)
-        if truncated:
-            break
-    assert t == 99 and truncated
-    info["hidden_params"]["torque_strength"] = 99.0  # a copy: the env is not affected
-    assert unwrapped.hidden_params == {"torque_strength": s}
+    _, info = env.reset(seed=0, options={"hidden_params": {"torque_strength": 0.6}})
+    np.testing.assert_allclose(unwrapped.model.actuator_gear[:, 0], 0.3 * 0.6)
 
 
 def test_reward_terms_match_mujoco_positions():
@@ -209,158 +128,15 @@ def test_reward_terms_match_mujoco_positions():
     assert info["reward_dist"] == pytest.approx(-np.linalg.norm(ball - target))
 
 
-def test_reset_option_fixes_the_value_for_one_episode():
-    env = gym.make(ENV_ID, hidden_param_values={"torque_strength": [1.0]})
-    _, info = env.reset(seed=0, options={"hidden_params": {"torque_strength": 0.6}})
-    assert info["hidden_params"] == {"torque_strength": 0.6}
-    np.testing.assert_allclose(env.unwrapped.model.actuator_gear[:, 0], 0.3 * 0.6)
-    assert strength_of(env.step(env.action_space.sample())[4]) == 0.6
-    _, info = env.reset()
-    assert info["hidden_params"] == {"torque_strength": 1.0}
-    np.testing.assert_allclose(env.unwrapped.model.actuator_gear[:, 0], 0.3)
-    _, info = env.reset(options={"hidden_params": {}})
-    assert info["hidden_params"] == {"torque_strength": 1.0}
+@pytest.mark.parametrize("frame_skip", [0, -1, 1.5, True])
+def test_bad_frame_skip(frame_skip):
+    with pytest.raises(ValueError, match="frame_skip must be a positive int"):
+        gym.make(ENV_ID, frame_skip=frame_skip)
+    with pytest.raises(ValueError, match="frame_skip must be a positive int"):
+        gym.make_vec(ENV_ID, num_envs=2, frame_skip=frame_skip)
 
 
-def test_reset_option_does_not_change_the_start_state():
-    env = HPPusherEnv()
-    obs_a, _ = env.reset(seed=5)
-    obs_b, _ = env.reset(seed=5, options={"hidden_params": {"torque_strength": 7.0}})
-    np.testing.assert_array_equal(obs_a, obs_b)
-
-
-@pytest.mark.parametrize(
-    ("options", "match"),
-    [
-        ({"hidden_params": 0.9}, r"options\['hidden_params'\] must be a dict"),
-        ({"hidden_params": {"strength": 0.9}}, r"'strength'.*known.*'torque_strength'"),
-        ({"hidden_params": {"torque_strength": np.nan}}, r"\['torque_strength'\].*finite"),
-        ([("hidden_params", {})], "options must be a dict or None"),
-    ],
-)
-def test_bad_reset_options(options, match):
-    with pytest.raises(ValueError, match=match):
-        HPPusherEnv().reset(seed=0, options=options)
-    with pytest.raises(ValueError, match=match):
-        HPPusherVectorEnv(num_envs=2).reset(seed=0, options=options)
-
-
-@pytest.mark.parametrize(
-    ("kwargs", "match"),
-    [
-        ({"hidden_param_values": {"strength": [1.0]}}, "hidden_param_values.*'strength'.*known"),
-        ({"hidden_param_values": {"torque_strength": []}}, "at least one value.*empty"),
-        ({"hidden_param_range": {"torque_strength": (2, 1)}}, "hidden_param_range.*low <= high"),
-        ({"frame_skip": 0}, "frame_skip must be a positive int"),
-    ],
-)
-def test_bad_kwargs(kwargs, match):
-    with pytest.raises(ValueError, match=match):
-        gym.make(ENV_ID, **kwargs)
-    with pytest.raises(ValueError, match=match):
-        gym.make_vec(ENV_ID, num_envs=2, **kwargs)
-
-
-def test_bad_constructor_arguments():
-    with pytest.raises(TypeError, match="torque_strength"):
-        gym.make(ENV_ID, torque_strength=1.0)
-    with pytest.raises(TypeError, match="torque_strength"):
-        gym.make_vec(ENV_ID, num_envs=2, torque_strength=1.0)
-    with pytest.raises(ValueError, match=r"render_mode must be None or one of \['human'"):
-        HPPusherEnv(render_mode="ascii")
-    with pytest.raises(ValueError, match=r"render_mode must be None or one of \['rgb_array'\]"):
-        HPPusherVectorEnv(render_mode="human")
-    for bad in (0, -1, 1.5, True):
-        with pytest.raises(ValueError, match="num_envs must be a positive int"):
-            HPPusherVectorEnv(num_envs=bad)
-        with pytest.raises(ValueError, match="max_episode_steps must be a positive int"):
-            HPPusherVectorEnv(num_envs=2, max_episode_steps=bad)
-
-
-def test_priors_through_make():
-    env = gym.make(ENV_ID, hidden_param_values={"torque_strength": [0.4, 2.0]})
-    assert env.unwrapped.hidden_param_prior.kind("torque_strength") == "discrete"
-    assert {strength_of(env.reset(seed=s)[1]) for s in range(20)} == {0.4, 2.0}
-    env = gym.make(ENV_ID, hidden_param_range={"torque_strength": (0.5, 1.5)})
-    assert env.unwrapped.hidden_param_prior.kind("torque_strength") == "uniform"
-    seen = [strength_of(env.reset(seed=s)[1]) for s in range(20)]
-    assert len(set(seen)) == 20 and all(0.5 <= s <= 1.5 for s in seen)
-
-
-def test_make_vec_reaches_the_native_vector_env_with_kwargs():
-    envs = gym.make_vec(ENV_ID, num_envs=4, hidden_param_values={"torque_strength": [0.6]})
-    assert isinstance(envs.unwrapped, HPPusherVectorEnv)
-    assert envs.unwrapped.max_episode_steps == 100
-    assert envs.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
-    assert envs.unwrapped.hidden_param_prior.values("torque_strength").tolist() == [0.6]
-    obs, info = envs.reset(seed=0)
-    assert obs.shape == (4, 12) and obs.dtype == np.float32
-    assert envs.observation_space.contains(obs)
-    np.testing.assert_array_equal(strength_of(info), np.full(4, 0.6))
-    *_, info = envs.step(envs.action_space.sample())
-    np.testing.assert_array_equal(strength_of(info), np.full(4, 0.6))
-    np.testing.assert_array_equal(info["physics_error"], np.zeros(4, dtype=bool))
-    envs.close()
-
-
-def test_make_vec_sync_mode_with_kwargs():
-    envs = gym.make_vec(
-        ENV_ID,
-        num_envs=3,
-        vectorization_mode="sync",
-        hidden_param_range={"torque_strength": (0.5, 0.6)},
-    )
-    assert isinstance(envs, gym.vector.SyncVectorEnv)
-    _, info = envs.reset(seed=0)
-    s = strength_of(info)
-    assert s.shape == (3,) and s.dtype == np.float64 and np.all((s >= 0.5) & (s <= 0.6))
-    *_, info = envs.step(envs.action_space.sample())
-    np.testing.assert_array_equal(strength_of(info), s)
-    envs.close()
-
-
-# ---------------------------------------------------------------- determinism and pickling
-@pytest.mark.parametrize("kwargs", PRIOR_KWARGS)
-def test_seeded_rollouts_are_bit_identical(kwargs):
-    actions = random_actions(0, (120,))
-    runs = [rollout(gym.make(ENV_ID, **kwargs), 42, actions) for _ in range(2)]
-    assert runs[0][0].tobytes() == runs[1][0].tobytes()
-    assert runs[0][1] == runs[1][1]
-    other, _ = rollout(gym.make(ENV_ID, **kwargs), 43, actions)
-    assert other.tobytes() != runs[0][0].tobytes()
-
-
-def test_vector_seeded_rollouts_are_bit_identical():
-    actions = random_actions(0, (30, 4))
-    runs = []
-    for _ in range(2):
-        envs = gym.make_vec(
-            ENV_ID,
-            num_envs=4,
-            max_episode_steps=12,
-            hidden_param_range={"torque_strength": (0.5, 1.0)},
-        )
-        obs, infos = rollout(envs, 7, actions)
-        runs.append((obs, np.stack([strength_of(info) for info in infos])))
-    assert runs[0][0].tobytes() == runs[1][0].tobytes()
-    assert runs[0][1].tobytes() == runs[1][1].tobytes()
-
-
-def test_pickle_continues_identically():
-    env = gym.make(ENV_ID, hidden_param_range={"torque_strength": (0.5, 1.5)})
-    env.reset(seed=3)
-    for action in random_actions(5, (10,)):
-        env.step(action)
-    clone = pickle.loads(pickle.dumps(env))
-    actions = random_actions(1, (120,))
-    a, infos_a = rollout(env, None, actions)
-    b, infos_b = rollout(clone, None, actions)
-    assert a.tobytes() == b.tobytes()
-    assert infos_a == infos_b
-
-    fresh = pickle.loads(pickle.dumps(HPPusherEnv()))  # never reset: resets like a new env
-    np.testing.assert_array_equal(fresh.reset(seed=0)[0], HPPusherEnv().reset(seed=0)[0])
-
+def test_pickle_continues_the_rollout_path_identically():
     envs = HPPusherVectorEnv(num_envs=3, max_episode_steps=8)
     envs.reset(seed=0)
     envs.rollout_open_loop(random_actions(2, (3, 2)))  # starts the rollout thread pool
@@ -373,16 +149,8 @@ def test_pickle_continues_identically():
         envs.rollout_open_loop(random_actions(4, (3, 5)))[0],
         clone.rollout_open_loop(random_actions(4, (3, 5)))[0],
     )
-
-
-def test_step_before_reset_raises():
     with pytest.raises(ResetNeeded):
-        HPPusherEnv().step(np.zeros(2, dtype=np.float32))
-    envs = HPPusherVectorEnv(num_envs=2)
-    with pytest.raises(ResetNeeded):
-        envs.step(np.zeros((2, 2), dtype=np.float32))
-    with pytest.raises(ResetNeeded):
-        envs.rollout_open_loop(np.zeros((2, 3, 2)))
+        HPPusherVectorEnv(num_envs=2).rollout_open_loop(np.zeros((2, 3, 2)))
 
 
 # ---------------------------------------------------------------- physics
@@ -482,43 +250,16 @@ def test_vector_env_spaces():
     assert len(envs.envs) == 3 and len({id(env.model) for env in envs.envs}) == 3
 
 
-def test_vector_env_draws_per_sub_env():
+def test_vector_env_sub_envs_get_their_strength_and_seed():
     envs = HPPusherVectorEnv(num_envs=24)
     _, info = envs.reset(seed=0)
     s = strength_of(info)
-    assert s.shape == (24,) and s.dtype == np.float64
     assert set(np.unique(s)) == set(STRENGTHS)
-    np.testing.assert_array_equal(envs.hidden_params["torque_strength"], s)
     for env, value in zip(envs.envs, s, strict=True):  # each model's gear is scaled
         np.testing.assert_array_equal(env.model.actuator_gear[:, 0], 0.3 * value)
     assert np.unique(envs.sub_env_seeds).size == 24
-
-    envs = HPPusherVectorEnv(num_envs=8, hidden_param_range={"torque_strength": (0.5, 1.5)})
-    _, info = envs.reset(seed=0)
-    s = strength_of(info)
-    assert np.unique(s).size == 8 and np.all((s >= 0.5) & (s <= 1.5))
-    _, again = envs.reset(seed=0)
-    np.testing.assert_array_equal(strength_of(again), s)
-
-
-def test_vector_reset_option_scalar_and_array():
-    envs = HPPusherVectorEnv(num_envs=3, max_episode_steps=2)
-    _, info = envs.reset(seed=0, options={"hidden_params": {"torque_strength": 0.9}})
-    np.testing.assert_array_equal(strength_of(info), np.full(3, 0.9))
-    values = np.array([0.1, 0.2, 3.0])
-    _, info = envs.reset(seed=0, options={"hidden_params": {"torque_strength": values}})
-    np.testing.assert_array_equal(strength_of(info), values)
-    actions = np.zeros((3, 2), dtype=np.float32)
-    for t in range(2):
-        _, reward, terminated, truncated, info = envs.step(actions)
-        np.testing.assert_array_equal(strength_of(info), values)
-        assert not terminated.any() and truncated.all() == (t == 1)
-    _, reward, terminated, truncated, info = envs.step(actions)  # autoreset: a new draw
-    assert set(strength_of(info)) <= set(STRENGTHS)
-    np.testing.assert_array_equal(reward, np.zeros(3))
-    assert not terminated.any() and not truncated.any()
-    with pytest.raises(ValueError, match=r"shape \(3,\).*got shape \(2,\)"):
-        envs.reset(options={"hidden_params": {"torque_strength": np.ones(2)}})
+    *_, info = envs.step(envs.action_space.sample())
+    np.testing.assert_array_equal(info["physics_error"], np.zeros(24, dtype=bool))
 
 
 def test_vector_env_matches_the_single_env():

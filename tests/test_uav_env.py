@@ -1,16 +1,17 @@
+"""HP-UAV-v0's own behaviour: the hidden and visible parameters, their limits, the dynamics,
+the battery, the mission and the vector env's sub-envs.
+
+The contract every env keeps (checkers, the hidden-parameter options, make_vec, determinism,
+pickling, rendering) is tested in ``test_env_contract.py`` and ``test_rendering.py``.
+"""
+
 import math
-import pickle
-import warnings
 
 import gymnasium as gym
 import numpy as np
 import pytest
-from env_helpers import rollout
 from gymnasium import spaces
-from gymnasium.error import ResetNeeded
-from gymnasium.utils.env_checker import check_env as gym_check_env
 from gymnasium.vector import AutoresetMode
-from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import gym_hp_envs  # noqa: F401  (registers HP-UAV-v0)
 from gym_hp_envs import HiddenParamPrior
@@ -28,9 +29,6 @@ ENV_ID = "HP-UAV-v0"
 HIDDEN = ["payload_mass", "ambient_temperature"]
 VISIBLE = {"payload_mass": "ambient_temperature", "ambient_temperature": "payload_mass"}
 VZ, PITCH, SOC = STATE_NAMES.index("vz"), STATE_NAMES.index("pitch"), STATE_NAMES.index("battery")
-#: Gymnasium's generic advice against infinite Box bounds (velocities have none); Gymnasium's
-#: own env tests ignore it too.
-INFINITE_BOUNDS = r".*A Box observation space (minimum|maximum) value is -?infinity"
 
 
 def fixed(payload, temperature):
@@ -48,22 +46,6 @@ def vector_rollout(payload, temperature, n=64, steps=50, seed=0):
         envs.step(a)
         states.append(envs.state.copy())
     return np.stack(states)
-
-
-@pytest.mark.parametrize("hidden", HIDDEN)
-def test_gymnasium_check_env(hidden):
-    env = gym.make(ENV_ID, hidden=hidden)
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        warnings.filterwarnings("ignore", message=INFINITE_BOUNDS)
-        gym_check_env(env.unwrapped)
-
-
-@pytest.mark.parametrize("hidden", HIDDEN)
-def test_sb3_check_env(hidden):
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        sb3_check_env(gym.make(ENV_ID, hidden=hidden))
 
 
 def test_registration():
@@ -152,29 +134,20 @@ def test_reset_option_fixes_values_for_one_episode():
     assert info["hidden_params"] == {"payload_mass": 1.5}
 
 
-def test_reset_option_does_not_change_the_start():
-    env = HPUAVEnv()
-    obs_a, _ = env.reset(seed=5)
-    obs_b, _ = env.reset(seed=5, options=fixed(0.0, 0.0))
-    np.testing.assert_array_equal(obs_a[:13], obs_b[:13])
-
-
 @pytest.mark.parametrize(
     ("options", "match"),
     [
-        ({"hidden_params": 0.3}, r"options\['hidden_params'\] must be a dict"),
-        ({"hidden_params": {"mass": 0.3}}, r"'mass'.*known.*'payload_mass'"),
-        ({"hidden_params": {"payload_mass": np.nan}}, r"\['payload_mass'\].*finite"),
         ({"hidden_params": {"payload_mass": -0.1}}, r"\['payload_mass'\].*limits \[0.0, 2.0\]"),
         ({"hidden_params": {"ambient_temperature": 90}}, r"ambient_temperature.*limits"),
-        ([("hidden_params", {})], "options must be a dict or None"),
     ],
 )
-def test_bad_reset_options(options, match):
+def test_reset_options_outside_the_limits(options, match):
     with pytest.raises(ValueError, match=match):
         HPUAVEnv().reset(seed=0, options=options)
     with pytest.raises(ValueError, match=match):
         HPUAVVectorEnv(num_envs=2).reset(seed=0, options=options)
+    with pytest.raises(ValueError, match=r"\['payload_mass'\].*limits.*got values in \[0.1, 2.5\]"):
+        HPUAVVectorEnv(num_envs=2).reset(options={"hidden_params": {"payload_mass": [0.1, 2.5]}})
 
 
 @pytest.mark.parametrize("hidden", HIDDEN)
@@ -203,62 +176,23 @@ def test_kwargs_through_make_and_make_vec(hidden, name):
     envs.close()
 
 
-def test_make_vec_sync_mode_with_kwargs():
-    envs = gym.make_vec(
-        ENV_ID,
-        num_envs=2,
-        vectorization_mode="sync",
-        hidden="ambient_temperature",
-        hidden_param_range={"ambient_temperature": (0.0, 1.0)},
-    )
-    _, info = envs.reset(seed=0)
-    t = info["hidden_params"]["ambient_temperature"]
-    assert t.shape == (2,) and np.all((t >= 0.0) & (t <= 1.0))
-    envs.close()
-
-
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
         ({"hidden": "mass"}, r"hidden must be one of \['payload_mass', 'ambient_temperature'\]"),
         ({"hidden": None}, "hidden must be one of"),
-        ({"hidden_param_values": {"mass": [1.0]}}, "hidden_param_values.*'mass'.*known"),
-        ({"hidden_param_range": {"temperature": (0, 1)}}, "hidden_param_range.*'temperature'"),
-        ({"hidden_param_values": {"payload_mass": []}}, "at least one value"),
-        ({"hidden_param_values": {"ambient_temperature": []}}, "at least one value"),
-        ({"hidden_param_range": {"payload_mass": (0.5, 0.1)}}, "low <= high"),
         ({"hidden_param_range": {"payload_mass": (-1.0, 0.5)}}, r"payload_mass.*limits"),
         ({"hidden_param_values": {"ambient_temperature": [100]}}, r"ambient_temperature.*limits"),
-        (
-            {
-                "hidden_param_values": {"payload_mass": [0.1]},
-                "hidden_param_range": {"payload_mass": (0.0, 0.2)},
-            },
-            "in both",
-        ),
-        ({"hidden_param_range": [("payload_mass", (0, 1))]}, "must be a dict"),
     ],
 )
-def test_bad_kwargs(kwargs, match):
+def test_bad_hidden_and_values_outside_the_limits(kwargs, match):
     with pytest.raises(ValueError, match=match):
         gym.make(ENV_ID, **kwargs)
     with pytest.raises(ValueError, match=match):
         gym.make_vec(ENV_ID, num_envs=2, **kwargs)
 
 
-@pytest.mark.parametrize("bad", [0, -1, 1.5, True])
-def test_vector_env_validates_sizes(bad):
-    with pytest.raises(ValueError, match="num_envs must be a positive int"):
-        HPUAVVectorEnv(num_envs=bad)
-    with pytest.raises(ValueError, match="max_episode_steps must be a positive int"):
-        HPUAVVectorEnv(num_envs=2, max_episode_steps=bad)
-
-
-def test_step_before_reset_and_bad_actions_raise():
-    with pytest.raises(ResetNeeded):
-        HPUAVEnv().step(np.zeros(4))
-    with pytest.raises(ResetNeeded):
-        HPUAVVectorEnv(num_envs=2).step(np.zeros((2, 4)))
+def test_bad_actions_raise():
     env = HPUAVEnv()
     env.reset(seed=0)
     with pytest.raises(ValueError, match=r"shape \(4,\)"):
@@ -280,28 +214,6 @@ def test_out_of_range_actions_are_clipped():
     assert a.step(np.array([5.0, -3.0, 0.5, 2.0]))[0].tobytes() == (
         b.step(np.array([1.0, -1.0, 0.5, 1.0]))[0].tobytes()
     )
-
-
-@pytest.mark.parametrize("hidden", HIDDEN)
-def test_seeded_rollouts_are_bit_identical(hidden):
-    actions = np.random.default_rng(0).uniform(-1, 1, size=(120, 4)).astype(np.float32)
-    runs = [rollout(gym.make(ENV_ID, hidden=hidden), 42, actions) for _ in range(2)]
-    assert runs[0][0].tobytes() == runs[1][0].tobytes()
-    assert runs[0][1] == runs[1][1]
-    other, _ = rollout(gym.make(ENV_ID, hidden=hidden), 43, actions)
-    assert other.tobytes() != runs[0][0].tobytes()
-
-
-def test_vector_seeded_rollouts_are_bit_identical():
-    actions = np.random.default_rng(0).uniform(-1, 1, size=(60, 16, 4))
-    runs = []
-    for _ in range(2):
-        envs = gym.make_vec(ENV_ID, num_envs=16, max_episode_steps=25)
-        obs, infos = rollout(envs, 7, actions)
-        payload = np.stack([info["hidden_params"]["payload_mass"] for info in infos])
-        runs.append((obs, payload))
-    assert runs[0][0].tobytes() == runs[1][0].tobytes()
-    assert runs[0][1].tobytes() == runs[1][1].tobytes()
 
 
 def test_vector_env_matches_the_single_env():
@@ -338,30 +250,6 @@ def test_vector_env_matches_the_single_env():
             assert env.state.tobytes() == states[t][:, i].tobytes()
             previous_done = terminated or episode_steps == envs.max_episode_steps
             assert previous_done == dones[t - 1][i], (i, t)
-
-
-def test_pickle_continues_identically():
-    env = gym.make(ENV_ID, hidden="ambient_temperature")
-    env.reset(seed=3)
-    for _ in range(5):
-        env.step(np.zeros(4, dtype=np.float32))
-    clone = pickle.loads(pickle.dumps(env))
-    actions = np.random.default_rng(1).uniform(-1, 1, size=(60, 4))
-    a, infos_a = rollout(env, None, actions)
-    b, infos_b = rollout(clone, None, actions)
-    assert a.tobytes() == b.tobytes()
-    assert infos_a == infos_b
-
-    envs = HPUAVVectorEnv(num_envs=4, max_episode_steps=10)
-    envs.reset(seed=0)
-    clone = pickle.loads(pickle.dumps(envs))
-    for action in np.random.default_rng(2).uniform(-1, 1, size=(25, 4, 4)):
-        out_a, out_b = envs.step(action), clone.step(action)
-        for x, y in zip(out_a[:4], out_b[:4], strict=True):
-            np.testing.assert_array_equal(x, y)
-        np.testing.assert_array_equal(
-            out_a[4]["hidden_params"]["payload_mass"], out_b[4]["hidden_params"]["payload_mass"]
-        )
 
 
 def rms(a, b):

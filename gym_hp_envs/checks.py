@@ -1,4 +1,4 @@
-"""Argument checks shared by the envs: clear ``ValueError``s naming the field."""
+"""Argument checks shared by the envs: a clear ``ValueError`` naming the field, and warnings."""
 
 from __future__ import annotations
 

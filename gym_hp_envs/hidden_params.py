@@ -553,7 +553,7 @@ class NextStepAutoreset:
       physics (the sub-envs in ``prev_done`` may be stepped or not: they are restarted);
     - implements :meth:`_start_episodes`, which starts new episodes with given parameters.
 
-    ``steps`` (int64) counts each sub-env's steps in its episode and ``prev_done`` (bool)
+    ``steps`` (int32) counts each sub-env's steps in its episode and ``prev_done`` (bool)
     says which episodes ended at the last step, both of shape ``(num_envs,)``.
     """
 
@@ -564,7 +564,7 @@ class NextStepAutoreset:
 
     def _begin_episodes(self) -> None:
         """Start counting: every sub-env is at step 0 of a running episode."""
-        self.steps = np.zeros(self.num_envs, dtype=np.int64)
+        self.steps = np.zeros(self.num_envs, dtype=np.int32)
         self._set_done(np.zeros(self.num_envs, dtype=np.bool_))
 
     def _set_done(self, done: np.ndarray) -> None:
@@ -588,7 +588,8 @@ class NextStepAutoreset:
             reward[idx] = 0.0
             terminated[idx] = False
             truncated[idx] = False
-        self._set_done(terminated | truncated)
+        np.logical_or(terminated, truncated, out=self.prev_done)
+        self._any_prev_done = bool(self.prev_done.any())
         return truncated
 
     def _start_episodes(self, idx: np.ndarray, params: dict[str, np.ndarray]) -> None:

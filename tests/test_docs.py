@@ -31,6 +31,9 @@ REPORT_OUTPUTS = {
     "time_invariant_world_model.safetensors",
     "embedder.safetensors",
 }
+#: Paths in other projects' repositories that the docs cite (e.g. "like Gymnasium's
+#: `box2d/car_dynamics.py`"); add one here only if it is not meant to be a path of ours.
+EXTERNAL = {"box2d/car_dynamics.py"}
 #: Paths that commands create (ignored by git), so cited paths under them are outputs.
 MADE_BY_COMMANDS = ("runs/", ".venv/", "docs/_build", "models/")
 EXTENSIONS = ("md", "py", "cfg", "toml", "txt", "xml", "png", "csv", "json", "yml", "yaml", "sh")
@@ -100,7 +103,7 @@ def test_cited_paths_exist(page):
     missing = [
         f"{page.relative_to(ROOT)}:{number}: {cited}"
         for number, cited in citations(page)
-        if not _is_output(cited) and not _exists(page, cited)
+        if not _is_output(cited) and cited not in EXTERNAL and not _exists(page, cited)
     ]
     assert not missing, "the docs cite paths that are not in the repository:\n" + "\n".join(missing)
 

@@ -375,35 +375,29 @@ class HiddenParamPrior:
         return f"{{{name!r}: {self._params[name].low!r}}}"
 
     def parse_options(
-        self, options: Mapping[str, Any] | None, check: OverrideCheck | None = None
-    ) -> dict[str, float]:
-        """Validate the hidden-parameter override of a single env's ``reset(options=...)``.
+        self,
+        options: Mapping[str, Any] | None,
+        n: int | None = None,
+        check: OverrideCheck | None = None,
+    ) -> dict[str, Any]:
+        """Validate the hidden-parameter override of ``reset(options=...)``.
 
         :param options: the ``options`` passed to ``reset`` (``None``, or a dict whose
             ``"hidden_params"`` fixes some or all parameters for one episode).
+        :param n: ``None`` for a single env (each value a scalar), or a vector env's number of
+            sub-envs (each value a scalar or an array of shape ``(n,)``).
         :param check: a further check of the validated override (e.g. physical limits).
-        :return: the override as python floats, by name (empty without one).
-        :raises ValueError: on a malformed ``options``, an unknown name or a bad value.
-        """
-        hidden_params = hidden_params_option(options, self._example())
-        override = {} if hidden_params is None else self.resolve_override(hidden_params)
-        if check is not None:
-            check(override)
-        return override
-
-    def parse_options_batch(
-        self, options: Mapping[str, Any] | None, n: int, check: OverrideCheck | None = None
-    ) -> dict[str, np.ndarray]:
-        """Validate the hidden-parameter override of a vector env's ``reset(options=...)``.
-
-        :param options: as in :meth:`parse_options`, each value a scalar or an array ``(n,)``.
-        :param n: the number of sub-environments.
-        :param check: a further check of the validated override (e.g. physical limits).
-        :return: float64 arrays of shape ``(n,)``, by name (empty without an override).
+        :return: the override by name, as python floats (or float64 arrays ``(n,)``); empty
+            without one.
         :raises ValueError: on a malformed ``options``, an unknown name or a bad value or shape.
         """
         hidden_params = hidden_params_option(options, self._example())
-        override = {} if hidden_params is None else self.resolve_override_batch(hidden_params, n)
+        if hidden_params is None:
+            override: dict[str, Any] = {}
+        elif n is None:
+            override = self.resolve_override(hidden_params)
+        else:
+            override = self.resolve_override_batch(hidden_params, n)
         if check is not None:
             check(override)
         return override
@@ -425,7 +419,7 @@ class HiddenParamPrior:
         :param check: a further check of the validated override (e.g. physical limits).
         :return: one python float per parameter, by name, in draw order.
         """
-        override = self.parse_options(options, check)
+        override = self.parse_options(options, None, check)
         params = self.sample(rng)
         params.update(override)
         return params
@@ -439,7 +433,7 @@ class HiddenParamPrior:
     ) -> dict[str, np.ndarray]:
         """The parameters of ``n`` new episodes: the reset contract of a vector env in one call.
 
-        As :meth:`draw`, with :meth:`parse_options_batch` and :meth:`sample_batch`.
+        As :meth:`draw`, with ``n`` values of each parameter (:meth:`sample_batch`).
 
         :param rng: the vector env's ``np_random``.
         :param n: the number of sub-environments.
@@ -447,7 +441,7 @@ class HiddenParamPrior:
         :param check: a further check of the validated override (e.g. physical limits).
         :return: float64 arrays of shape ``(n,)``, by name, in draw order.
         """
-        override = self.parse_options_batch(options, n, check)
+        override = self.parse_options(options, n, check)
         params = self.sample_batch(rng, n)
         params.update(override)
         return params

@@ -241,3 +241,19 @@ def test_api_pages_cover_every_public_module():
     for name in modules:
         assert f"   {name}\n" in index
         assert f".. automodule:: {name}" in hp_docs.api_page(name, [])
+
+
+def test_pipeline_page_names_every_run_option():
+    import argparse
+
+    from sb3_hiddenparam.cli import build_parser
+
+    (run,) = (
+        action.choices["run"]
+        for action in build_parser()._actions
+        if isinstance(action, argparse._SubParsersAction)
+    )
+    options = {s for action in run._actions for s in action.option_strings if s.startswith("--")}
+    text = (DOCS / "pipeline.md").read_text(encoding="utf-8")
+    missing = sorted(option for option in options - {"--help"} if option not in text)
+    assert not missing, f"docs/pipeline.md does not mention hp-analyze run {missing}"

@@ -13,10 +13,15 @@ import pandas as pd
 from gymnasium import spaces
 from tqdm.auto import tqdm
 
+from sb3_hiddenparam.common import check_bool, check_float, check_int
 from sb3_hiddenparam.data import TrajectoryDataset
 
 #: Largest number of sub-envs stepped together (unless the vector env prefers fewer).
 MAX_NUM_ENVS = 1024
+#: The collection policy of ``collect_trajectories``, the evaluation and the pipeline alike.
+DEFAULT_POLICY = "sticky"
+#: The ``"sticky"`` policy's chance of repeating the previous action, everywhere by default.
+DEFAULT_HOLD_PROBABILITY = 0.8
 
 
 def default_num_envs(env_id: str, n_trajectories: int) -> int:
@@ -73,8 +78,7 @@ def make_policy(
         if policy == "random":
             return lambda obs, rng, previous: sample(len(obs), rng)
         if policy == "sticky":
-            if not 0.0 <= hold_probability < 1.0:
-                raise ValueError(f"hold_probability must lie in [0, 1), got {hold_probability}")
+            check_float(hold_probability, "hold_probability", low=0.0, high=1.0, high_open=True)
 
             def sticky(obs: np.ndarray, rng: np.random.Generator, previous: Any) -> np.ndarray:
                 fresh = sample(len(obs), rng)
@@ -162,11 +166,11 @@ def collect_trajectories(
     n_trajectories: int,
     horizon: int,
     *,
-    policy: str | Callable[..., Any] | Any = "random",
-    seed: int = 0,
+    policy: str | Callable[..., Any] | Any = DEFAULT_POLICY,
+    seed: int | None = 0,
     env_kwargs: dict[str, Any] | None = None,
     num_envs: int | None = None,
-    hold_probability: float = 0.8,
+    hold_probability: float = DEFAULT_HOLD_PROBABILITY,
     use_rollout: bool = True,
     progress_bar: bool = True,
 ) -> TrajectoryDataset:
@@ -180,24 +184,46 @@ def collect_trajectories(
     :param env_id: a registered Gymnasium id (``"module:Id"`` imports the module first)
     :param n_trajectories: number of trajectories N
     :param horizon: transitions per trajectory T
-    :param policy: ``"random"``, ``"sticky"``, a callable ``policy(obs, rng)`` or an SB3 model
-    :param seed: seed of the env resets and of the policy's randomness
+    :param policy: ``"sticky"`` (the default, as in the pipeline: uniform random actions, each
+        repeated at the next step with probability ``hold_probability``), ``"random"`` (i.i.d.
+        uniform actions), a callable ``policy(obs, rng)`` or an SB3 model. Evaluate models on
+        data from the policy they were trained on: ``evaluate_hidden_param_estimation`` does
+        so by default (the world models remember it in ``data_metadata_``)
+    :param seed: seed of the env resets and of the policy's randomness (``None``: fresh
+        entropy, not reproducible)
     :param env_kwargs: keyword arguments for the env (e.g. ``hidden_param_values``)
     :param num_envs: sub-envs stepped together (default: :func:`default_num_envs`)
-    :param hold_probability: for the ``"sticky"`` policy
+    :param hold_probability: for the ``"sticky"`` policy (default 0.8, as in the pipeline)
     :param use_rollout: for open-loop policies (``"random"``, ``"sticky"``), use the vector env's
         batched ``rollout_open_loop(actions)`` when it has one (same trajectories as ``step``)
     :param progress_bar: show a tqdm progress bar
     :return: the dataset, with ``metadata`` recording env id, kwargs, prior, policy and seed
     """
-    if not isinstance(n_trajectories, (int, np.integer)) or n_trajectories < 1:
-        raise ValueError(f"n_trajectories must be a positive integer, got {n_trajectories!r}")
-    if not isinstance(horizon, (int, np.integer)) or horizon < 1:
-        raise ValueError(f"horizon must be a positive integer, got {horizon!r}")
+    if not isinstance(env_id, str) or not env_id:
+        raise TypeError(f"env_id must be a registered Gymnasium env id, got {env_id!r}")
+    n_trajectories = check_int(n_trajectories, "n_trajectories", low=1)
+    horizon = check_int(horizon, "horizon", low=1)
+    if seed is not None:
+        seed = check_int(seed, "seed", low=0)
+    if env_kwargs is not None and not isinstance(env_kwargs, Mapping):
+        raise TypeError(
+            f"env_kwargs must be a dict of env keyword arguments, got {type(env_kwargs).__name__}"
+        )
+    hold_probability = check_float(
+        hold_probability, "hold_probability", low=0.0, high=1.0, high_open=True
+    )
+    use_rollout = check_bool(use_rollout, "use_rollout")
+    progress_bar = check_bool(progress_bar, "progress_bar")
     env_kwargs = dict(env_kwargs or {})
-    num_envs = int(num_envs or default_num_envs(env_id, int(n_trajectories)))
+    if num_envs is not None:
+        num_envs = check_int(num_envs, "num_envs", low=1)
+    num_envs = int(num_envs or default_num_envs(env_id, n_trajectories))
     try:
         envs = gym.make_vec(env_id, num_envs=num_envs, **env_kwargs)
+    except TypeError as error:  # a keyword argument the env does not take
+        raise ValueError(
+            f"env_kwargs {sorted(env_kwargs)} are not all accepted by {env_id!r}: {error}"
+        ) from error
     except (gym.error.Error, ModuleNotFoundError) as error:
         raise ValueError(
             f"unknown or unusable env id {env_id!r}: {error}. Import the package that registers "

@@ -2,14 +2,23 @@
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
+from sklearn.exceptions import NotFittedError as _SklearnNotFittedError
 
 
-class NotFittedError(ValueError, AttributeError):
-    """Raised when a model is used before ``fit`` (or ``load``); scikit-learn's convention."""
+class NotFittedError(_SklearnNotFittedError):
+    """
+    Raised when a model is used before ``fit`` (or ``load``).
+
+    A subclass of scikit-learn's ``NotFittedError`` (so ``except
+    sklearn.exceptions.NotFittedError`` catches it), and like it a ``ValueError`` and an
+    ``AttributeError``.
+    """
 
 
 def check_is_fitted(estimator: Any, attribute: str) -> None:
@@ -24,6 +33,123 @@ def check_is_fitted(estimator: Any, attribute: str) -> None:
         raise NotFittedError(
             f"This {name} is not fitted yet: call {name}.fit(data) or {name}.load(path) first."
         )
+
+
+def check_int(value: Any, name: str, *, low: int | None = None, high: int | None = None) -> int:
+    """
+    Check that ``value`` is an integer (not a bool) in ``[low, high]``; return it as an ``int``.
+
+    :param value: the value
+    :param name: the field name used in error messages
+    :param low: smallest allowed value (``None``: no bound)
+    :param high: largest allowed value (``None``: no bound)
+    :return: ``int(value)``
+    :raises TypeError: if ``value`` is not an integer
+    :raises ValueError: if it lies outside the bounds
+    """
+    expected = "an integer" + _bounds_text(low, high)
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise TypeError(f"{name} must be {expected}, got {value!r} ({type(value).__name__})")
+    if (low is not None and value < low) or (high is not None and value > high):
+        raise ValueError(f"{name} must be {expected}, got {value!r}")
+    return int(value)
+
+
+def check_float(
+    value: Any,
+    name: str,
+    *,
+    low: float | None = None,
+    high: float | None = None,
+    low_open: bool = False,
+    high_open: bool = False,
+) -> float:
+    """
+    Check that ``value`` is a finite real number in the given interval; return it as a ``float``.
+
+    :param value: the value
+    :param name: the field name used in error messages
+    :param low: lower bound (``None``: none)
+    :param high: upper bound (``None``: none)
+    :param low_open: exclude ``low`` itself
+    :param high_open: exclude ``high`` itself
+    :return: ``float(value)``
+    :raises TypeError: if ``value`` is not a real number
+    :raises ValueError: if it is not finite or lies outside the interval
+    """
+    left = "(" if low_open else "["
+    right = ")" if high_open else "]"
+    interval = (
+        f" in {left}{'-inf' if low is None else low}, {'inf' if high is None else high}{right}"
+    )
+    expected = "a finite number" + ("" if low is None and high is None else interval)
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} must be {expected}, got {value!r} ({type(value).__name__})")
+    number = float(value)
+    too_low = low is not None and (number <= low if low_open else number < low)
+    too_high = high is not None and (number >= high if high_open else number > high)
+    if not math.isfinite(number) or too_low or too_high:
+        raise ValueError(f"{name} must be {expected}, got {value!r}")
+    return number
+
+
+def check_bool(value: Any, name: str) -> bool:
+    """
+    Check that ``value`` is a bool (NumPy's included); return it as a ``bool``.
+
+    :param value: the value
+    :param name: the field name used in error messages
+    :return: ``bool(value)``
+    :raises TypeError: otherwise
+    """
+    if not isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"{name} must be True or False, got {value!r} ({type(value).__name__})")
+    return bool(value)
+
+
+def check_sizes(value: Any, name: str, *, allow_empty: bool = True) -> tuple[int, ...]:
+    """
+    Check a sequence of layer sizes (integers >= 1); return it as a tuple of ``int``.
+
+    :param value: the sizes, e.g. ``(64, 64)``
+    :param name: the field name used in error messages
+    :param allow_empty: whether no layer at all is allowed
+    :return: the sizes as a tuple
+    :raises TypeError: if ``value`` is not a sequence of integers
+    :raises ValueError: if a size is < 1, or the sequence is empty where that is not allowed
+    """
+    if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)):
+        raise TypeError(
+            f"{name} must be a sequence of layer sizes (integers >= 1), e.g. (64, 64); got "
+            f"{value!r} ({type(value).__name__})"
+        )
+    sizes = tuple(check_int(size, f"{name}[{i}]", low=1) for i, size in enumerate(value))
+    if not sizes and not allow_empty:
+        raise ValueError(f"{name} must name at least one hidden layer, e.g. (64,); got {value!r}")
+    return sizes
+
+
+def check_choice(value: Any, name: str, choices: Sequence[str]) -> str:
+    """
+    Check that ``value`` is one of the strings ``choices``; return it.
+
+    :param value: the value
+    :param name: the field name used in error messages
+    :param choices: the allowed values
+    :return: ``value``
+    :raises ValueError: otherwise
+    """
+    if not isinstance(value, str) or value not in choices:
+        raise ValueError(f"{name} must be one of {tuple(choices)}, got {value!r}")
+    return value
+
+
+def _bounds_text(low: float | None, high: float | None) -> str:
+    if low is not None and high is not None:
+        return f" in [{low}, {high}]"
+    if low is not None:
+        return f" >= {low}"
+    return "" if high is None else f" <= {high}"
 
 
 def as_float_array(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from collections.abc import Mapping
 from typing import Any, cast
 
@@ -9,8 +10,15 @@ import numpy as np
 import pandas as pd
 from gymnasium import spaces
 
-from sb3_hiddenparam.common import check_finite, check_spaces, space_from_dict, space_to_dict
-from sb3_hiddenparam.io import load_archive, save_archive
+from sb3_hiddenparam.common import (
+    check_finite,
+    check_float,
+    check_int,
+    check_spaces,
+    space_from_dict,
+    space_to_dict,
+)
+from sb3_hiddenparam.io import arrays_digest, load_archive, save_archive
 from sb3_hiddenparam.type_aliases import PathLike
 
 _ARCHIVE_KIND = "TrajectoryDataset"
@@ -149,7 +157,19 @@ class TrajectoryDataset:
         self.hidden_params: pd.DataFrame = hidden_frame
         self.observation_space: spaces.Box = observation_space
         self.action_space: spaces.Space = action_space
-        self.metadata: dict[str, Any] = dict(metadata or {})
+        if metadata is not None and not isinstance(metadata, Mapping):
+            raise TypeError(
+                f"metadata must be a dict of JSON-serialisable facts, got {type(metadata).__name__}"
+            )
+        metadata = dict(metadata or {})
+        try:
+            json.dumps(metadata, allow_nan=False)
+        except (TypeError, ValueError) as error:
+            raise type(error)(
+                f"metadata must be JSON-serialisable with finite numbers (it is saved as JSON): "
+                f"{error}"
+            ) from error
+        self.metadata: dict[str, Any] = metadata
 
     # ------------------------------------------------------------------ basic facts
     def __len__(self) -> int:
@@ -174,6 +194,16 @@ class TrajectoryDataset:
     def transition_mask(self) -> np.ndarray:
         """Boolean array (N, T): True where transition t of a trajectory is valid."""
         return np.arange(self.horizon)[None, :] < self.lengths[:, None]
+
+    def digest(self) -> str:
+        """
+        SHA-256 of the trajectories (observations, actions, lengths; not the labels or the
+        metadata): identifies the data a model was fitted on, e.g. in training checkpoints.
+
+        :return: the hex digest
+        """
+        arrays = {"observations": self.observations, "actions": self.actions}
+        return arrays_digest({**arrays, "lengths": self.lengths}, "TrajectoryDataset|")
 
     def __repr__(self) -> str:
         params = ", ".join(self.hidden_params.columns) or "none"
@@ -205,8 +235,10 @@ class TrajectoryDataset:
         :param seed: seed of the shuffle
         :return: ``(first, second)``
         """
-        if not 0.0 < fraction < 1.0:
-            raise ValueError(f"fraction must lie in (0, 1), got {fraction}")
+        fraction = check_float(
+            fraction, "fraction", low=0.0, high=1.0, low_open=True, high_open=True
+        )
+        seed = check_int(seed, "seed", low=0)
         order = np.random.default_rng(seed).permutation(len(self))
         n_second = max(1, round(fraction * len(self)))
         if n_second >= len(self):
@@ -285,6 +317,9 @@ class TrajectoryDataset:
         :param metadata: extra metadata
         :return: the dataset (no hidden-parameter labels: the buffer has none)
         """
+        if horizon is not None:
+            horizon = check_int(horizon, "horizon", low=1)
+        min_length = check_int(min_length, "min_length", low=1)
         for field in ("observations", "actions", "dones", "pos", "full", "buffer_size"):
             if not hasattr(buffer, field):
                 raise TypeError(

@@ -6,6 +6,7 @@ import hashlib
 import json
 import os
 import tempfile
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -26,14 +27,53 @@ def _umask() -> int:
 _FILE_MODE = 0o666 & ~_umask()
 
 
-def _digest(arrays: dict[str, np.ndarray], kind: str, metadata_json: str) -> str:
-    """SHA-256 over the kind, the metadata and the names, dtypes, shapes and bytes of ``arrays``."""
-    sha = hashlib.sha256(f"{kind}|{metadata_json}|".encode())
+def arrays_digest(arrays: Mapping[str, np.ndarray], prefix: str = "") -> str:
+    """
+    SHA-256 over ``prefix`` and the names, dtypes, shapes and bytes of ``arrays``.
+
+    :param arrays: name -> array (hashed in name order)
+    :param prefix: text hashed first
+    :return: the hex digest
+    """
+    sha = hashlib.sha256(prefix.encode())
     for name in sorted(arrays):
         array = np.ascontiguousarray(arrays[name])
         sha.update(f"{name}|{array.dtype.str}|{array.shape}|".encode())
         sha.update(array.tobytes())
     return sha.hexdigest()
+
+
+def _digest(arrays: Mapping[str, np.ndarray], kind: str, metadata_json: str) -> str:
+    """An archive's checksum: over the kind, the metadata and the arrays."""
+    return arrays_digest(arrays, f"{kind}|{metadata_json}|")
+
+
+def _write_atomically(path: str | os.PathLike[str], write: Callable[[str], None]) -> Path:
+    """
+    Let ``write(tmp)`` fill a temporary file in the destination folder, flush it to disk, then
+    rename it to ``path``: readers see the old file or the whole new one, never a part; on any
+    error (an interrupt included) the temporary file is removed and ``path`` is untouched.
+
+    :param path: destination file
+    :param write: writes the complete file at the path it is given
+    :return: the destination path
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise IsADirectoryError(f"cannot write {path}: it is a folder; pass a file path")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        write(tmp)
+        with open(tmp, "rb+") as file:
+            os.fsync(file.fileno())
+        os.chmod(tmp, _FILE_MODE)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
 
 
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
@@ -44,20 +84,11 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
     :param data: the bytes to write
     :return: the destination path
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as file:
-            file.write(data)
-            file.flush()
-            os.fsync(file.fileno())
-        os.chmod(tmp, _FILE_MODE)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+
+    def write(tmp: str) -> None:
+        Path(tmp).write_bytes(data)
+
+    return _write_atomically(path, write)
 
 
 def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
@@ -78,25 +109,20 @@ def save_archive(
     :return: the destination path
     """
     arrays = {name: np.ascontiguousarray(value) for name, value in arrays.items()}
-    metadata_json = json.dumps(metadata, allow_nan=False)  # key order kept (e.g. columns)
+    try:
+        metadata_json = json.dumps(metadata, allow_nan=False)  # key order kept (e.g. columns)
+    except (TypeError, ValueError) as error:
+        raise type(error)(
+            f"cannot save {path}: its metadata must be JSON-serialisable with finite numbers "
+            f"({error})"
+        ) from error
     header = {
         "kind": kind,
         "archive_version": str(ARCHIVE_VERSION),
         "sha256": _digest(arrays, kind, metadata_json),
         "metadata": metadata_json,
     }
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        save_file(arrays, tmp, metadata=header)
-        os.chmod(tmp, _FILE_MODE)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return _write_atomically(path, lambda tmp: save_file(arrays, tmp, metadata=header))
 
 
 def load_archive(path: str | os.PathLike[str], kind: str) -> tuple[dict[str, np.ndarray], dict]:

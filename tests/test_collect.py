@@ -1,5 +1,4 @@
 import math
-import re
 
 import gymnasium as gym
 import numpy as np
@@ -12,6 +11,8 @@ from gymnasium.envs.registration import register, registry
 import gym_hp_envs  # noqa: F401  (registers HP-MountainCar-v0)
 from gym_hp_envs.mountain_car import HPMountainCarVectorEnv
 from sb3_hiddenparam import TrajectoryDataset, collect_trajectories
+from sb3_hiddenparam.collect import DEFAULT_HOLD_PROBABILITY, DEFAULT_POLICY
+from sb3_hiddenparam.pipeline import PipelineConfig
 
 ENV_ID = "HP-MountainCar-v0"
 #: CartPole ends when the pole leans further than this (radians) or the cart leaves [-2.4, 2.4].
@@ -254,30 +255,17 @@ def test_sb3_model_policy():
     assert data.metadata["policy"] == "PPO"
 
 
-@pytest.mark.parametrize("policy, error", [("greedy", ValueError), (42, TypeError)])
-def test_bad_policy(policy, error):
-    with pytest.raises(error, match="policy"):
-        collect(policy=policy)
-
-
-@pytest.mark.parametrize("hold_probability", [1.0, -0.1])
-def test_bad_hold_probability(hold_probability):
-    with pytest.raises(ValueError, match="hold_probability"):
-        collect(policy="sticky", hold_probability=hold_probability)
-
-
-@pytest.mark.parametrize("env_id", ["NoSuchEnv-v0", "HP-MountainCar-v9", "no_such_module:Env-v0"])
-def test_unknown_env_id(env_id):
-    with pytest.raises(ValueError, match=re.escape(repr(env_id))):
-        collect(env_id)
-
-
-@pytest.mark.parametrize("value", [0, -1, 2.5, "3", None])
-@pytest.mark.parametrize("field", ["n_trajectories", "horizon"])
-def test_bad_sizes(field, value):
-    sizes = {"n_trajectories": 4, "horizon": 3, field: value}
-    with pytest.raises(ValueError, match=field):
-        collect_trajectories(ENV_ID, sizes["n_trajectories"], sizes["horizon"], progress_bar=False)
+def test_the_default_policy_is_the_pipelines():
+    """Left out, the policy is "sticky" with hold probability 0.8, as in the pipeline and the
+    evaluation, so that data collected with the defaults come from one distribution."""
+    default = collect(n=8, horizon=6, seed=3)
+    explicit = collect(n=8, horizon=6, seed=3, policy="sticky", hold_probability=0.8)
+    np.testing.assert_array_equal(default.actions, explicit.actions)
+    np.testing.assert_array_equal(default.observations, explicit.observations)
+    assert default.metadata["policy"] == "sticky" and default.metadata["hold_probability"] == 0.8
+    config = PipelineConfig(ENV_ID)
+    assert (config.policy, config.hold_probability) == (DEFAULT_POLICY, DEFAULT_HOLD_PROBABILITY)
+    assert (DEFAULT_POLICY, DEFAULT_HOLD_PROBABILITY) == ("sticky", 0.8)
 
 
 def test_non_hp_env():

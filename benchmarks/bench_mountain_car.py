@@ -49,7 +49,7 @@ import gym_hp_envs  # noqa: F401  (registers HP-MountainCar-v0)
 from sb3_hiddenparam.collect import collect_trajectories
 from sb3_hiddenparam.data import TrajectoryDataset
 from sb3_hiddenparam.embedding import LatentBisimEmbedder
-from sb3_hiddenparam.torch_layers import WorldModelNetwork, create_mlp
+from sb3_hiddenparam.torch_layers import WorldModelNetwork, build_mlp
 from sb3_hiddenparam.world_model import TimeInvariantWorldModel
 
 ENV_ID = "HP-MountainCar-v0"
@@ -73,7 +73,7 @@ class Sizes:
     wm_trajectories: int = 512  # world model fitted for the embedder
     wm_epochs: int = 2
     n_memories: int = 1000
-    n_pairs: int = 256
+    n_state_action_pairs: int = 256
     naive_pairs: int = 2000
     distance_repeats: int = 3
 
@@ -90,7 +90,7 @@ QUICK = Sizes(
     wm_trajectories=64,
     wm_epochs=1,
     n_memories=50,
-    n_pairs=16,
+    n_state_action_pairs=16,
     naive_pairs=100,
     distance_repeats=2,
 )
@@ -240,10 +240,10 @@ class GRUCellWorldModel(nn.Module):
     ) -> None:
         super().__init__()
         self.encoder = nn.Sequential(
-            create_mlp(2 * obs_dim + act_dim, embed_size, encoder_sizes, nn.ReLU), nn.ReLU()
+            build_mlp(2 * obs_dim + act_dim, embed_size, encoder_sizes, nn.ReLU), nn.ReLU()
         )
         self.cell = nn.GRUCell(embed_size, hidden_size)
-        self.decoder = create_mlp(hidden_size + obs_dim + act_dim, obs_dim, decoder_sizes, nn.ReLU)
+        self.decoder = build_mlp(hidden_size + obs_dim + act_dim, obs_dim, decoder_sizes, nn.ReLU)
 
     @th.no_grad()
     def copy_from(self, net: WorldModelNetwork) -> None:
@@ -413,7 +413,7 @@ def naive_distances(
 
 def bench_distances(data: TrajectoryDataset, sizes: Sizes, device: th.device) -> list[Row]:
     log(
-        f"latent bisimulation distances: {sizes.n_memories} memories, {sizes.n_pairs} "
+        f"latent bisimulation distances: {sizes.n_memories} memories, {sizes.n_state_action_pairs} "
         f"state-action pairs, naive loop on {sizes.naive_pairs} random pairs"
     )
     train = data[: sizes.wm_trajectories]
@@ -428,7 +428,7 @@ def bench_distances(data: TrajectoryDataset, sizes: Sizes, device: th.device) ->
     embedder = LatentBisimEmbedder(
         world_model,
         n_memories=sizes.n_memories,
-        n_pairs=sizes.n_pairs,
+        n_state_action_pairs=sizes.n_state_action_pairs,
         n_steps=10,
         progress_bar=False,
     ).fit(train)
@@ -457,7 +457,7 @@ def bench_distances(data: TrajectoryDataset, sizes: Sizes, device: th.device) ->
     return [
         row(
             f"latent bisim distances, {sizes.n_memories}x{sizes.n_memories} memories, "
-            f"P={sizes.n_pairs} (naive: timed on {sizes.naive_pairs} random pairs, "
+            f"P={sizes.n_state_action_pairs} (naive: timed on {sizes.naive_pairs} random pairs, "
             f"extrapolated per pair; agree on them)",
             ours_s,
             naive_total,

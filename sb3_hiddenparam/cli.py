@@ -8,23 +8,29 @@ import json
 import sys
 import time
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 
-def _parse_env_kwargs(items: Sequence[str]) -> dict[str, Any]:
+def _parse_pairs(items: Sequence[str], flag: str) -> dict[str, Any]:
     """``key=value`` pairs; values are parsed as JSON when they can be, else kept as strings."""
     kwargs: dict[str, Any] = {}
     for item in items:
         key, sep, value = item.partition("=")
         if not sep or not key:
             raise argparse.ArgumentTypeError(
-                f"--env-kwargs takes key=value pairs (JSON values), got {item!r}"
+                f"{flag} takes key=value pairs (JSON values), got {item!r}"
             )
         try:
             kwargs[key] = json.loads(value)
         except json.JSONDecodeError:
             kwargs[key] = value
     return kwargs
+
+
+def _parse_env_kwargs(items: Sequence[str]) -> dict[str, Any]:
+    """``--env-kwargs`` pairs (see :func:`_parse_pairs`)."""
+    return _parse_pairs(items, "--env-kwargs")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -49,6 +55,21 @@ def build_parser() -> argparse.ArgumentParser:
         help="env keyword arguments, values as JSON, e.g. "
         "hidden_param_values='{\"gravity_scale\": [0.5, 1.5]}'",
     )
+    run.add_argument(
+        "--set",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override pipeline settings (PipelineConfig fields, JSON values), e.g. "
+        "n_epochs=200 decoder_sizes='[128, 128]'",
+    )
+    run.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the unfinished (e.g. killed) run in --out with the same settings: reuse "
+        "its data and fitted models, resume world-model fits from their checkpoints; without "
+        "it, an unfinished run's checkpoints in --out are removed",
+    )
     run.add_argument("--no-progress", action="store_true", help="hide progress bars")
     return parser
 
@@ -59,8 +80,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         env_kwargs = _parse_env_kwargs(args.env_kwargs)
+        overrides = _parse_pairs(args.set, "--set")
     except argparse.ArgumentTypeError as error:
         parser.error(str(error))
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        parser.error(f"--out must be a folder, but {args.out!r} is a file")
     import gymnasium as gym
 
     import gym_hp_envs  # noqa: F401  (registers the HP-* env ids)
@@ -74,10 +99,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         gym.spec(env_name)
     except (gym.error.Error, ModuleNotFoundError) as error:
         parser.error(f"unknown env id {args.env!r}: {error}")
-    config = default_config(args.env, quick=args.quick, seed=args.seed, env_kwargs=env_kwargs)
+    try:
+        config = default_config(
+            args.env, quick=args.quick, seed=args.seed, env_kwargs=env_kwargs, overrides=overrides
+        )
+    except (ValueError, TypeError) as error:
+        parser.error(f"bad setting: {error}")
     start = time.perf_counter()
     try:
-        result = run_pipeline(config, args.out, progress_bar=not args.no_progress)
+        result = run_pipeline(
+            config, args.out, progress_bar=not args.no_progress, resume=args.resume
+        )
     except (ValueError, TypeError) as error:
         print(f"hp-analyze: error: {error}", file=sys.stderr)
         return 2
@@ -85,6 +117,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     print()
     print(f"{config.env_id}: {result.results['metric'].iloc[0]} (mean ± sd over seeds)")
     print(summary_table(result.summary).to_string())
+    resumed = {stage: how for stage, how in result.stages.items() if how in ("resumed", "reused")}
+    if resumed:
+        print("\nResumed: " + ", ".join(f"{stage} {how}" for stage, how in resumed.items()))
     print(
         f"\nReport written to {result.out_dir}/ in {elapsed:.0f} s "
         "(report.md, results.csv, figure, models/)"

@@ -4,22 +4,27 @@ from __future__ import annotations
 
 import hashlib
 from collections.abc import Sequence
-from typing import Any
+from types import MappingProxyType
+from typing import Any, cast
 
 import numpy as np
 import pandas as pd
 import torch as th
 from tqdm.auto import tqdm
 
-from sb3_hiddenparam.common import as_float_array, check_is_fitted
+from sb3_hiddenparam.base import BaseEstimator, archive_errors
+from sb3_hiddenparam.common import (
+    as_float_array,
+    check_bool,
+    check_float,
+    check_int,
+    check_is_fitted,
+    check_sizes,
+)
 from sb3_hiddenparam.data import TrajectoryDataset
-from sb3_hiddenparam.io import load_archive, save_archive
-from sb3_hiddenparam.torch_layers import create_mlp
+from sb3_hiddenparam.torch_layers import build_mlp
 from sb3_hiddenparam.type_aliases import PathLike
-from sb3_hiddenparam.version import __version__
 from sb3_hiddenparam.world_model import TimeInvariantWorldModel
-
-_ARCHIVE_KIND = "LatentBisimEmbedder"
 
 
 def world_model_digest(world_model: TimeInvariantWorldModel) -> str:
@@ -31,7 +36,16 @@ def world_model_digest(world_model: TimeInvariantWorldModel) -> str:
     return sha.hexdigest()
 
 
-class LatentBisimEmbedder:
+def _check_world_model(world_model: Any) -> None:
+    """Raise unless ``world_model`` is a fitted :class:`TimeInvariantWorldModel`."""
+    if not isinstance(world_model, TimeInvariantWorldModel):
+        raise TypeError(
+            f"world_model must be a TimeInvariantWorldModel, got {type(world_model).__name__}"
+        )
+    check_is_fitted(world_model, "obs_mean_")
+
+
+class LatentBisimEmbedder(BaseEstimator):
     """
     Maps world-model memories into a space whose L1 distance approximates the paper's latent
     bisimulation distance
@@ -39,19 +53,24 @@ class LatentBisimEmbedder:
     ``d(h_i, h_j) = 1/P sum_p || f(s_p, a_p, h_i) - f(s_p, a_p, h_j) ||_1``,
 
     the mean difference of the decoder's (normalised) predictions over a representative set of
-    ``P`` state-action pairs sampled from the data. ``fit`` samples ``n_memories`` memories,
-    runs the decoder once per memory and pair, and trains the embedding network ``e`` on the
-    paper's loss ``| ||e(h_i) - e(h_j)||_1 - d(h_i, h_j) |`` over all pairs inside random
+    ``P`` state-action pairs ``(s_p, a_p)`` sampled from the data (``n_state_action_pairs``;
+    not pairs of memories). ``fit`` samples ``n_memories`` memories, runs the decoder once per
+    memory and state-action pair, and trains the embedding network ``e`` on the paper's loss
+    ``| ||e(h_i) - e(h_j)||_1 - d(h_i, h_j) |`` over all pairs of memories inside random
     blocks of memories. Distances are computed per block with ``torch.cdist``, so memory stays
     linear in ``n_memories`` (no full pairwise matrix is ever built).
 
     With a split memory (``invariant_size < hidden_size``) only the time-invariant part is
     compared; the regular part is taken from each state-action pair's own trajectory.
 
+    The world model is a fitted input, not a part the embedder fits: ``sklearn.base.clone``
+    and :meth:`set_params` keep the same world model (an embedder is tied to its weights).
+
     :param world_model: a fitted :class:`TimeInvariantWorldModel`
     :param embedding_dim: size of the embedding z
     :param n_memories: memories sampled for training
-    :param n_pairs: state-action pairs P in the distance
+    :param n_state_action_pairs: state-action pairs P in the distance (called ``n_pairs``
+        in 0.1; archives saved with the old name still load)
     :param hidden_sizes: hidden layers of the embedding MLP
     :param learning_rate: Adam learning rate (cosine-decayed)
     :param batch_size: memories per step (each step fits all their pairs)
@@ -64,13 +83,27 @@ class LatentBisimEmbedder:
     :param progress_bar: show a tqdm bar during ``fit``
     """
 
+    _archive_kind = "LatentBisimEmbedder"
+    _fitted_attribute = "distance_scale_"
+    _unsaved_params = ("world_model", "progress_bar")
+    _shared_params = ("world_model",)
+    _renamed_params = MappingProxyType({"n_pairs": "n_state_action_pairs"})
+    _fitted_attributes = (
+        "pair_obs_",
+        "pair_act_",
+        "pair_regular_memory_",
+        "distance_scale_",
+        "history_",
+    )
+    network: th.nn.Sequential
+
     def __init__(
         self,
         world_model: TimeInvariantWorldModel,
         *,
         embedding_dim: int = 16,
         n_memories: int = 2000,
-        n_pairs: int = 256,
+        n_state_action_pairs: int = 256,
         hidden_sizes: Sequence[int] = (128, 128),
         learning_rate: float = 1e-3,
         batch_size: int = 256,
@@ -80,40 +113,24 @@ class LatentBisimEmbedder:
         seed: int = 0,
         progress_bar: bool = True,
     ) -> None:
-        if not isinstance(world_model, TimeInvariantWorldModel):
-            raise TypeError(
-                f"world_model must be a TimeInvariantWorldModel, got {type(world_model).__name__}"
-            )
-        check_is_fitted(world_model, "obs_mean_")
-        for name, value, low in (
-            ("embedding_dim", embedding_dim, 1),
-            ("n_memories", n_memories, 2),
-            ("n_pairs", n_pairs, 1),
-            ("batch_size", batch_size, 2),
-            ("n_steps", n_steps, 0),
-            ("chunk_size", chunk_size, 1),
-        ):
-            if int(value) < low:
-                raise ValueError(f"{name} must be >= {low}, got {value}")
+        _check_world_model(world_model)
         self.world_model = world_model
-        self.embedding_dim = int(embedding_dim)
-        self.n_memories = int(n_memories)
-        self.n_pairs = int(n_pairs)
-        self.hidden_sizes = tuple(int(s) for s in hidden_sizes)
-        self.learning_rate = float(learning_rate)
-        self.batch_size = int(batch_size)
-        self.n_steps = int(n_steps)
-        self.blocks_per_memory = float(blocks_per_memory)
-        self.chunk_size = int(chunk_size)
-        self.seed = int(seed)
-        self.progress_bar = progress_bar
+        self.embedding_dim = check_int(embedding_dim, "embedding_dim", low=1)
+        self.n_memories = check_int(n_memories, "n_memories", low=2)
+        self.n_state_action_pairs = check_int(n_state_action_pairs, "n_state_action_pairs", low=1)
+        self.hidden_sizes = check_sizes(hidden_sizes, "hidden_sizes")
+        self.learning_rate = check_float(learning_rate, "learning_rate", low=0.0, low_open=True)
+        self.batch_size = check_int(batch_size, "batch_size", low=2)
+        self.n_steps = check_int(n_steps, "n_steps", low=0)
+        self.blocks_per_memory = check_float(
+            blocks_per_memory, "blocks_per_memory", low=0.0, low_open=True
+        )
+        self.chunk_size = check_int(chunk_size, "chunk_size", low=1)
+        self.seed = check_int(seed, "seed", low=0)
+        self.progress_bar = check_bool(progress_bar, "progress_bar")
         self.device = world_model.device
         self.input_size = world_model.invariant_size
-        with th.random.fork_rng(devices=[]):
-            th.manual_seed(self.seed)
-            self.network = create_mlp(
-                self.input_size, self.embedding_dim, self.hidden_sizes, th.nn.ReLU
-            ).to(self.device)
+        self.network = cast(th.nn.Sequential, self._new_network())
         # fitted state: the representative state-action pairs and the distance scale
         self.pair_obs_: th.Tensor | None = None
         self.pair_act_: th.Tensor | None = None
@@ -121,24 +138,8 @@ class LatentBisimEmbedder:
         self.distance_scale_: float | None = None
         self.history_: pd.DataFrame | None = None
 
-    def get_params(self) -> dict[str, Any]:
-        """The constructor arguments (JSON-serialisable, the world model excluded)."""
-        return {
-            "embedding_dim": self.embedding_dim,
-            "n_memories": self.n_memories,
-            "n_pairs": self.n_pairs,
-            "hidden_sizes": list(self.hidden_sizes),
-            "learning_rate": self.learning_rate,
-            "batch_size": self.batch_size,
-            "n_steps": self.n_steps,
-            "blocks_per_memory": self.blocks_per_memory,
-            "chunk_size": self.chunk_size,
-            "seed": self.seed,
-        }
-
-    def __repr__(self) -> str:
-        params = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
-        return f"{type(self).__name__}({params})"
+    def _build_network(self) -> th.nn.Sequential:
+        return build_mlp(self.input_size, self.embedding_dim, self.hidden_sizes, th.nn.ReLU)
 
     # ------------------------------------------------------------------ distances
     @th.no_grad()
@@ -178,33 +179,41 @@ class LatentBisimEmbedder:
         :param memory_b: memories (Nb, hidden_size)
         :return: float32 array (Na, Nb)
         """
-        check_is_fitted(self, "distance_scale_")
+        self._check_is_fitted()
         a = self._as_memory(memory_a, "memory_a")
         b = self._as_memory(memory_b, "memory_b")
         pred_b = self._predictions(b)
-        n_pairs = float(self.pair_obs_.shape[0])  # type: ignore[union-attr]
+        n_sa_pairs = float(self.pair_obs_.shape[0])  # type: ignore[union-attr]
         rows = []
         for start in range(0, len(a), self.chunk_size):
             pred_a = self._predictions(a[start : start + self.chunk_size])
-            rows.append(th.cdist(pred_a, pred_b, p=1.0) / n_pairs)
+            rows.append(th.cdist(pred_a, pred_b, p=1.0) / n_sa_pairs)
         result = th.cat(rows) if rows else a.new_zeros(0, len(b))
         return result.cpu().numpy()
 
     # ------------------------------------------------------------------ fit
     def fit(self, data: TrajectoryDataset) -> LatentBisimEmbedder:
         """
-        Sample memories and state-action pairs from ``data``, then train the embedding.
+        Sample memories and state-action pairs from ``data``, then train the embedding (from
+        the seeded initial weights, each time ``fit`` is called).
 
         :param data: trajectories (usually the world model's training data)
         :return: self
         """
+        with self._fitting():
+            self._fit(data)
+        return self
+
+    def _fit(self, data: TrajectoryDataset) -> None:
+        """The body of :meth:`fit`."""
         wm = self.world_model
         memory = wm.memory(data)  # (N, T+1, H), validates data
         rng = np.random.default_rng(self.seed)
         tensors = wm._tensors(data)
         # representative state-action pairs: valid transitions
         traj_t, step_t = np.nonzero(data.transition_mask)
-        pick = rng.choice(len(traj_t), size=self.n_pairs, replace=len(traj_t) < self.n_pairs)
+        n_sa = self.n_state_action_pairs
+        pick = rng.choice(len(traj_t), size=n_sa, replace=len(traj_t) < n_sa)
         rows, steps = traj_t[pick], step_t[pick]
         self.pair_obs_ = tensors["obs"][rows, steps].contiguous()
         self.pair_act_ = tensors["act"][rows, steps].contiguous()
@@ -219,9 +228,11 @@ class LatentBisimEmbedder:
             memory[traj_m[pick], step_m[pick], : self.input_size], device=self.device
         )
         predictions = self._predictions(sampled)  # (M, P * obs_dim): linear in M
-        n_pairs = float(self.n_pairs)
+        n_sa_pairs = float(self.n_state_action_pairs)
         probe = rng.choice(self.n_memories, size=(min(4096, self.n_memories * 4), 2))
-        scale = (predictions[probe[:, 0]] - predictions[probe[:, 1]]).abs().sum(-1).mean() / n_pairs
+        scale = (predictions[probe[:, 0]] - predictions[probe[:, 1]]).abs().sum(
+            -1
+        ).mean() / n_sa_pairs
         self.distance_scale_ = float(scale) if float(scale) > 0 else 1.0
 
         # Target distances for random blocks of memories, computed once: blocks_per_memory
@@ -233,7 +244,9 @@ class LatentBisimEmbedder:
         )
         blocks_t = th.as_tensor(blocks, device=self.device)
         targets = (
-            th.stack([th.cdist(predictions[b], predictions[b], p=1.0) / n_pairs for b in blocks_t])
+            th.stack(
+                [th.cdist(predictions[b], predictions[b], p=1.0) / n_sa_pairs for b in blocks_t]
+            )
             / self.distance_scale_
         )
         del predictions
@@ -263,7 +276,6 @@ class LatentBisimEmbedder:
         bar.close()
         self.network.eval()
         self.history_ = pd.DataFrame(history)
-        return self
 
     @th.no_grad()
     def transform(self, memory: Any) -> np.ndarray:
@@ -273,7 +285,7 @@ class LatentBisimEmbedder:
         :param memory: world-model memories (..., hidden_size), e.g. ``world_model.memory(data)``
         :return: float32 embeddings (..., embedding_dim), in the units of ``d``
         """
-        check_is_fitted(self, "distance_scale_")
+        self._check_is_fitted()
         lead = np.shape(memory)[:-1]
         flat = self._as_memory(memory, "memory")
         out = []
@@ -289,22 +301,22 @@ class LatentBisimEmbedder:
 
         :param path: destination file
         """
-        check_is_fitted(self, "distance_scale_")
-        arrays = {
-            f"network.{k}": v.detach().cpu().numpy() for k, v in self.network.state_dict().items()
-        }
-        arrays["pairs.obs"] = self.pair_obs_.cpu().numpy()  # type: ignore[union-attr]
-        arrays["pairs.act"] = self.pair_act_.cpu().numpy()  # type: ignore[union-attr]
-        arrays["pairs.regular_memory"] = self.pair_regular_memory_.cpu().numpy()  # type: ignore[union-attr]
-        metadata = {
-            "params": self.get_params(),
-            "distance_scale": self.distance_scale_,
-            "world_model_digest": world_model_digest(self.world_model),
-            "world_model_hidden_size": self.world_model.hidden_size,
-            "history": self.history_.to_dict(orient="list") if self.history_ is not None else None,
-            "sb3_hiddenparam_version": __version__,
-        }
-        save_archive(path, _ARCHIVE_KIND, arrays, metadata)
+        self._check_is_fitted()
+        assert self.pair_obs_ is not None and self.pair_act_ is not None
+        assert self.pair_regular_memory_ is not None
+        self._save_archive(
+            path,
+            {
+                "pairs.obs": self.pair_obs_.cpu().numpy(),
+                "pairs.act": self.pair_act_.cpu().numpy(),
+                "pairs.regular_memory": self.pair_regular_memory_.cpu().numpy(),
+            },
+            {
+                "distance_scale": self.distance_scale_,
+                "world_model_digest": world_model_digest(self.world_model),
+                "world_model_hidden_size": self.world_model.hidden_size,
+            },
+        )
 
     @classmethod
     def load(cls, path: PathLike, world_model: TimeInvariantWorldModel) -> LatentBisimEmbedder:
@@ -315,28 +327,19 @@ class LatentBisimEmbedder:
         :param world_model: the fitted world model (checked against the saved digest)
         :return: the fitted embedder
         """
-        arrays, metadata = load_archive(path, _ARCHIVE_KIND)
+        arrays, metadata = cls._read_archive(path)
+        _check_world_model(world_model)
         if metadata.get("world_model_digest") != world_model_digest(world_model):
             raise ValueError(
                 f"{path} was fitted on a different world model (weights digest differs); "
                 "load the world model saved with it"
             )
-        try:
-            embedder = cls(world_model, progress_bar=False, **metadata["params"])
-            state = {
-                k[len("network.") :]: th.as_tensor(v)
-                for k, v in arrays.items()
-                if k.startswith("network.")
-            }
-            embedder.network.load_state_dict(state, strict=True)
+        with archive_errors(path, cls._archive_kind):
+            embedder = cls(world_model, progress_bar=False, **cls._params_from_metadata(metadata))
+            embedder._restore(arrays, metadata)
             dev = embedder.device
             embedder.pair_obs_ = th.as_tensor(arrays["pairs.obs"], device=dev)
             embedder.pair_act_ = th.as_tensor(arrays["pairs.act"], device=dev)
             embedder.pair_regular_memory_ = th.as_tensor(arrays["pairs.regular_memory"], device=dev)
             embedder.distance_scale_ = float(metadata["distance_scale"])
-        except (KeyError, TypeError, RuntimeError, ValueError) as error:
-            raise ValueError(f"{path} does not hold a valid {_ARCHIVE_KIND}: {error}") from error
-        history = metadata.get("history")
-        embedder.history_ = pd.DataFrame(history) if history is not None else None
-        embedder.network.eval()
         return embedder

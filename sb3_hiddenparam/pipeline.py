@@ -3,10 +3,10 @@ evaluate, and write a report folder."""
 
 from __future__ import annotations
 
-import dataclasses
 import json
+import shutil
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -22,6 +22,14 @@ from sb3_hiddenparam.analysis.probe import (
     summarize_estimation,
 )
 from sb3_hiddenparam.collect import collect_trajectories
+from sb3_hiddenparam.common import check_int
+from sb3_hiddenparam.config import (
+    ENV_PRESETS,
+    QUICK_OVERRIDES,
+    RENAMED_FIELDS,
+    PipelineConfig,
+    default_config,
+)
 from sb3_hiddenparam.data import TrajectoryDataset
 from sb3_hiddenparam.embedding import LatentBisimEmbedder
 from sb3_hiddenparam.io import atomic_write_text
@@ -29,127 +37,20 @@ from sb3_hiddenparam.report import package_versions, plot_estimation, write_repo
 from sb3_hiddenparam.type_aliases import PathLike
 from sb3_hiddenparam.world_model import TimeInvariantWorldModel
 
-
-@dataclass
-class PipelineConfig:
-    """
-    Settings of one pipeline run (the paper's scale by default).
-
-    :param env_id: Gymnasium env id
-    :param env_kwargs: env keyword arguments
-    :param n_train: training trajectories (the paper: 5000)
-    :param horizon: transitions per trajectory
-    :param policy: data-collection policy (``"random"`` or ``"sticky"``)
-    :param hold_probability: for ``"sticky"``: chance of repeating the previous action
-    :param hidden_size: GRU memory size
-    :param invariant_size: split memory for the time-invariant model: only this many units are
-        time-invariant, the rest a regular memory (the paper's alternative; default: all units)
-    :param ordinary_loss_weight: for the time-invariant model, the weight of the loss with the
-        true memory beside the permuted-memory loss (the paper: 1; 0: permuted memories only)
-    :param decoder_sizes: hidden layers of the world models' decoder MLP
-    :param n_epochs: world-model training epochs
-    :param batch_size: trajectories per world-model step
-    :param learning_rate: world-model Adam learning rate
-    :param embedding_dim: embedding size
-    :param n_memories: memories sampled to fit the embedding
-    :param n_pairs: state-action pairs in the latent bisimulation distance
-    :param embedding_steps: embedding training steps
-    :param n_eval_seeds: evaluation seeds (the paper's protocol, each with fresh data)
-    :param n_labelled: labelled trajectories per evaluation seed (the paper: 30)
-    :param n_test: test trajectories per evaluation seed (the paper: 100)
-    :param n_neighbors: k of the kNN probe
-    :param seed: seed of everything
-    """
-
-    env_id: str
-    env_kwargs: dict[str, Any] = field(default_factory=dict)
-    n_train: int = 5000
-    horizon: int = 50
-    policy: str = "sticky"
-    hold_probability: float = 0.8
-    hidden_size: int = 32
-    invariant_size: int | None = None
-    ordinary_loss_weight: float = 1.0
-    decoder_sizes: tuple[int, ...] = (64, 64)
-    n_epochs: int = 120
-    batch_size: int = 256
-    learning_rate: float = 3e-3
-    embedding_dim: int = 16
-    n_memories: int = 2000
-    n_pairs: int = 256
-    embedding_steps: int = 3000
-    n_eval_seeds: int = 5
-    n_labelled: int = 30
-    n_test: int = 100
-    n_neighbors: int = 5
-    seed: int = 0
-
-    def to_dict(self) -> dict[str, Any]:
-        """The settings as JSON-serialisable data."""
-        data = dataclasses.asdict(self)
-        data["decoder_sizes"] = [int(size) for size in self.decoder_sizes]
-        return data
-
-    def evaluation_kwargs(self) -> dict[str, Any]:
-        """Keyword arguments of ``evaluate_hidden_param_estimation`` for these settings."""
-        return {
-            "horizon": self.horizon,
-            "n_seeds": self.n_eval_seeds,
-            "n_labelled": self.n_labelled,
-            "n_test": self.n_test,
-            "n_neighbors": self.n_neighbors,
-            "seed": self.seed,
-            "env_kwargs": self.env_kwargs,
-            "policy": self.policy,
-            "hold_probability": self.hold_probability,
-        }
-
-
-#: Per-env settings that differ from the defaults.
-ENV_PRESETS: dict[str, dict[str, Any]] = {
-    "HP-MountainCar-v0": {"horizon": 50, "hidden_size": 32, "n_epochs": 120},
-    "HP-Pusher-v0": {"horizon": 30, "hidden_size": 64, "n_epochs": 120},
-    "HP-UAV-v0": {
-        "horizon": 50,
-        "hidden_size": 64,
-        "n_epochs": 80,
-        "decoder_sizes": (256, 256),
-        "ordinary_loss_weight": 0.0,
-    },
-}
-
-#: A tiny budget for smoke tests (``--quick``).
-QUICK_OVERRIDES: dict[str, Any] = {
-    "n_train": 128,
-    "horizon": 20,
-    "hidden_size": 8,
-    "n_epochs": 2,
-    "batch_size": 64,
-    "n_memories": 64,
-    "n_pairs": 16,
-    "embedding_steps": 20,
-    "n_eval_seeds": 2,
-    "n_labelled": 10,
-    "n_test": 20,
-}
-
-
-def default_config(
-    env_id: str, *, quick: bool = False, seed: int = 0, env_kwargs: dict[str, Any] | None = None
-) -> PipelineConfig:
-    """
-    The settings for ``env_id``: the paper's scale with the env's preset, or a tiny budget.
-
-    :param env_id: Gymnasium env id
-    :param quick: use :data:`QUICK_OVERRIDES`
-    :param seed: seed of everything
-    :param env_kwargs: env keyword arguments
-    :return: the config
-    """
-    settings: dict[str, Any] = dict(ENV_PRESETS.get(env_id.split(":")[-1], {}))
-    if quick:
-        settings.update(QUICK_OVERRIDES)
-    return PipelineConfig(env_id=env_id, env_kwargs=dict(env_kwargs or {}), seed=seed, **settings)
+__all__ = [
+    "CHECKPOINT_DIR",
+    "ENV_PRESETS",
+    "QUICK_OVERRIDES",
+    "RENAMED_FIELDS",
+    "WORLD_MODELS",
+    "PipelineConfig",
+    "PipelineResult",
+    "RunFolder",
+    "default_config",
+    "fit_concurrently",
+    "run_pipeline",
+    "torch_threads",
+]
 
 
 @contextmanager
@@ -164,7 +65,9 @@ def torch_threads(n_threads: int) -> Iterator[None]:
 
 
 def fit_concurrently(
-    models: Sequence[TimeInvariantWorldModel], data: TrajectoryDataset
+    models: Sequence[TimeInvariantWorldModel],
+    data: TrajectoryDataset,
+    fit_kwargs: Sequence[Mapping[str, Any]] | None = None,
 ) -> list[TimeInvariantWorldModel]:
     """
     Fit several world models at once, one Python thread and one torch thread each.
@@ -176,17 +79,105 @@ def fit_concurrently(
 
     :param models: unfitted models
     :param data: training trajectories
+    :param fit_kwargs: keyword arguments of each model's ``fit`` (e.g. ``checkpoint_path``,
+        ``resume_from``), one mapping per model (default: none)
     :return: the fitted models
     """
+    kwargs = list(fit_kwargs) if fit_kwargs is not None else [{} for _ in models]
+    if len(kwargs) != len(models):
+        raise ValueError(f"fit_kwargs must hold one mapping per model ({len(models)})")
     for position, model in enumerate(models):
         model._progress_position = position
+    if not models:
+        return []
     with torch_threads(1), ThreadPoolExecutor(max_workers=len(models)) as pool:
-        return list(pool.map(lambda model: model.fit(data), models))
+        jobs = zip(models, kwargs, strict=True)
+        return list(pool.map(lambda job: job[0].fit(data, **job[1]), jobs))
+
+
+#: The folder, inside the report folder, that holds what an unfinished run has done so far.
+CHECKPOINT_DIR = "checkpoints"
+#: The world models the pipeline fits, by file name.
+WORLD_MODELS = ("baseline_world_model", "time_invariant_world_model")
+
+
+class RunFolder:
+    """
+    The files of a run that is not finished yet, in ``<report folder>/checkpoints/``: the
+    settings (``config.json``, written first), the training data, world-model fit checkpoints
+    (``<model>.checkpoint.safetensors``, while a fit runs) and the fitted models (as each
+    stage finishes). ``hp-analyze run --resume`` reuses them; a finished run removes them.
+
+    :param out_dir: the report folder
+    """
+
+    def __init__(self, out_dir: PathLike) -> None:
+        self.out = Path(out_dir)
+        self.root = self.out / CHECKPOINT_DIR
+        self.config = self.root / "config.json"
+        self.data = self.root / "train_data.safetensors"
+
+    def model(self, name: str) -> Path:
+        """Where the fitted model ``name`` is kept until the run finishes."""
+        return self.root / f"{name}.safetensors"
+
+    def fit_checkpoint(self, name: str) -> Path:
+        """Where the fit of world model ``name`` saves its checkpoints."""
+        return self.root / f"{name}.checkpoint.safetensors"
+
+    def prepare(self, config: PipelineConfig, resume: bool) -> bool:
+        """
+        Without ``resume``, remove what an earlier unfinished run left. With it, check that
+        the unfinished run had the same settings.
+
+        :param config: this run's settings
+        :param resume: reuse what an unfinished run with the same settings did
+        :return: whether there is an unfinished run to resume
+        :raises ValueError: if the unfinished run had other settings (the message names them)
+        """
+        if not resume or not self.config.is_file():
+            if self.root.is_dir():
+                shutil.rmtree(self.root)
+            return False
+        try:
+            saved = PipelineConfig.from_dict(json.loads(self.config.read_text())).to_dict()
+        except (ValueError, TypeError) as error:
+            raise ValueError(
+                f"cannot resume: {self.config} is unreadable ({error}); run without --resume "
+                "to start over"
+            ) from error
+        current = config.to_dict()
+        differ = [
+            f"{key}={saved.get(key)!r} there, {current.get(key)!r} now"
+            for key in current
+            if saved.get(key) != current.get(key)
+        ]
+        if differ:
+            raise ValueError(
+                f"cannot resume the run in {self.out}: it has other settings "
+                f"({'; '.join(differ)}); resume with the same settings, or run without "
+                "--resume to start over"
+            )
+        return True
+
+    def start(self, config: PipelineConfig) -> None:
+        """Begin a new unfinished run: write its settings."""
+        atomic_write_text(self.config, json.dumps(config.to_dict(), indent=2))
+
+    def finish(self) -> None:
+        """Remove the folder: the run is complete and its report written."""
+        if self.root.is_dir():
+            shutil.rmtree(self.root)
 
 
 @dataclass
 class PipelineResult:
-    """What :func:`run_pipeline` produced."""
+    """
+    What :func:`run_pipeline` produced.
+
+    ``stages`` says, per stage, whether it ran (``"collected"``, ``"fitted"``), continued
+    from a checkpoint (``"resumed"``) or was taken from the unfinished run (``"reused"``).
+    """
 
     config: PipelineConfig
     results: pd.DataFrame
@@ -196,10 +187,16 @@ class PipelineResult:
     embedder: LatentBisimEmbedder
     timings: dict[str, float]
     out_dir: Path
+    stages: dict[str, str] = field(default_factory=dict)
 
 
 def run_pipeline(
-    config: PipelineConfig, out_dir: PathLike, *, progress_bar: bool = True
+    config: PipelineConfig,
+    out_dir: PathLike,
+    *,
+    progress_bar: bool = True,
+    resume: bool = False,
+    checkpoint_every: int = 1,
 ) -> PipelineResult:
     """
     Run the paper's experiment and write the report folder.
@@ -207,15 +204,29 @@ def run_pipeline(
     ``out_dir`` receives ``results.csv`` (mean and spread per feature set and step),
     ``results_per_seed.csv``, ``accuracy.png`` (or ``error.png`` for continuous parameters),
     ``report.md``, ``config.json``, ``training_history.csv`` and ``models/`` (the fitted
-    world models and embedder as safetensors files).
+    world models and embedder as safetensors files). While the run goes on, ``checkpoints/``
+    holds what it has finished (see :class:`RunFolder`), so that ``resume=True`` continues an
+    interrupted (even killed) run with the same settings: it reuses the data and the fitted
+    models, continues the world-model fits from their last checkpoints and gives the same
+    results, bit for bit, as a run that was never interrupted. Nothing is written before the
+    settings and the env's hidden parameter are checked.
 
     :param config: the settings
     :param out_dir: the report folder (created)
     :param progress_bar: show progress bars
-    :return: results, models and timings
+    :param resume: continue the unfinished run in ``out_dir`` (if there is none, start one);
+        without it, what an unfinished run left there is removed first
+    :param checkpoint_every: epochs between world-model checkpoints
+    :return: results, models, timings and what each stage did
     """
+    config.validate()
+    checkpoint_every = check_int(checkpoint_every, "checkpoint_every", low=1)
     out = Path(out_dir)
-    (out / "models").mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"out_dir must be a folder, but {out} is a file")
+    folder = RunFolder(out)
+    resuming = folder.prepare(config, resume)
+    stages: dict[str, str] = {}
     timings: dict[str, float] = {}
     start_all = time.perf_counter()
 
@@ -225,59 +236,16 @@ def run_pipeline(
         timings[name] = time.perf_counter() - start
         return value
 
-    data = timed(
-        "collect",
-        lambda: collect_trajectories(
-            config.env_id,
-            config.n_train,
-            config.horizon,
-            policy=config.policy,
-            seed=config.seed,
-            env_kwargs=config.env_kwargs,
-            hold_probability=config.hold_probability,
-            progress_bar=progress_bar,
-        ),
-    )
-    # fail before training if the env has no single hidden parameter with a prior
-    if len(data.hidden_params.columns) != 1:
-        raise ValueError(
-            f"{config.env_id} reports hidden parameters {list(data.hidden_params.columns)} in "
-            "info['hidden_params']; the pipeline needs exactly one"
-        )
+    data = timed("collect", lambda: _training_data(config, folder, resuming, stages, progress_bar))
     parameter = str(data.hidden_params.columns[0])
     task = parameter_task(data.metadata.get("hidden_param_prior"), parameter)
-    model_kwargs: dict[str, Any] = {
-        "hidden_size": config.hidden_size,
-        "decoder_sizes": tuple(config.decoder_sizes),
-        "n_epochs": config.n_epochs,
-        "batch_size": config.batch_size,
-        "learning_rate": config.learning_rate,
-        "seed": config.seed,
-        "progress_bar": progress_bar,
-    }
-    baseline = TimeInvariantWorldModel(
-        data.observation_space, data.action_space, time_invariant=False, **model_kwargs
+    baseline, time_invariant = timed(
+        "fit_world_models",
+        lambda: _world_models(config, data, folder, stages, progress_bar, checkpoint_every),
     )
-    time_invariant = TimeInvariantWorldModel(
-        data.observation_space,
-        data.action_space,
-        time_invariant=True,
-        invariant_size=config.invariant_size,
-        ordinary_loss_weight=config.ordinary_loss_weight,
-        **model_kwargs,
-    )
-    timed("fit_world_models", lambda: fit_concurrently([baseline, time_invariant], data))
     embedder = timed(
         "fit_embedder",
-        lambda: LatentBisimEmbedder(
-            time_invariant,
-            embedding_dim=config.embedding_dim,
-            n_memories=config.n_memories,
-            n_pairs=config.n_pairs,
-            n_steps=config.embedding_steps,
-            seed=config.seed,
-            progress_bar=progress_bar,
-        ).fit(data),
+        lambda: _embedder(config, data, time_invariant, folder, stages, progress_bar),
     )
     results = timed(
         "evaluate",
@@ -300,8 +268,8 @@ def run_pipeline(
     atomic_write_text(out / "results_per_seed.csv", results.to_csv(index=False))
     history = pd.concat(
         [
-            baseline.history_.assign(model="Baseline"),  # type: ignore[union-attr]
-            time_invariant.history_.assign(model="Time-Invariant"),  # type: ignore[union-attr]
+            baseline.history_.assign(model="Baseline"),
+            time_invariant.history_.assign(model="Time-Invariant"),
         ],
         ignore_index=True,
     )
@@ -310,6 +278,7 @@ def run_pipeline(
     meta = {
         "config": config.to_dict(),
         "timings_s": timings,
+        "stages": stages,
         "parameter": parameter,
         "task": task,
         "versions": package_versions(),
@@ -317,6 +286,123 @@ def run_pipeline(
     }
     atomic_write_text(out / "config.json", json.dumps(meta, indent=2))
     write_report(out / "report.md", summary, meta, history, figure.name)
+    folder.finish()
     return PipelineResult(
-        config, results, summary, baseline, time_invariant, embedder, timings, out
+        config, results, summary, baseline, time_invariant, embedder, timings, out, stages
     )
+
+
+def _training_data(
+    config: PipelineConfig,
+    folder: RunFolder,
+    resuming: bool,
+    stages: dict[str, str],
+    progress_bar: bool,
+) -> TrajectoryDataset:
+    """Collect the training data, or reuse the unfinished run's; check its hidden parameter."""
+    if resuming and folder.data.is_file():
+        stages["collect"] = "reused"
+        return TrajectoryDataset.load(folder.data)
+    data = collect_trajectories(
+        config.env_id,
+        config.n_train,
+        config.horizon,
+        policy=config.policy,
+        seed=config.seed,
+        env_kwargs=config.env_kwargs,
+        hold_probability=config.hold_probability,
+        progress_bar=progress_bar,
+    )
+    # fail before training (and before writing anything) if the env has no single hidden
+    # parameter with a prior
+    if len(data.hidden_params.columns) != 1:
+        raise ValueError(
+            f"{config.env_id} reports hidden parameters {list(data.hidden_params.columns)} in "
+            "info['hidden_params']; the pipeline needs exactly one"
+        )
+    parameter_task(data.metadata.get("hidden_param_prior"), str(data.hidden_params.columns[0]))
+    if not resuming:
+        folder.start(config)
+    data.save(folder.data)
+    stages["collect"] = "collected"
+    return data
+
+
+def _world_models(
+    config: PipelineConfig,
+    data: TrajectoryDataset,
+    folder: RunFolder,
+    stages: dict[str, str],
+    progress_bar: bool,
+    checkpoint_every: int,
+) -> tuple[TimeInvariantWorldModel, TimeInvariantWorldModel]:
+    """Fit the baseline and time-invariant world models (concurrently), or reuse them."""
+    common: dict[str, Any] = {
+        "hidden_size": config.hidden_size,
+        "decoder_sizes": tuple(config.decoder_sizes),
+        "n_epochs": config.n_epochs,
+        "batch_size": config.batch_size,
+        "learning_rate": config.learning_rate,
+        "seed": config.seed,
+        "progress_bar": progress_bar,
+    }
+    spaces_ = (data.observation_space, data.action_space)
+    models = {
+        "baseline_world_model": TimeInvariantWorldModel(*spaces_, time_invariant=False, **common),
+        "time_invariant_world_model": TimeInvariantWorldModel(
+            *spaces_,
+            time_invariant=True,
+            invariant_size=config.invariant_size,
+            ordinary_loss_weight=config.ordinary_loss_weight,
+            **common,
+        ),
+    }
+    to_fit, fit_kwargs = [], []
+    for name in WORLD_MODELS:
+        if folder.model(name).is_file():
+            models[name] = TimeInvariantWorldModel.load(folder.model(name))
+            stages[name] = "reused"
+            continue
+        checkpoint = folder.fit_checkpoint(name)
+        resume_from = checkpoint if checkpoint.is_file() else None
+        stages[name] = "resumed" if resume_from is not None else "fitted"
+        to_fit.append(name)
+        fit_kwargs.append(
+            {
+                "checkpoint_path": checkpoint,
+                "checkpoint_every": checkpoint_every,
+                "resume_from": resume_from,
+            }
+        )
+    fit_concurrently([models[name] for name in to_fit], data, fit_kwargs)
+    for name in to_fit:
+        models[name].save(folder.model(name))
+        folder.fit_checkpoint(name).unlink(missing_ok=True)
+    return models["baseline_world_model"], models["time_invariant_world_model"]
+
+
+def _embedder(
+    config: PipelineConfig,
+    data: TrajectoryDataset,
+    time_invariant: TimeInvariantWorldModel,
+    folder: RunFolder,
+    stages: dict[str, str],
+    progress_bar: bool,
+) -> LatentBisimEmbedder:
+    """Fit the embedder on the time-invariant world model, or reuse it."""
+    path = folder.model("embedder")
+    if path.is_file():
+        stages["embedder"] = "reused"
+        return LatentBisimEmbedder.load(path, time_invariant)
+    embedder = LatentBisimEmbedder(
+        time_invariant,
+        embedding_dim=config.embedding_dim,
+        n_memories=config.n_memories,
+        n_state_action_pairs=config.n_state_action_pairs,
+        n_steps=config.embedding_steps,
+        seed=config.seed,
+        progress_bar=progress_bar,
+    ).fit(data)
+    embedder.save(path)
+    stages["embedder"] = "fitted"
+    return embedder

@@ -126,6 +126,7 @@ def write_report(
     :param path: destination
     :param summary: from ``summarize_estimation``
     :param meta: ``config``, ``timings_s``, ``parameter``, ``task``, ``versions``, ``data``
+        and optionally ``stages`` (what each stage did, from ``PipelineResult.stages``)
     :param history: world-model training history (with a ``model`` column)
     :param figure_name: the figure's file name in the same folder
     """
@@ -172,6 +173,7 @@ def write_report(
         "",
         pd.Series(meta["timings_s"]).round(2).to_frame("seconds").to_markdown(),
         "",
+        *_resumed_lines(meta.get("stages", {})),
         "## Settings",
         "",
         f"Seed: {config['seed']}. Data: {meta['data']['n_trajectories']} trajectories, mean "
@@ -187,3 +189,14 @@ def write_report(
         "",
     ]
     atomic_write_text(path, "\n".join(lines))
+
+
+def _resumed_lines(stages: dict[str, str]) -> list[str]:
+    """A note on the stages a resumed run took over (none for an uninterrupted run)."""
+    taken = [f"{stage} {how}" for stage, how in stages.items() if how in ("resumed", "reused")]
+    if not taken:
+        return []
+    return [
+        f"Resumed run ({', '.join(taken)}); the timings count only this run's part.",
+        "",
+    ]

@@ -10,11 +10,14 @@ from gymnasium import spaces
 from torch import nn
 
 
-def create_mlp(
+def build_mlp(
     input_dim: int, output_dim: int, hidden_sizes: Sequence[int], activation: type[nn.Module]
 ) -> nn.Sequential:
     """
     A plain MLP: ``Linear`` + activation per hidden layer, a linear output layer.
+
+    Unlike SB3's ``create_mlp``, which returns the list of modules, this returns them as one
+    ``nn.Sequential`` (the same layers in the same order).
 
     :param input_dim: input size
     :param output_dim: output size
@@ -106,7 +109,7 @@ class WorldModelNetwork(nn.Module):
         act_dim = action_dim(action_space)
         enc_in = obs_dim + act_dim + (obs_dim if memory_input == "transition" else 0)
         self.encoder = nn.Sequential(
-            create_mlp(enc_in, embed_size, encoder_sizes, nn.ReLU), nn.ReLU()
+            build_mlp(enc_in, embed_size, encoder_sizes, nn.ReLU), nn.ReLU()
         )
         self.gru = nn.GRU(embed_size, hidden_size, batch_first=True)
         if not decoder_sizes:
@@ -118,7 +121,7 @@ class WorldModelNetwork(nn.Module):
         self.decoder_memory = nn.Linear(hidden_size, first, bias=False)
         self.decoder_input = nn.Linear(obs_dim + act_dim, first)
         self.decoder_rest = nn.Sequential(
-            nn.ReLU(), create_mlp(first, obs_dim, decoder_sizes[1:], nn.ReLU)
+            nn.ReLU(), build_mlp(first, obs_dim, decoder_sizes[1:], nn.ReLU)
         )
 
     def memory(self, obs: th.Tensor, act: th.Tensor, delta: th.Tensor) -> th.Tensor:

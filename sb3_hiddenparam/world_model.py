@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Sequence
 from typing import Any, cast
@@ -12,31 +13,29 @@ import torch as th
 from gymnasium import spaces
 from tqdm.auto import tqdm
 
+from sb3_hiddenparam.base import BaseEstimator, archive_errors, check_device
+from sb3_hiddenparam.checkpoint import NORMALISATION, FitState, load_checkpoint, save_checkpoint
 from sb3_hiddenparam.common import (
     as_float_array,
-    check_is_fitted,
+    check_bool,
+    check_choice,
+    check_float,
+    check_int,
+    check_sizes,
     check_spaces,
     space_from_dict,
     space_to_dict,
 )
 from sb3_hiddenparam.data import TrajectoryDataset
-from sb3_hiddenparam.io import load_archive, save_archive
 from sb3_hiddenparam.torch_layers import WorldModelNetwork
 from sb3_hiddenparam.type_aliases import PathLike
-from sb3_hiddenparam.version import __version__
 
-_ARCHIVE_KIND = "TimeInvariantWorldModel"
 _MEMORY_INPUTS = ("transition", "state_action")
+#: The entries of the training data's ``metadata`` a fitted model keeps (``data_metadata_``).
+DATA_FACTS = ("env_id", "env_kwargs", "policy", "hold_probability", "seed", "horizon", "source")
 
 
-def get_device(device: th.device | str = "auto") -> th.device:
-    """``"auto"`` picks CUDA when available, else the CPU."""
-    if device == "auto":
-        return th.device("cuda" if th.cuda.is_available() else "cpu")
-    return th.device(device)
-
-
-class TimeInvariantWorldModel:
+class TimeInvariantWorldModel(BaseEstimator):
     """
     GRU world model with an MLP encoder and decoder and a skip connection around the GRU
     (the decoder sees the state and action directly). It predicts the normalised state change
@@ -53,13 +52,18 @@ class TimeInvariantWorldModel:
     information that helps the next prediction (such as the last state change) at all.
 
     Like SB3's models, the constructor builds the network; ``fit`` learns the weights and the
-    normalisation (attributes ending in ``_``) and returns ``self``.
+    normalisation (attributes ending in ``_``) and returns ``self``, and can checkpoint and
+    resume (``checkpoint_path``, ``resume_from``). :meth:`get_params` returns every argument
+    below, :meth:`set_params` rebuilds the model (unfitted) with new ones, and
+    ``sklearn.base.clone`` gives an unfitted copy.
 
     :param observation_space: a 1-D Box
     :param action_space: a Discrete or 1-D Box
     :param hidden_size: GRU memory size
     :param time_invariant: add the permuted-memory loss
-    :param invariant_size: size of the time-invariant part of the memory (default: all of it)
+    :param invariant_size: size of the time-invariant part of the memory (default ``None``: all
+        of it; the attribute ``invariant_size`` holds the resolved size, ``get_params`` the
+        argument)
     :param ordinary_loss_weight: weight of the loss with the true (unpermuted) memory; the
         permuted loss has weight 1 (the paper: 1; 0: permuted memories only; the history then has no
         ``train_loss``, which is not computed, but ``val_loss`` as always)
@@ -67,17 +71,31 @@ class TimeInvariantWorldModel:
         so that memory index t summarises exactly t transitions, or ``"state_action"``
         (s_t, a_t), the paper's literal equations
     :param encoder_sizes: hidden layers of the encoder MLP
-    :param decoder_sizes: hidden layers of the decoder MLP
+    :param decoder_sizes: hidden layers of the decoder MLP (at least one)
     :param embed_size: encoder output (GRU input) size
     :param learning_rate: Adam learning rate (cosine-decayed to 0 over training)
     :param batch_size: trajectories per gradient step
     :param n_epochs: passes over the training trajectories
     :param validation_fraction: share of trajectories held out for the validation loss
     :param max_grad_norm: gradient clipping
-    :param device: ``"auto"``, ``"cpu"`` or ``"cuda"``
+    :param device: ``"auto"``, ``"cpu"``, ``"cuda"`` or a ``torch.device``, resolved by SB3's
+        ``get_device`` (the attribute holds the resolved ``torch.device``)
     :param seed: seed of the initial weights, the batches and the permutations
     :param progress_bar: show a tqdm bar during ``fit``
     """
+
+    _archive_kind = "TimeInvariantWorldModel"
+    _fitted_attribute = "obs_mean_"
+    _unsaved_params = ("observation_space", "action_space", "device", "progress_bar")
+    _fitted_attributes = (
+        "obs_mean_",
+        "obs_std_",
+        "delta_mean_",
+        "delta_std_",
+        "history_",
+        "data_metadata_",
+    )
+    network: WorldModelNetwork
 
     def __init__(
         self,
@@ -102,86 +120,74 @@ class TimeInvariantWorldModel:
         progress_bar: bool = True,
     ) -> None:
         check_spaces(observation_space, action_space)
-        if hidden_size < 1:
-            raise ValueError(f"hidden_size must be >= 1, got {hidden_size}")
-        if invariant_size is not None and not 1 <= invariant_size <= hidden_size:
-            raise ValueError(
-                f"invariant_size must lie in [1, hidden_size={hidden_size}], got {invariant_size}"
-            )
-        if not (math.isfinite(ordinary_loss_weight) and ordinary_loss_weight >= 0):
-            raise ValueError(
-                f"ordinary_loss_weight must be a finite number >= 0, got {ordinary_loss_weight!r}"
-            )
-        if not time_invariant and ordinary_loss_weight == 0:
+        self.observation_space = observation_space
+        self.action_space = action_space
+        self.hidden_size = check_int(hidden_size, "hidden_size", low=1)
+        self.time_invariant = check_bool(time_invariant, "time_invariant")
+        if invariant_size is not None:
+            check_int(invariant_size, "invariant_size", low=1)
+            if invariant_size > self.hidden_size:
+                raise ValueError(
+                    f"invariant_size must lie in [1, hidden_size={self.hidden_size}], got "
+                    f"{invariant_size}"
+                )
+        self._invariant_size_argument = invariant_size
+        self.invariant_size = int(invariant_size or self.hidden_size)
+        self.ordinary_loss_weight = check_float(
+            ordinary_loss_weight, "ordinary_loss_weight", low=0.0
+        )
+        if not self.time_invariant and self.ordinary_loss_weight == 0:
             raise ValueError(
                 "ordinary_loss_weight=0 leaves a baseline model (time_invariant=False) nothing to "
                 "train on; use a positive weight"
             )
-        if memory_input not in _MEMORY_INPUTS:
-            raise ValueError(f"memory_input must be one of {_MEMORY_INPUTS}, got {memory_input!r}")
-        if not 0.0 <= validation_fraction < 1.0:
-            raise ValueError(f"validation_fraction must lie in [0, 1), got {validation_fraction}")
-        self.observation_space = observation_space
-        self.action_space = action_space
-        self.hidden_size = int(hidden_size)
-        self.time_invariant = bool(time_invariant)
-        self.invariant_size = int(invariant_size or hidden_size)
-        self.ordinary_loss_weight = float(ordinary_loss_weight)
-        self.memory_input = memory_input
-        self.encoder_sizes = tuple(int(s) for s in encoder_sizes)
-        self.decoder_sizes = tuple(int(s) for s in decoder_sizes)
-        self.embed_size = int(embed_size)
-        self.learning_rate = float(learning_rate)
-        self.batch_size = int(batch_size)
-        self.n_epochs = int(n_epochs)
-        self.validation_fraction = float(validation_fraction)
-        self.max_grad_norm = float(max_grad_norm)
-        self.device = get_device(device)
-        self.seed = int(seed)
-        self.progress_bar = progress_bar
+        self.memory_input = check_choice(memory_input, "memory_input", _MEMORY_INPUTS)
+        self.encoder_sizes = check_sizes(encoder_sizes, "encoder_sizes")
+        self.decoder_sizes = check_sizes(decoder_sizes, "decoder_sizes", allow_empty=False)
+        self.embed_size = check_int(embed_size, "embed_size", low=1)
+        self.learning_rate = check_float(learning_rate, "learning_rate", low=0.0, low_open=True)
+        self.batch_size = check_int(batch_size, "batch_size", low=1)
+        self.n_epochs = check_int(n_epochs, "n_epochs", low=0)
+        self.validation_fraction = check_float(
+            validation_fraction, "validation_fraction", low=0.0, high=1.0, high_open=True
+        )
+        self.max_grad_norm = check_float(max_grad_norm, "max_grad_norm", low=0.0, low_open=True)
+        self.device = check_device(device)
+        self.seed = check_int(seed, "seed", low=0)
+        self.progress_bar = check_bool(progress_bar, "progress_bar")
         self.obs_dim = int(observation_space.shape[0])
-        with th.random.fork_rng(devices=[]):
-            th.manual_seed(self.seed)
-            self.network = WorldModelNetwork(
-                self.obs_dim,
-                action_space,
-                self.hidden_size,
-                self.encoder_sizes,
-                self.decoder_sizes,
-                self.embed_size,
-                self.memory_input,
-            ).to(self.device)
+        self.network = cast(WorldModelNetwork, self._new_network())
         # fitted state
         self.obs_mean_: np.ndarray | None = None
         self.obs_std_: np.ndarray | None = None
         self.delta_mean_: np.ndarray | None = None
         self.delta_std_: np.ndarray | None = None
         self.history_: pd.DataFrame | None = None
+        #: what the training data's metadata said about its collection (``DATA_FACTS``)
+        self.data_metadata_: dict[str, Any] | None = None
         self._progress_position: int | None = None  # tqdm row when fitted beside other models
 
-    # ------------------------------------------------------------------ params
-    def get_params(self) -> dict[str, Any]:
-        """The constructor arguments (JSON-serialisable, spaces excluded)."""
-        return {
-            "hidden_size": self.hidden_size,
-            "time_invariant": self.time_invariant,
-            "invariant_size": self.invariant_size,
-            "ordinary_loss_weight": self.ordinary_loss_weight,
-            "memory_input": self.memory_input,
-            "encoder_sizes": list(self.encoder_sizes),
-            "decoder_sizes": list(self.decoder_sizes),
-            "embed_size": self.embed_size,
-            "learning_rate": self.learning_rate,
-            "batch_size": self.batch_size,
-            "n_epochs": self.n_epochs,
-            "validation_fraction": self.validation_fraction,
-            "max_grad_norm": self.max_grad_norm,
-            "seed": self.seed,
-        }
+    def _build_network(self) -> WorldModelNetwork:
+        return WorldModelNetwork(
+            self.obs_dim,
+            self.action_space,
+            self.hidden_size,
+            self.encoder_sizes,
+            self.decoder_sizes,
+            self.embed_size,
+            self.memory_input,
+        )
 
-    def __repr__(self) -> str:
-        params = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
-        return f"{type(self).__name__}({params})"
+    def get_params(self, deep: bool = True) -> dict[str, Any]:
+        """
+        Every constructor argument (``invariant_size`` as given: ``None`` means all units).
+
+        :param deep: accepted for scikit-learn's signature (changes nothing)
+        :return: parameter name -> value
+        """
+        params = super().get_params(deep)
+        params["invariant_size"] = self._invariant_size_argument
+        return params
 
     # ------------------------------------------------------------------ tensors
     def _check_data(self, data: TrajectoryDataset) -> None:
@@ -273,33 +279,71 @@ class TimeInvariantWorldModel:
         return loss, loss_perm
 
     # ------------------------------------------------------------------ fit
-    def fit(self, data: TrajectoryDataset) -> TimeInvariantWorldModel:
+    def fit(
+        self,
+        data: TrajectoryDataset,
+        *,
+        checkpoint_path: PathLike | None = None,
+        checkpoint_every: int = 1,
+        resume_from: PathLike | None = None,
+    ) -> TimeInvariantWorldModel:
         """
         Train on ``data`` (a held-out share gives the validation loss in ``history_``).
 
+        With ``checkpoint_path``, the fit is saved there (atomically) every
+        ``checkpoint_every`` epochs and after the last one: weights, normalisation, optimizer
+        and learning-rate-schedule state, both random generators, the history and the epoch.
+        ``resume_from`` continues such a fit: the result is the same, bit for bit on the same
+        device and thread count, as a fit that was never interrupted. The checkpoint must come
+        from a model with the same settings (``n_epochs`` included) fitting the same data;
+        ``resume_from`` and ``checkpoint_path`` may be the same file.
+
         :param data: training trajectories
+        :param checkpoint_path: where to save checkpoints (default: no checkpoints)
+        :param checkpoint_every: epochs between checkpoints
+        :param resume_from: a checkpoint written by an earlier fit, to continue from
         :return: self
+        :raises ValueError: if the checkpoint is from another model configuration or other data
         """
         self._check_data(data)
-        rng = np.random.default_rng(self.seed)
+        checkpoint_every = check_int(checkpoint_every, "checkpoint_every", low=1)
+        with self._fitting():
+            self._fit(data, checkpoint_path, checkpoint_every, resume_from)
+        return self
+
+    def _fit(
+        self,
+        data: TrajectoryDataset,
+        checkpoint_path: PathLike | None,
+        checkpoint_every: int,
+        resume_from: PathLike | None,
+    ) -> None:
+        """The body of :meth:`fit` (arguments checked; the network at its initial weights)."""
         if self.validation_fraction > 0 and len(data) >= 10:
             train, val = data.split(self.validation_fraction, seed=self.seed)
         else:
             train, val = data, None
         self._fit_normalisation(train)
+        steps_per_epoch = max(1, math.ceil(len(train) / self.batch_size))
+        optimizer = th.optim.Adam(self.network.parameters(), lr=self.learning_rate)
+        total_steps = max(steps_per_epoch * self.n_epochs, 1)
+        state = FitState(
+            optimizer,
+            th.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=total_steps),
+            np.random.default_rng(self.seed),
+            th.Generator(device=self.device).manual_seed(self.seed),
+        )
+        use_files = checkpoint_path is not None or resume_from is not None
+        digest = data.digest() if use_files else ""
+        if resume_from is not None:
+            load_checkpoint(resume_from, self, state, digest)
         tensors = self._tensors(train)
         val_tensors = self._tensors(val) if val is not None else None
-        n = len(train)
-        steps_per_epoch = max(1, math.ceil(n / self.batch_size))
-        total_steps = steps_per_epoch * self.n_epochs
-        optimizer = th.optim.Adam(self.network.parameters(), lr=self.learning_rate)
-        scheduler = th.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=max(total_steps, 1))
-        generator = th.Generator(device=self.device)
-        generator.manual_seed(self.seed)
-        history = []
         label = "time-invariant" if self.time_invariant else "baseline"
         bar = tqdm(
-            range(self.n_epochs),
+            range(state.epoch, self.n_epochs),
+            initial=state.epoch,
+            total=self.n_epochs,
             desc=f"fit {label} world model",
             unit="epoch",
             disable=not self.progress_bar,
@@ -307,37 +351,51 @@ class TimeInvariantWorldModel:
             leave=True,
         )
         for epoch in bar:
-            self.network.train()
-            order = th.as_tensor(rng.permutation(n), device=self.device)
-            sums = np.zeros(2)
-            for step in range(steps_per_epoch):
-                rows = order[step * self.batch_size : (step + 1) * self.batch_size]
-                batch = {key: value[rows] for key, value in tensors.items()}
-                loss, loss_perm = self._losses(batch, generator)
-                if loss is None or loss_perm is None:
-                    total = loss_perm if loss is None else loss
-                else:  # the paper's sum for weight 1 (multiplying by 1.0 is exact)
-                    total = self.ordinary_loss_weight * loss + loss_perm
-                assert total is not None
-                optimizer.zero_grad(set_to_none=True)
-                total.backward()
-                th.nn.utils.clip_grad_norm_(self.network.parameters(), self.max_grad_norm)
-                optimizer.step()
-                scheduler.step()
-                sums += [0.0 if x is None else x.item() for x in (loss, loss_perm)]
-            record = {"epoch": epoch + 1}
-            if loss is not None:
-                record["train_loss"] = sums[0] / steps_per_epoch
-            if self.time_invariant:
-                record["train_loss_permuted"] = sums[1] / steps_per_epoch
+            record: dict[str, Any] = {"epoch": epoch + 1}
+            record.update(self._train_epoch(tensors, state, steps_per_epoch))
             if val_tensors is not None:
                 record.update(self._validation_losses(val_tensors))
-            history.append(record)
+            state.history.append(record)
+            state.epoch = epoch + 1
             bar.set_postfix({k: f"{v:.4f}" for k, v in record.items() if k != "epoch"})
+            if checkpoint_path is not None and (
+                state.epoch % checkpoint_every == 0 or state.epoch == self.n_epochs
+            ):
+                save_checkpoint(checkpoint_path, self, state, digest)
         bar.close()
         self.network.eval()
-        self.history_ = pd.DataFrame(history)
-        return self
+        self.history_ = pd.DataFrame(state.history)
+        self.data_metadata_ = _data_facts(data.metadata)
+
+    def _train_epoch(
+        self, tensors: dict[str, th.Tensor], state: FitState, steps_per_epoch: int
+    ) -> dict[str, float]:
+        """One pass over the training trajectories in a random order; the mean losses."""
+        self.network.train()
+        n = len(tensors["lengths"])
+        order = th.as_tensor(state.rng.permutation(n), device=self.device)
+        sums = np.zeros(2)
+        for step in range(steps_per_epoch):
+            rows = order[step * self.batch_size : (step + 1) * self.batch_size]
+            batch = {key: value[rows] for key, value in tensors.items()}
+            loss, loss_perm = self._losses(batch, state.generator)
+            if loss is None or loss_perm is None:
+                total = loss_perm if loss is None else loss
+            else:  # the paper's sum for weight 1 (multiplying by 1.0 is exact)
+                total = self.ordinary_loss_weight * loss + loss_perm
+            assert total is not None
+            state.optimizer.zero_grad(set_to_none=True)
+            total.backward()
+            th.nn.utils.clip_grad_norm_(self.network.parameters(), self.max_grad_norm)
+            state.optimizer.step()
+            state.scheduler.step()
+            sums += [0.0 if x is None else x.item() for x in (loss, loss_perm)]
+        record = {}
+        if self.ordinary_loss_weight > 0:  # with weight 0 it is not computed in training
+            record["train_loss"] = sums[0] / steps_per_epoch
+        if self.time_invariant:
+            record["train_loss_permuted"] = sums[1] / steps_per_epoch
+        return record
 
     @th.no_grad()
     def _validation_losses(self, tensors: dict[str, th.Tensor]) -> dict[str, float]:
@@ -367,8 +425,10 @@ class TimeInvariantWorldModel:
         :return: float32 array (N, T+1, hidden_size); index t is the memory after t transitions,
             index 0 the zero initial memory. Past a trajectory's length the last memory is held.
         """
-        check_is_fitted(self, "obs_mean_")
+        self._check_is_fitted()
         self._check_data(data)
+        invariant_only = check_bool(invariant_only, "invariant_only")
+        batch_size = check_int(batch_size, "batch_size", low=1)
         self.network.eval()
         tensors = self._tensors(data)
         size = self.invariant_size if invariant_only else self.hidden_size
@@ -431,7 +491,7 @@ class TimeInvariantWorldModel:
         :param memory: (..., hidden_size), e.g. from :meth:`memory`
         :return: predicted next observations (..., obs_dim)
         """
-        check_is_fitted(self, "obs_mean_")
+        self._check_is_fitted()
         self.network.eval()
         obs_t, act_t, mem_t, lead = self._encode_inputs(observations, actions, memory)
         delta = self.network.decode(obs_t, act_t, mem_t)
@@ -448,21 +508,15 @@ class TimeInvariantWorldModel:
 
         :param path: destination file
         """
-        check_is_fitted(self, "obs_mean_")
-        arrays = {
-            f"network.{k}": v.detach().cpu().numpy() for k, v in self.network.state_dict().items()
-        }
-        for name in ("obs_mean_", "obs_std_", "delta_mean_", "delta_std_"):
-            arrays[f"normalisation.{name}"] = getattr(self, name)
-        history = self.history_.to_dict(orient="list") if self.history_ is not None else None
-        metadata = {
-            "params": self.get_params(),
-            "observation_space": space_to_dict(self.observation_space),
-            "action_space": space_to_dict(self.action_space),
-            "history": history,
-            "sb3_hiddenparam_version": __version__,
-        }
-        save_archive(path, _ARCHIVE_KIND, arrays, metadata)
+        self._save_archive(
+            path,
+            {f"normalisation.{name}": getattr(self, name) for name in NORMALISATION},
+            {
+                "observation_space": space_to_dict(self.observation_space),
+                "action_space": space_to_dict(self.action_space),
+                "data_metadata": self.data_metadata_,
+            },
+        )
 
     @classmethod
     def load(cls, path: PathLike, device: th.device | str = "auto") -> TimeInvariantWorldModel:
@@ -473,29 +527,33 @@ class TimeInvariantWorldModel:
         :param device: where to put the network
         :return: the fitted model
         """
-        arrays, metadata = load_archive(path, _ARCHIVE_KIND)
-        try:
+        device = check_device(device)
+        arrays, metadata = cls._read_archive(path)
+        with archive_errors(path, cls._archive_kind):
             model = cls(
                 cast(spaces.Box, space_from_dict(metadata["observation_space"])),
                 space_from_dict(metadata["action_space"]),
                 device=device,
                 progress_bar=False,
-                **metadata["params"],
+                **cls._params_from_metadata(metadata),
             )
-            state = {
-                k[len("network.") :]: th.as_tensor(v)
-                for k, v in arrays.items()
-                if k.startswith("network.")
-            }
-            model.network.load_state_dict(state, strict=True)
-            for name in ("obs_mean_", "obs_std_", "delta_mean_", "delta_std_"):
+            model._restore(arrays, metadata)
+            for name in NORMALISATION:
                 value = arrays[f"normalisation.{name}"]
                 if value.shape != (model.obs_dim,):
                     raise ValueError(f"normalisation {name} has shape {value.shape}")
                 setattr(model, name, value)
-        except (KeyError, TypeError, RuntimeError, ValueError) as error:
-            raise ValueError(f"{path} does not hold a valid {_ARCHIVE_KIND}: {error}") from error
-        history = metadata.get("history")
-        model.history_ = pd.DataFrame(history) if history is not None else None
-        model.network.eval()
+            model.data_metadata_ = metadata.get("data_metadata")
         return model
+
+
+def _data_facts(metadata: dict[str, Any]) -> dict[str, Any]:
+    """The ``DATA_FACTS`` entries of a dataset's metadata that JSON can hold."""
+    facts = {}
+    for name in DATA_FACTS:
+        if name in metadata:
+            try:
+                facts[name] = json.loads(json.dumps(metadata[name], allow_nan=False))
+            except (TypeError, ValueError):
+                continue
+    return facts

@@ -42,7 +42,7 @@ TINY_EMBEDDER = MappingProxyType(
     {
         "embedding_dim": 4,
         "n_memories": 64,
-        "n_pairs": 16,
+        "n_state_action_pairs": 16,
         "hidden_sizes": (16,),
         "batch_size": 32,
         "n_steps": 20,

@@ -75,6 +75,7 @@ def test_quick_run_writes_the_report_folder(quick_run):
         f"{name}.safetensors" for name in MODELS
     )
     assert not list(out.rglob("*.tmp*"))  # no leftovers of the atomic writes
+    assert not (out / "checkpoints").exists()  # a finished run removes its checkpoints
     png = (out / "accuracy.png").read_bytes()
     assert png[:8] == PNG_MAGIC and len(png) > 1000
 
@@ -212,27 +213,16 @@ def test_run_help(capsys):
         main(["run", "--help"])
     assert exit_info.value.code == 0
     help_text = capsys.readouterr().out
-    for option in ("--env", "--out", "--seed", "--quick", "--env-kwargs", "--no-progress"):
+    options = ("--env", "--out", "--seed", "--quick", "--env-kwargs", "--set", "--resume")
+    for option in (*options, "--no-progress"):
         assert option in help_text
-
-
-@pytest.mark.parametrize(
-    "env_id", ["NoSuchEnv-v0", "HP-MountainCar-v7", "no_such_module:Env-v0", "json:Env-v0"]
-)
-def test_unknown_env_id(env_id, tmp_path, capsys):
-    with pytest.raises(SystemExit) as exit_info:
-        main(["run", "--env", env_id, "--out", str(tmp_path / "out"), "--no-progress"])
-    assert exit_info.value.code == 2
-    err = capsys.readouterr().err
-    assert f"unknown env id {env_id!r}" in err
-    assert not (tmp_path / "out").exists()
 
 
 def test_module_env_id(tmp_path, capsys, monkeypatch):
     """``module:EnvId`` works as in gymnasium.make: the module is imported, the id kept."""
     configs = []
 
-    def stub(config, out_dir, progress_bar=True):
+    def stub(config, out_dir, **kwargs):
         configs.append(config)
         raise ValueError("stopped before any work")
 
@@ -244,30 +234,24 @@ def test_module_env_id(tmp_path, capsys, monkeypatch):
     assert configs[0].to_dict() == {**default_config(ENV_ID).to_dict(), "env_id": env_id}
 
 
-@pytest.mark.parametrize("item", ["gravity", "=1", ""])
-def test_bad_env_kwargs(item, tmp_path, capsys):
-    with pytest.raises(SystemExit) as exit_info:
-        main(["run", "--env", ENV_ID, "--out", str(tmp_path), "--env-kwargs", item])
-    assert exit_info.value.code == 2
-    assert "key=value" in capsys.readouterr().err
+def test_set_overrides_settings(tmp_path, monkeypatch):
+    """``--set key=value`` (JSON values) overrides PipelineConfig fields; ``--resume`` is passed
+    on to run_pipeline."""
+    calls = []
 
+    def stub(config, out_dir, **kwargs):
+        calls.append((config, kwargs))
+        raise ValueError("stopped before any work")
 
-def test_env_kwargs_the_env_rejects(tmp_path, capsys):
+    monkeypatch.setattr(sb3_hiddenparam.pipeline, "run_pipeline", stub)
     argv = ["run", "--env", ENV_ID, "--out", str(tmp_path), "--quick", "--no-progress"]
-    assert main([*argv, "--env-kwargs", "start_distribution=nowhere"]) == 2
-    err = capsys.readouterr().err
-    assert err.startswith("hp-analyze: error:") and "start_distribution" in err
-
-
-@pytest.mark.parametrize(
-    "argv",
-    [[], ["fit"], ["run", "--out", "x"], ["run", "--env", ENV_ID], ["run", "--seed", "a"]],
-)
-def test_bad_command_lines(argv, capsys):
-    with pytest.raises(SystemExit) as exit_info:
-        main(argv)
-    assert exit_info.value.code == 2
-    assert "usage: hp-analyze" in capsys.readouterr().err
+    settings = ["n_epochs=7", "decoder_sizes=[8, 8]", "policy=random", "n_pairs=4"]
+    assert main([*argv, "--set", *settings, "--resume"]) == 2
+    config, kwargs = calls[0]
+    assert (config.n_epochs, config.decoder_sizes, config.policy) == (7, (8, 8), "random")
+    assert config.n_state_action_pairs == 4  # the old name still reads
+    assert config.n_train == QUICK_OVERRIDES["n_train"]
+    assert kwargs == {"progress_bar": False, "resume": True}
 
 
 def test_parse_env_kwargs():

@@ -1,4 +1,3 @@
-import struct
 import warnings
 
 import numpy as np
@@ -6,12 +5,8 @@ import pandas as pd
 import pytest
 import torch as th
 
-from sb3_hiddenparam import (
-    LatentBisimEmbedder,
-    NotFittedError,
-    TimeInvariantWorldModel,
-    collect_trajectories,
-)
+from sb3_hiddenparam import LatentBisimEmbedder, TimeInvariantWorldModel
+from sb3_hiddenparam.io import load_archive, save_archive
 
 
 @pytest.fixture(scope="module")
@@ -81,39 +76,6 @@ def test_seeded_fit_is_reproducible(ti_model, hp_data, embedder_kwargs, embedder
     assert not np.array_equal(other.transform(memory), embedder.transform(memory))
 
 
-def test_not_fitted(ti_model, tmp_path):
-    embedder = LatentBisimEmbedder(ti_model, progress_bar=False)
-    with pytest.raises(NotFittedError, match="not fitted"):
-        embedder.transform(np.zeros((2, 8)))
-    with pytest.raises(ValueError, match="not fitted"):
-        embedder.pairwise_distances(np.zeros((2, 8)), np.zeros((2, 8)))
-    with pytest.raises(NotFittedError):
-        embedder.save(tmp_path / "embedder.safetensors")
-
-
-def test_needs_a_fitted_world_model(hp_data, wm_kwargs):
-    with pytest.raises(TypeError, match="TimeInvariantWorldModel"):
-        LatentBisimEmbedder("model")
-    unfitted = TimeInvariantWorldModel(hp_data.observation_space, hp_data.action_space, **wm_kwargs)
-    with pytest.raises(NotFittedError):
-        LatentBisimEmbedder(unfitted)
-
-
-@pytest.mark.parametrize(
-    "name, value",
-    [("embedding_dim", 0), ("n_memories", 1), ("n_pairs", 0), ("batch_size", 1), ("n_steps", -1)],
-)
-def test_bad_settings(ti_model, name, value):
-    with pytest.raises(ValueError, match=name):
-        LatentBisimEmbedder(ti_model, **{name: value})
-
-
-def test_fit_on_data_from_another_env(ti_model, embedder_kwargs):
-    cartpole = collect_trajectories("CartPole-v1", 4, 3, progress_bar=False)
-    with pytest.raises(ValueError, match="obs_dim"):
-        LatentBisimEmbedder(ti_model, **embedder_kwargs).fit(cartpole)
-
-
 # ---------------------------------------------------------------------- transform
 @pytest.mark.parametrize("lead", [(), (1,), (5,), (3, 4), (2, 3, 4)])
 def test_transform_any_leading_shape(any_embedder, lead):
@@ -141,24 +103,6 @@ def test_split_embedding_ignores_the_regular_memory(split_embedder):
     np.testing.assert_array_equal(split_embedder.transform(other), split_embedder.transform(memory))
     distances = split_embedder.pairwise_distances(memory, other)
     np.testing.assert_allclose(np.diag(distances), 0.0, atol=1e-6)
-
-
-@pytest.mark.parametrize(
-    "memory",
-    [np.zeros((3, 7)), np.zeros((3, 9)), np.zeros(3), np.full((3, 8), np.nan), np.zeros(())],
-    ids=["smaller", "larger", "1d-wrong", "nan", "scalar"],
-)
-def test_transform_rejects_bad_memory(embedder, memory):
-    with pytest.raises(ValueError, match="memory"):
-        embedder.transform(memory)
-
-
-def test_pairwise_distances_reject_bad_memory(embedder):
-    good = np.zeros((2, 8))
-    with pytest.raises(ValueError, match="memory_a"):
-        embedder.pairwise_distances(np.zeros((2, 7)), good)
-    with pytest.raises(ValueError, match="memory_b"):
-        embedder.pairwise_distances(good, np.full((2, 8), np.inf))
 
 
 # ---------------------------------------------------------------------- distances
@@ -240,27 +184,15 @@ def test_load_with_another_world_model(embedder, baseline_model, split_embedder,
             LatentBisimEmbedder.load(path, other)
 
 
-def test_tampered_embedder_file(embedder, ti_model, tmp_path):
+def test_archives_with_the_old_parameter_name_load(embedder, hp_data, tmp_path):
+    """Archives of 0.1 stored ``n_pairs``; they load as ``n_state_action_pairs``."""
     path = tmp_path / "embedder.safetensors"
     embedder.save(path)
-    raw = bytearray(path.read_bytes())
-    header_end = 8 + struct.unpack("<Q", raw[:8])[0]
-    middle = header_end + (len(raw) - header_end) // 2
-    raw[middle : middle + 2] = bytes(b ^ 0xFF for b in raw[middle : middle + 2])
-    path.write_bytes(bytes(raw))
-    with pytest.raises(ValueError, match="checksum"):
-        LatentBisimEmbedder.load(path, ti_model)
-
-
-def test_truncated_embedder_file(embedder, ti_model, tmp_path):
-    path = tmp_path / "embedder.safetensors"
-    embedder.save(path)
-    path.write_bytes(path.read_bytes()[:-10])
-    with pytest.raises(ValueError, match="truncated or corrupted"):
-        LatentBisimEmbedder.load(path, ti_model)
-
-
-def test_other_archives_are_rejected(ti_model, hp_data, tmp_path):
-    ti_model.save(tmp_path / "model.safetensors")
-    with pytest.raises(ValueError, match="TimeInvariantWorldModel"):
-        LatentBisimEmbedder.load(tmp_path / "model.safetensors", ti_model)
+    arrays, metadata = load_archive(path, "LatentBisimEmbedder")
+    params = metadata["params"]
+    params["n_pairs"] = params.pop("n_state_action_pairs")
+    save_archive(path, "LatentBisimEmbedder", arrays, metadata)
+    loaded = LatentBisimEmbedder.load(path, embedder.world_model)
+    assert loaded.n_state_action_pairs == embedder.n_state_action_pairs == 16
+    memory = embedder.world_model.memory(hp_data)
+    np.testing.assert_array_equal(loaded.transform(memory), embedder.transform(memory))

@@ -1,7 +1,9 @@
 import numpy as np
 import pandas as pd
 import pytest
+from sklearn.base import clone
 
+from sb3_hiddenparam import TimeInvariantWorldModel, TrajectoryDataset, collect_trajectories
 from sb3_hiddenparam.analysis import (
     FEATURE_SETS,
     evaluate_hidden_param_estimation,
@@ -9,6 +11,7 @@ from sb3_hiddenparam.analysis import (
     knn_scores,
     parameter_task,
     summarize_estimation,
+    training_policy,
 )
 
 ENV_ID = "HP-MountainCar-v0"
@@ -176,32 +179,58 @@ def test_evaluate_continuous_prior(baseline_model, ti_model, embedder):
     assert (results["value"] >= 0).all() and (results["value"] <= 1).all()
 
 
-@pytest.mark.parametrize(
-    "changes",
-    [{"n_seeds": 0}, {"n_labelled": 4}, {"n_test": 0}],
-)
-def test_evaluate_rejects_bad_sizes(baseline_model, ti_model, embedder, changes):
-    sizes = {"n_seeds": 1, "n_labelled": 5, "n_test": 5, **changes}
-    with pytest.raises(ValueError, match="n_seeds"):
-        evaluate_hidden_param_estimation(
-            ENV_ID, baseline_model, ti_model, embedder, horizon=3, progress_bar=False, **sizes
-        )
+def evaluate(baseline, time_invariant, embedder, **kwargs) -> pd.DataFrame:
+    sizes = {"horizon": 4, "n_seeds": 1, "n_labelled": 6, "n_test": 12, "seed": 1}
+    return evaluate_hidden_param_estimation(
+        ENV_ID, baseline, time_invariant, embedder, progress_bar=False, **{**sizes, **kwargs}
+    )
 
 
-def test_evaluate_unknown_parameter(baseline_model, ti_model, embedder):
-    with pytest.raises((KeyError, ValueError), match="friction"):
-        evaluate_hidden_param_estimation(
-            ENV_ID,
-            baseline_model,
-            ti_model,
-            embedder,
-            horizon=2,
-            n_seeds=1,
-            n_labelled=5,
-            n_test=2,
-            parameter="friction",
-            progress_bar=False,
-        )
+def test_models_remember_the_collection_policy(hp_data, ti_model, baseline_model, tmp_path):
+    assert hp_data.metadata["policy"] == "sticky"
+    assert ti_model.data_metadata_["policy"] == "sticky"
+    assert ti_model.data_metadata_["hold_probability"] == 0.8
+    assert training_policy(baseline_model, ti_model) == ("sticky", 0.8)
+    ti_model.save(tmp_path / "model.safetensors")
+    loaded = TimeInvariantWorldModel.load(tmp_path / "model.safetensors")
+    assert loaded.data_metadata_ == ti_model.data_metadata_
+
+
+def test_the_evaluation_uses_the_training_policy_by_default(
+    baseline_model, ti_model, embedder, monkeypatch
+):
+    """Left out, the policy is the one the world models were trained on (sticky, 0.8)."""
+    import sb3_hiddenparam.analysis.probe as probe
+
+    used = []
+
+    def spy(*args, **kwargs):
+        used.append((kwargs["policy"], kwargs["hold_probability"]))
+        return collect_trajectories(*args, **kwargs)
+
+    monkeypatch.setattr(probe, "collect_trajectories", spy)
+    default = evaluate(baseline_model, ti_model, embedder)
+    explicit = evaluate(baseline_model, ti_model, embedder, policy="sticky", hold_probability=0.8)
+    pd.testing.assert_frame_equal(default, explicit)
+    evaluate(baseline_model, ti_model, embedder, policy="random")
+    evaluate(baseline_model, ti_model, embedder, hold_probability=0.3)
+    assert used == [("sticky", 0.8), ("sticky", 0.8), ("random", 0.8), ("sticky", 0.3)]
+
+
+def refit_on(data, model: TimeInvariantWorldModel) -> TimeInvariantWorldModel:
+    return clone(model).fit(data)
+
+
+def test_the_training_policy_of_other_data(hp_data, baseline_model, ti_model):
+    random_data = collect_trajectories(ENV_ID, 20, 4, policy="random", progress_bar=False)
+    on_random = refit_on(random_data, baseline_model)
+    assert training_policy(on_random) == ("random", 0.8)
+    slow = collect_trajectories(ENV_ID, 20, 4, hold_probability=0.5, progress_bar=False)
+    assert training_policy(refit_on(slow, ti_model)) == ("sticky", 0.5)
+    unlabelled = TrajectoryDataset(hp_data.observations, hp_data.actions, lengths=hp_data.lengths)
+    assert training_policy(refit_on(unlabelled, ti_model)) == ("sticky", 0.8)  # the default
+    with pytest.raises(ValueError, match="different policies"):
+        training_policy(on_random, ti_model)
 
 
 # ---------------------------------------------------------------------- summary

@@ -1,15 +1,12 @@
-import struct
 import warnings
 
 import numpy as np
 import pandas as pd
 import pytest
-from gymnasium import spaces
 from safetensors import safe_open
 from safetensors.numpy import load_file
 
 from sb3_hiddenparam import (
-    NotFittedError,
     TimeInvariantWorldModel,
     TrajectoryDataset,
     collect_trajectories,
@@ -113,29 +110,6 @@ def test_seeded_fit_is_reproducible(hp_data, wm_kwargs):
     assert not np.array_equal(a.memory(hp_data), c.memory(hp_data))
 
 
-@pytest.mark.parametrize(
-    "changes, field",
-    [
-        ({"hidden_size": 0}, "hidden_size"),
-        ({"invariant_size": 0}, "invariant_size"),
-        ({"invariant_size": 9}, "invariant_size"),
-        ({"memory_input": "observation"}, "memory_input"),
-        ({"validation_fraction": 1.0}, "validation_fraction"),
-        ({"ordinary_loss_weight": -0.5}, "ordinary_loss_weight"),
-        ({"ordinary_loss_weight": float("nan")}, "ordinary_loss_weight"),
-        ({"ordinary_loss_weight": 0.0, "time_invariant": False}, "ordinary_loss_weight"),
-    ],
-)
-def test_bad_settings(hp_data, wm_kwargs, changes, field):
-    with pytest.raises(ValueError, match=field):
-        make_model(hp_data, wm_kwargs, **changes)
-
-
-def test_bad_spaces(wm_kwargs):
-    with pytest.raises(TypeError, match="observation_space"):
-        TimeInvariantWorldModel(spaces.Discrete(3), spaces.Discrete(3), **wm_kwargs)
-
-
 # ---------------------------------------------------------------------- memory
 def test_memory_shape_and_initial_zeros(model, hp_data):
     memory = model.memory(hp_data)
@@ -219,84 +193,6 @@ def test_predict_from_memory(model, hp_data):
     assert np.isfinite(pred).all()
 
 
-def test_not_fitted(hp_data, wm_kwargs, tmp_path):
-    model = make_model(hp_data, wm_kwargs)
-    with pytest.raises(NotFittedError, match="not fitted"):
-        model.predict(np.zeros(2), 0, np.zeros(8))
-    with pytest.raises(ValueError, match="not fitted"):
-        model.memory(hp_data)
-    with pytest.raises(NotFittedError):
-        model.save(tmp_path / "model.safetensors")
-    assert not (tmp_path / "model.safetensors").exists()
-
-
-OBS = np.zeros((4, 2), np.float32)
-ACT = np.zeros(4, np.int64)
-MEM = np.zeros((4, 8), np.float32)
-
-
-@pytest.mark.parametrize(
-    "obs, act, mem, field",
-    [
-        (OBS, ACT, MEM[:, :7], "memory"),
-        (OBS, ACT, MEM[:3], "memory"),
-        (OBS, ACT, np.full((4, 8), np.inf), "memory"),
-        (OBS, ACT, "memory", "memory"),
-        (OBS, ACT[:3], MEM, "actions"),
-        (OBS, ACT[:, None], MEM, "actions"),
-        (OBS, ACT + 3, MEM, "actions"),
-        (OBS, ACT - 1, MEM, "actions"),
-        (OBS, ACT + 0.5, MEM, "actions"),
-        (OBS, np.full(4, np.nan), MEM, "actions"),
-        (np.full((4, 2), np.nan), ACT, MEM, "observations"),
-        (np.zeros((4, 3)), ACT, MEM, "observations"),
-    ],
-    ids=[
-        "memory-size",
-        "memory-rows",
-        "memory-inf",
-        "memory-str",
-        "actions-rows",
-        "actions-2d",
-        "actions-too-large",
-        "actions-negative",
-        "actions-fraction",
-        "actions-nan",
-        "observations-nan",
-        "observations-size",
-    ],
-)
-def test_predict_validates_inputs(ti_model, obs, act, mem, field):
-    with pytest.raises((ValueError, TypeError), match=field):
-        ti_model.predict(obs, act, mem)
-
-
-def test_data_from_another_env(ti_model, pendulum_data):
-    cartpole = collect_trajectories("CartPole-v1", 4, 3, progress_bar=False)
-    for data in (cartpole, pendulum_data):
-        with pytest.raises(ValueError, match="obs_dim"):
-            ti_model.memory(data)
-    with pytest.raises(TypeError, match="TrajectoryDataset"):
-        ti_model.memory(np.zeros((4, 3, 2)))
-
-
-def test_data_with_box_actions(ti_model, hp_data):
-    box = TrajectoryDataset(hp_data.observations, hp_data.actions[..., None].astype(np.float32))
-    with pytest.raises(ValueError, match="action_space"):
-        ti_model.memory(box)
-
-
-def test_data_with_a_larger_discrete_space(ti_model, hp_data, wm_kwargs):
-    actions = hp_data.actions.copy()
-    actions[0, 0] = 3  # a Discrete(4) dataset for a Discrete(3) model
-    wider = TrajectoryDataset(hp_data.observations, actions, lengths=hp_data.lengths)
-    assert wider.action_space == spaces.Discrete(4)
-    with pytest.raises(ValueError, match="action"):
-        ti_model.memory(wider)
-    with pytest.raises(ValueError, match="action"):
-        make_model(hp_data, wm_kwargs).fit(wider)
-
-
 # ---------------------------------------------------------------------- files
 def test_save_load_round_trip(model, hp_data, tmp_path):
     path = tmp_path / "model.safetensors"
@@ -315,47 +211,6 @@ def test_save_load_round_trip(model, hp_data, tmp_path):
     )
     args = (hp_data.observations[:, :-1], hp_data.actions, memory[:, :-1])
     np.testing.assert_array_equal(loaded.predict(*args), model.predict(*args))
-
-
-def test_saved_file_is_safetensors(ti_model, tmp_path):
-    path = tmp_path / "model.safetensors"
-    ti_model.save(path)
-    raw = path.read_bytes()
-    (n,) = struct.unpack("<Q", raw[:8])
-    assert raw[8:9] == b"{" and 8 + n <= len(raw)
-    with safe_open(path, framework="numpy") as file:
-        assert file.metadata()["kind"] == "TimeInvariantWorldModel"
-
-
-@pytest.mark.parametrize("keep", [0, 8, 100, -50])
-def test_truncated_model_file(ti_model, tmp_path, keep):
-    path = tmp_path / "model.safetensors"
-    ti_model.save(path)
-    raw = path.read_bytes()
-    path.write_bytes(raw[: keep % len(raw)])
-    with pytest.raises(ValueError, match="truncated or corrupted"):
-        TimeInvariantWorldModel.load(path)
-
-
-def test_tampered_model_file(ti_model, tmp_path):
-    path = tmp_path / "model.safetensors"
-    ti_model.save(path)
-    raw = bytearray(path.read_bytes())
-    header_end = 8 + struct.unpack("<Q", raw[:8])[0]
-    middle = header_end + (len(raw) - header_end) // 2
-    raw[middle] ^= 0x01
-    path.write_bytes(bytes(raw))
-    with pytest.raises(ValueError, match="checksum"):
-        TimeInvariantWorldModel.load(path)
-
-
-def test_other_archives_are_rejected(hp_data, embedder, tmp_path):
-    hp_data.save(tmp_path / "data.safetensors")
-    with pytest.raises(ValueError, match="TrajectoryDataset"):
-        TimeInvariantWorldModel.load(tmp_path / "data.safetensors")
-    embedder.save(tmp_path / "embedder.safetensors")
-    with pytest.raises(ValueError, match="LatentBisimEmbedder"):
-        TimeInvariantWorldModel.load(tmp_path / "embedder.safetensors")
 
 
 def resave(path, out, edit_arrays=None, edit_meta=None):

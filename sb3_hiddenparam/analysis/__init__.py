@@ -7,6 +7,7 @@ from sb3_hiddenparam.analysis.probe import (
     knn_scores,
     parameter_task,
     summarize_estimation,
+    training_policy,
 )
 
 __all__ = [
@@ -16,4 +17,5 @@ __all__ = [
     "knn_scores",
     "parameter_task",
     "summarize_estimation",
+    "training_policy",
 ]

@@ -10,9 +10,14 @@ import pandas as pd
 from sklearn.neighbors import KNeighborsClassifier, KNeighborsRegressor
 from tqdm.auto import tqdm
 
-from sb3_hiddenparam.collect import collect_trajectories
+from sb3_hiddenparam.collect import (
+    DEFAULT_HOLD_PROBABILITY,
+    DEFAULT_POLICY,
+    collect_trajectories,
+)
+from sb3_hiddenparam.common import check_int
 from sb3_hiddenparam.data import TrajectoryDataset
-from sb3_hiddenparam.embedding import LatentBisimEmbedder
+from sb3_hiddenparam.embedding import LatentBisimEmbedder, world_model_digest
 from sb3_hiddenparam.world_model import TimeInvariantWorldModel
 
 #: Names of the three feature sets compared in the paper, in plotting order.
@@ -116,8 +121,8 @@ def evaluate_hidden_param_estimation(
     seed: int = 0,
     parameter: str | None = None,
     env_kwargs: dict[str, Any] | None = None,
-    policy: str | Callable[..., Any] = "random",
-    hold_probability: float = 0.8,
+    policy: str | Callable[..., Any] | None = None,
+    hold_probability: float | None = None,
     progress_bar: bool = True,
 ) -> pd.DataFrame:
     """
@@ -138,17 +143,29 @@ def evaluate_hidden_param_estimation(
     :param seed: base seed; evaluation seed i collects with seed ``seed + 10_000 + i``
     :param parameter: the hidden parameter to estimate (default: the only one)
     :param env_kwargs: env keyword arguments (as used for training, or a shifted prior)
-    :param policy: data-collection policy
-    :param hold_probability: for the ``"sticky"`` policy
+    :param policy: data-collection policy of the evaluation trajectories (default: the one the
+        world models' training data was collected with, from their ``data_metadata_``, else
+        ``"sticky"`` as in ``collect_trajectories`` and the pipeline), so that the models are
+        evaluated on the distribution they were trained on
+    :param hold_probability: for the ``"sticky"`` policy (default: the training data's, else
+        0.8)
     :param progress_bar: show a tqdm bar over seeds
     :return: tidy DataFrame, one row per (seed, features, step): columns ``seed``, ``features``,
         ``step``, ``metric`` (``"accuracy"`` or ``"normalised_mae"``), ``value``
     """
-    if n_seeds < 1 or n_labelled < n_neighbors or n_test < 1:
-        raise ValueError(
-            f"need n_seeds >= 1, n_labelled >= n_neighbors ({n_neighbors}) and n_test >= 1; got "
-            f"n_seeds={n_seeds}, n_labelled={n_labelled}, n_test={n_test}"
-        )
+    _check_models(baseline, time_invariant, embedder)
+    horizon = check_int(horizon, "horizon", low=1)
+    n_seeds = check_int(n_seeds, "n_seeds", low=1)
+    n_neighbors = check_int(n_neighbors, "n_neighbors", low=1)
+    n_labelled = check_int(n_labelled, "n_labelled", low=n_neighbors)
+    n_test = check_int(n_test, "n_test", low=1)
+    seed = check_int(seed, "seed", low=0)
+    if policy is None:
+        policy, trained_hold = training_policy(baseline, time_invariant)
+        if hold_probability is None:
+            hold_probability = trained_hold
+    if hold_probability is None:
+        hold_probability = DEFAULT_HOLD_PROBABILITY
     rows = []
     for i in tqdm(range(n_seeds), desc="evaluate", unit="seed", disable=not progress_bar):
         eval_seed = seed + 10_000 + i
@@ -189,6 +206,30 @@ def evaluate_hidden_param_estimation(
     return pd.DataFrame(rows)
 
 
+def training_policy(*models: TimeInvariantWorldModel) -> tuple[str, float]:
+    """
+    The collection policy of the data ``models`` were fitted on, from their ``data_metadata_``
+    (``collect_trajectories`` records it); ``("sticky", 0.8)``, the defaults, when the data
+    did not say (e.g. a replay buffer, or an archive from 0.1) or named a callable policy.
+
+    :param models: fitted world models
+    :return: ``(policy, hold_probability)``
+    :raises ValueError: if the models were fitted on data from different policies
+    """
+    found = set()
+    for model in models:
+        meta = model.data_metadata_ or {}
+        if meta.get("policy") in ("random", "sticky"):
+            hold = meta.get("hold_probability")
+            found.add((meta["policy"], DEFAULT_HOLD_PROBABILITY if hold is None else float(hold)))
+    if len(found) > 1:
+        raise ValueError(
+            f"the world models were fitted on data from different policies {sorted(found)}; pass "
+            "policy= (and hold_probability=) to evaluate_hidden_param_estimation"
+        )
+    return found.pop() if found else (DEFAULT_POLICY, DEFAULT_HOLD_PROBABILITY)
+
+
 def summarize_estimation(results: pd.DataFrame) -> pd.DataFrame:
     """
     Mean and spread over seeds of :func:`evaluate_hidden_param_estimation`'s results.
@@ -203,6 +244,25 @@ def summarize_estimation(results: pd.DataFrame) -> pd.DataFrame:
         ["features", "step"], key=lambda c: c.map(order) if c.name == "features" else c
     )
     return summary.reset_index(drop=True)
+
+
+def _check_models(baseline: Any, time_invariant: Any, embedder: Any) -> None:
+    """Raise unless the three are fitted models and the embedder belongs to ``time_invariant``."""
+    for name, model, kind in (
+        ("baseline", baseline, TimeInvariantWorldModel),
+        ("time_invariant", time_invariant, TimeInvariantWorldModel),
+        ("embedder", embedder, LatentBisimEmbedder),
+    ):
+        if not isinstance(model, kind):
+            raise TypeError(f"{name} must be a fitted {kind.__name__}, got {type(model).__name__}")
+        model._check_is_fitted()
+    if embedder.world_model is not time_invariant and world_model_digest(
+        embedder.world_model
+    ) != world_model_digest(time_invariant):
+        raise ValueError(
+            "embedder was fitted on another world model than time_invariant (weights differ); "
+            "pass the world model the embedder was fitted on"
+        )
 
 
 def _only_parameter(data: TrajectoryDataset) -> str:

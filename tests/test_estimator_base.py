@@ -1,0 +1,175 @@
+"""The estimator base both models share: parameters, set_params, clone, the fitted check."""
+
+import inspect
+import json
+
+import numpy as np
+import pytest
+import sklearn.exceptions
+import torch as th
+from sklearn.base import clone
+from sklearn.utils.validation import check_is_fitted
+
+from sb3_hiddenparam import LatentBisimEmbedder, NotFittedError, TimeInvariantWorldModel
+from sb3_hiddenparam.base import BaseEstimator
+
+
+@pytest.fixture(params=["world_model", "embedder"])
+def fitted(request, ti_model, embedder):
+    return ti_model if request.param == "world_model" else embedder
+
+
+def constructor_names(cls) -> list[str]:
+    return [name for name in inspect.signature(cls.__init__).parameters if name != "self"]
+
+
+def not_fitted_call(model):
+    """A call that needs a fitted model."""
+    if isinstance(model, TimeInvariantWorldModel):
+        return lambda: model.predict(np.zeros(2), 0, np.zeros(model.hidden_size))
+    return lambda: model.transform(np.zeros((1, model.world_model.hidden_size)))
+
+
+def test_both_models_share_the_base(fitted):
+    assert isinstance(fitted, BaseEstimator)
+
+
+def test_get_params_returns_every_constructor_argument(fitted, hp_data, ti_model):
+    params = fitted.get_params()
+    assert list(params) == constructor_names(type(fitted))
+    assert params == fitted.get_params(deep=False)
+    if isinstance(fitted, TimeInvariantWorldModel):
+        assert params["observation_space"] == hp_data.observation_space
+        assert params["device"] == th.device("cpu") and params["progress_bar"] is False
+        assert params["invariant_size"] is None  # as given: all units
+    else:
+        assert params["world_model"] is ti_model and params["n_state_action_pairs"] == 16
+    rebuilt = type(fitted)(**params)
+    assert rebuilt.get_params() == params
+    assert not rebuilt.__sklearn_is_fitted__()
+
+
+def test_saved_params_are_json_and_leave_out_spaces_device_and_world_model(fitted):
+    saved = fitted._saved_params()
+    assert json.loads(json.dumps(saved)) == saved
+    unsaved = {"observation_space", "action_space", "device", "progress_bar", "world_model"}
+    assert set(saved) == set(fitted.get_params()) - unsaved
+    assert (
+        repr(fitted)
+        == f"{type(fitted).__name__}(" + ", ".join(f"{k}={v!r}" for k, v in saved.items()) + ")"
+    )
+
+
+def test_clone_is_unfitted_with_equal_params(fitted, hp_data):
+    copy = clone(fitted)
+    assert type(copy) is type(fitted) and copy is not fitted
+    assert copy.get_params() == fitted.get_params()
+    assert copy.network is not fitted.network
+    assert not copy.__sklearn_is_fitted__() and copy.history_ is None
+    with pytest.raises(NotFittedError):
+        not_fitted_call(copy)()
+    if isinstance(fitted, LatentBisimEmbedder):
+        assert copy.world_model is fitted.world_model  # a fitted input, not copied
+    else:
+        assert copy.observation_space is not fitted.observation_space  # deep-copied
+    # an exact clone: the same seed gives the same fit
+    refit = copy.fit(hp_data)
+    for (name, a), (_, b) in zip(
+        refit.network.state_dict().items(), fitted.network.state_dict().items(), strict=True
+    ):
+        assert th.equal(a, b), name
+
+
+def test_set_params_rebuilds_the_network(hp_data, wm_kwargs):
+    model = TimeInvariantWorldModel(hp_data.observation_space, hp_data.action_space, **wm_kwargs)
+    model.fit(hp_data)
+    assert model.set_params(hidden_size=4, decoder_sizes=(8, 8)) is model
+    assert model.hidden_size == 4 and model.invariant_size == 4  # None: all units, as before
+    assert model.network.gru.hidden_size == 4 and model.network.decoder_input.out_features == 8
+    assert not model.__sklearn_is_fitted__() and model.history_ is None
+    with pytest.raises(NotFittedError):
+        model.memory(hp_data)
+    assert model.fit(hp_data).memory(hp_data).shape == (len(hp_data), hp_data.horizon + 1, 4)
+    fresh = TimeInvariantWorldModel(
+        hp_data.observation_space,
+        hp_data.action_space,
+        **{**wm_kwargs, "hidden_size": 4, "decoder_sizes": (8, 8)},
+    ).fit(hp_data)
+    np.testing.assert_array_equal(model.memory(hp_data), fresh.memory(hp_data))
+
+
+def test_set_params_on_the_embedder(embedder, embedder_kwargs, hp_data):
+    model = clone(embedder).fit(hp_data)
+    model.set_params(embedding_dim=6)
+    assert model.network[-1].out_features == 6 and not model.__sklearn_is_fitted__()
+    assert model.world_model is embedder.world_model
+    assert model.fit(hp_data).transform(np.zeros((2, 8))).shape == (2, 6)
+
+
+def test_set_params_without_arguments_keeps_the_fit(ti_model):
+    before = ti_model.history_
+    assert ti_model.set_params() is ti_model and ti_model.history_ is before
+
+
+@pytest.mark.parametrize(
+    "changes, error, message",
+    [
+        ({"hidden_sizes": (4,)}, ValueError, r"no parameter 'hidden_sizes'; valid parameters: "),
+        ({"hidden_size": 0}, ValueError, "hidden_size must be an integer >= 1"),
+        ({"invariant_size": 99}, ValueError, "invariant_size must lie in"),
+    ],
+)
+def test_a_rejected_set_params_leaves_the_model_as_it_was(
+    ti_model, hp_data, changes, error, message
+):
+    params, memory = ti_model.get_params(), ti_model.memory(hp_data)
+    with pytest.raises(error, match=message):
+        ti_model.set_params(**changes)
+    assert ti_model.get_params() == params
+    np.testing.assert_array_equal(ti_model.memory(hp_data), memory)
+
+
+def test_not_fitted_error_is_sklearns(fitted):
+    unfitted = clone(fitted)
+    for caught in (sklearn.exceptions.NotFittedError, ValueError, AttributeError):
+        with pytest.raises(caught, match=f"This {type(fitted).__name__} is not fitted yet"):
+            not_fitted_call(unfitted)()
+    assert issubclass(NotFittedError, sklearn.exceptions.NotFittedError)
+
+
+def test_sklearn_check_is_fitted(fitted):
+    check_is_fitted(fitted)
+    with pytest.raises(sklearn.exceptions.NotFittedError):
+        check_is_fitted(clone(fitted))
+
+
+def test_fitting_twice_gives_what_fitting_once_does(fitted, hp_data):
+    """fit starts from the seeded initial weights every time (no warm start)."""
+    copy = clone(fitted).fit(hp_data)
+    network = copy.network
+    copy.fit(hp_data)
+    assert copy.network is network  # reset in place
+    for (name, a), (_, b) in zip(
+        copy.network.state_dict().items(), fitted.network.state_dict().items(), strict=True
+    ):
+        assert th.equal(a, b), name
+
+
+class Boom(Exception):
+    pass
+
+
+def test_a_failed_fit_leaves_the_model_unfitted(fitted, hp_data, monkeypatch, tmp_path):
+    copy = clone(fitted).fit(hp_data)
+    name = "_train_epoch" if isinstance(copy, TimeInvariantWorldModel) else "_predictions"
+
+    def fail(*args, **kwargs):
+        raise Boom
+
+    monkeypatch.setattr(copy, name, fail)
+    with pytest.raises(Boom):
+        copy.fit(hp_data)
+    assert not copy.__sklearn_is_fitted__() and copy.history_ is None
+    with pytest.raises(NotFittedError):
+        copy.save(tmp_path / "model.safetensors")
+    assert not list(tmp_path.iterdir())

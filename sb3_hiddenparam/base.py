@@ -46,18 +46,34 @@ def check_device(device: Any) -> th.device:
 
 
 def history_to_json(history: pd.DataFrame | None) -> dict[str, list] | None:
-    """A training history as JSON-serialisable columns (``None`` stays ``None``)."""
+    """
+    A training history as JSON-serialisable columns.
+
+    :param history: the history (``None`` stays ``None``)
+    :return: column name -> values
+    """
     return None if history is None else history.to_dict(orient="list")
 
 
 def history_from_json(history: Any) -> pd.DataFrame | None:
-    """Undo :func:`history_to_json` (columns or a list of per-epoch records)."""
+    """
+    Undo :func:`history_to_json`.
+
+    :param history: columns, a list of per-epoch records, or ``None``
+    :return: the history as a DataFrame, or ``None``
+    """
     return None if history is None else pd.DataFrame(history)
 
 
 @contextmanager
 def archive_errors(path: PathLike, kind: str) -> Iterator[None]:
-    """Turn what a malformed (but checksum-valid) archive raises into one clear ``ValueError``."""
+    """
+    Turn what reading a malformed (but checksum-valid) archive raises into one ``ValueError``
+    that names the file and the kind.
+
+    :param path: the archive
+    :param kind: the kind it should hold
+    """
     try:
         yield
     except (KeyError, TypeError, RuntimeError, ValueError, AttributeError) as error:

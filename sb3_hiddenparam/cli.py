@@ -66,9 +66,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--resume",
         action="store_true",
-        help="continue the unfinished (e.g. killed) run in --out with the same settings: reuse "
-        "its data and fitted models, resume world-model fits from their checkpoints; without "
-        "it, an unfinished run's checkpoints in --out are removed",
+        help="continue the unfinished (e.g. killed) run in --out, which must have had the same "
+        "settings: reuse its data and fitted models and resume the world-model fits from their "
+        "checkpoints, to the same results as an uninterrupted run (with nothing to resume, a "
+        "new run starts); without it, what an unfinished run left in --out is removed",
     )
     run.add_argument("--no-progress", action="store_true", help="hide progress bars")
     return parser

@@ -118,11 +118,22 @@ class RunFolder:
         self.data = self.root / "train_data.safetensors"
 
     def model(self, name: str) -> Path:
-        """Where the fitted model ``name`` is kept until the run finishes."""
+        """
+        Where a fitted model is kept until the run finishes.
+
+        :param name: ``"baseline_world_model"``, ``"time_invariant_world_model"`` or
+            ``"embedder"``
+        :return: its path
+        """
         return self.root / f"{name}.safetensors"
 
     def fit_checkpoint(self, name: str) -> Path:
-        """Where the fit of world model ``name`` saves its checkpoints."""
+        """
+        Where the fit of a world model saves its checkpoints.
+
+        :param name: one of :data:`WORLD_MODELS`
+        :return: its path
+        """
         return self.root / f"{name}.checkpoint.safetensors"
 
     def prepare(self, config: PipelineConfig, resume: bool) -> bool:
@@ -161,7 +172,11 @@ class RunFolder:
         return True
 
     def start(self, config: PipelineConfig) -> None:
-        """Begin a new unfinished run: write its settings."""
+        """
+        Begin a new unfinished run: write its settings (the folder's first file).
+
+        :param config: the run's settings
+        """
         atomic_write_text(self.config, json.dumps(config.to_dict(), indent=2))
 
     def finish(self) -> None:

@@ -51,9 +51,10 @@ class TimeInvariantWorldModel(BaseEstimator):
     sum; 0 trains on permuted memories only, so that the memory cannot keep transient
     information that helps the next prediction (such as the last state change) at all.
 
-    Like SB3's models, the constructor builds the network; ``fit`` learns the weights and the
-    normalisation (attributes ending in ``_``) and returns ``self``, and can checkpoint and
-    resume (``checkpoint_path``, ``resume_from``). :meth:`get_params` returns every argument
+    Like SB3's models, the constructor builds the network (seeded initial weights); ``fit``
+    learns the weights and the normalisation (attributes ending in ``_``), each time from the
+    initial weights, and returns ``self``; it can checkpoint and resume (``checkpoint_path``,
+    ``resume_from``). :meth:`get_params` returns every argument
     below, :meth:`set_params` rebuilds the model (unfitted) with new ones, and
     ``sklearn.base.clone`` gives an unfitted copy.
 

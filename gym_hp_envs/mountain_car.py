@@ -101,8 +101,8 @@ class HPMountainCarEnv(_MountainCarSetup, MountainCarEnv):
     with a *hidden parameter*: the strength of gravity. The dynamics are exactly Gymnasium's
     `MountainCar-v0`, except that the gravity term is multiplied by `gravity_scale`:
 
-    *velocity<sub>t+1</sub> = velocity<sub>t</sub> + (action - 1) * force
-    - cos(3 * position<sub>t</sub>) * gravity * gravity_scale*
+    *velocity<sub>t+1</sub> = velocity<sub>t</sub> + (action - 1) * force -
+    cos(3 * position<sub>t</sub>) * gravity * gravity_scale*
 
     *position<sub>t+1</sub> = position<sub>t</sub> + velocity<sub>t+1</sub>*
 

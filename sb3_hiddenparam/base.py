@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import inspect
+import threading
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from types import MappingProxyType
@@ -21,6 +22,8 @@ from sb3_hiddenparam.type_aliases import PathLike
 from sb3_hiddenparam.version import __version__
 
 SelfBaseEstimator = TypeVar("SelfBaseEstimator", bound="BaseEstimator")
+#: Held while the global torch RNG is seeded to build a network (see ``_init_network``).
+_GLOBAL_RNG_LOCK = threading.Lock()
 
 
 def check_device(device: Any) -> th.device:
@@ -108,31 +111,40 @@ class BaseEstimator:
     _fitted_attributes: ClassVar[tuple[str, ...]] = ("history_",)
 
     network: nn.Module
+    _initial_weights: dict[str, th.Tensor]
     history_: pd.DataFrame | None
     seed: int
     device: th.device
 
     # ------------------------------------------------------------------ network and fit
     def _build_network(self) -> nn.Module:
-        """Build the network from the parameters (:meth:`_new_network` seeds it)."""
+        """Build the network from the parameters (:meth:`_init_network` seeds it)."""
         raise NotImplementedError
 
-    def _new_network(self) -> nn.Module:
-        """The network with its initial weights, seeded by ``seed`` (the global RNG is left as
-        it was), on ``device``."""
-        with th.random.fork_rng(devices=[]):
+    def _init_network(self) -> None:
+        """
+        Build ``self.network`` with its initial weights, seeded by ``seed``, on ``device``, and
+        keep a copy of them for :meth:`_fitting`. The global torch RNG is seeded for this and
+        restored after, under a lock, so models built in several threads at once get the same
+        weights as built one by one.
+        """
+        with _GLOBAL_RNG_LOCK, th.random.fork_rng(devices=[]):
             th.manual_seed(self.seed)
-            return self._build_network().to(self.device)
+            self.network = self._build_network().to(self.device)
+        self._initial_weights = {
+            name: value.detach().clone() for name, value in self.network.state_dict().items()
+        }
 
     @contextmanager
     def _fitting(self) -> Iterator[None]:
         """
-        Around a fit: it starts from the seeded initial weights and no fitted state (so fitting
-        twice gives what fitting once does), and a fit that fails or is interrupted leaves the
-        model unfitted, with no half-fitted state that could be used or saved by mistake.
+        Around a fit: it starts from the initial weights and no fitted state (so fitting twice
+        gives what fitting once does; the weights are copied back, so fits running in threads
+        never touch the global RNG), and a fit that fails or is interrupted leaves the model
+        unfitted, with no half-fitted state that could be used or saved by mistake.
         """
         self._clear_fitted_state()
-        self.network.load_state_dict(self._new_network().state_dict())
+        self.network.load_state_dict(self._initial_weights)
         try:
             yield
         except BaseException:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import hashlib
 from collections.abc import Sequence
 from types import MappingProxyType
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -130,7 +130,7 @@ class LatentBisimEmbedder(BaseEstimator):
         self.progress_bar = check_bool(progress_bar, "progress_bar")
         self.device = world_model.device
         self.input_size = world_model.invariant_size
-        self.network = cast(th.nn.Sequential, self._new_network())
+        self._init_network()
         # fitted state: the representative state-action pairs and the distance scale
         self.pair_obs_: th.Tensor | None = None
         self.pair_act_: th.Tensor | None = None

@@ -157,7 +157,7 @@ class TimeInvariantWorldModel(BaseEstimator):
         self.seed = check_int(seed, "seed", low=0)
         self.progress_bar = check_bool(progress_bar, "progress_bar")
         self.obs_dim = int(observation_space.shape[0])
-        self.network = cast(WorldModelNetwork, self._new_network())
+        self._init_network()
         # fitted state
         self.obs_mean_: np.ndarray | None = None
         self.obs_std_: np.ndarray | None = None

@@ -173,3 +173,28 @@ def test_a_failed_fit_leaves_the_model_unfitted(fitted, hp_data, monkeypatch, tm
     with pytest.raises(NotFittedError):
         copy.save(tmp_path / "model.safetensors")
     assert not list(tmp_path.iterdir())
+
+
+def test_fits_in_threads_at_once_equal_fits_one_by_one(hp_data, wm_kwargs):
+    """fit_concurrently's threads never touch the global RNG (a fit copies its initial weights
+    back rather than building them again), so concurrent fits are the sequential ones."""
+    from sb3_hiddenparam.pipeline import fit_concurrently
+
+    def models():
+        return [
+            TimeInvariantWorldModel(
+                hp_data.observation_space,
+                hp_data.action_space,
+                **{**wm_kwargs, "n_epochs": 1, "hidden_size": 4 + i, "seed": i % 2},
+            )
+            for i in range(4)
+        ]
+
+    one_by_one = [model.fit(hp_data) for model in models()]
+    for _ in range(3):
+        at_once = fit_concurrently(models(), hp_data)
+        for a, b in zip(at_once, one_by_one, strict=True):
+            for (name, x), (_, y) in zip(
+                a.network.state_dict().items(), b.network.state_dict().items(), strict=True
+            ):
+                assert th.equal(x, y), name

@@ -3,8 +3,8 @@ evaluate, and write a report folder."""
 
 from __future__ import annotations
 
+import contextlib
 import json
-import shutil
 import time
 from collections.abc import Iterator, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -106,7 +106,8 @@ class RunFolder:
     The files of a run that is not finished yet, in ``<report folder>/checkpoints/``: the
     settings (``config.json``, written first), the training data, world-model fit checkpoints
     (``<model>.checkpoint.safetensors``, while a fit runs) and the fitted models (as each
-    stage finishes). ``hp-analyze run --resume`` reuses them; a finished run removes them.
+    stage finishes). ``hp-analyze run --resume`` reuses them; a finished run removes them (and
+    the folder, unless it holds files of someone else's, which are never touched).
 
     :param out_dir: the report folder
     """
@@ -147,8 +148,7 @@ class RunFolder:
         :raises ValueError: if the unfinished run had other settings (the message names them)
         """
         if not resume or not self.config.is_file():
-            if self.root.is_dir():
-                shutil.rmtree(self.root)
+            self.remove()
             return False
         try:
             saved = PipelineConfig.from_dict(json.loads(self.config.read_text())).to_dict()
@@ -179,10 +179,33 @@ class RunFolder:
         """
         atomic_write_text(self.config, json.dumps(config.to_dict(), indent=2))
 
+    def files(self) -> list[Path]:
+        """Every file a run may keep here (the settings last: they mark an unfinished run)."""
+        names = [*WORLD_MODELS, "embedder"]
+        return [
+            self.data,
+            *(self.fit_checkpoint(name) for name in WORLD_MODELS),
+            *(self.model(name) for name in names),
+            self.config,
+        ]
+
+    def remove(self) -> None:
+        """
+        Remove the run's files, and the folder if nothing else is in it: files of anyone
+        else's in a ``checkpoints/`` folder of the report folder are left alone.
+        """
+        if not self.root.is_dir():
+            return
+        for path in self.files():
+            for leftover in self.root.glob(f".{path.name}.*.tmp"):  # of a killed atomic write
+                leftover.unlink(missing_ok=True)
+            path.unlink(missing_ok=True)
+        with contextlib.suppress(OSError):  # not empty: not only ours
+            self.root.rmdir()
+
     def finish(self) -> None:
-        """Remove the folder: the run is complete and its report written."""
-        if self.root.is_dir():
-            shutil.rmtree(self.root)
+        """The run is complete and its report written: remove its files (:meth:`remove`)."""
+        self.remove()
 
 
 @dataclass

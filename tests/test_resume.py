@@ -195,8 +195,20 @@ def test_a_new_run_removes_what_an_unfinished_one_left(tmp_path):
     folder.start(quick_config(n_epochs=5))
     stale = folder.fit_checkpoint(WORLD_MODELS[0])
     stale.write_bytes(b"from an older run")
+    leftover = folder.root / f".{stale.name}.abc123.tmp"  # an atomic write that was killed
+    leftover.write_bytes(b"half")
     result = run_pipeline(quick_config(), tmp_path, progress_bar=False)
     assert result.stages[WORLD_MODELS[0]] == "fitted" and not folder.root.exists()
+
+
+def test_only_the_runs_own_files_are_removed(tmp_path):
+    """A checkpoints/ folder of someone else's in the report folder keeps their files."""
+    folder = RunFolder(tmp_path)
+    theirs = folder.root / "ppo_100000_steps.zip"
+    folder.root.mkdir()
+    theirs.write_bytes(b"an SB3 checkpoint")
+    run_pipeline(quick_config(), tmp_path, progress_bar=False)
+    assert sorted(p.name for p in folder.root.iterdir()) == [theirs.name]
 
 
 # ---------------------------------------------------------------------- a killed run

@@ -443,10 +443,15 @@ class TimeInvariantWorldModel(BaseEstimator):
             out[start : start + len(memory)] = memory.cpu().numpy()
         return out
 
-    def _encode_inputs(
+    def _check_inputs(
         self, observations: Any, actions: Any, memory: Any
-    ) -> tuple[th.Tensor, th.Tensor, th.Tensor, tuple[int, ...]]:
-        """Validate and normalise ``predict``'s inputs; returns (obs, act, memory, batch shape)."""
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[int, ...]]:
+        """
+        Validate observations, actions and memories of one batch (any leading shape, the same
+        for all three), with errors that name the field and the expected and actual shapes.
+
+        :return: (observations float32, actions, memory float32, leading shape)
+        """
         obs = as_float_array(observations, "observations", last_dim=self.obs_dim)
         lead = obs.shape[:-1]
         mem = as_float_array(memory, "memory", last_dim=self.hidden_size)
@@ -475,6 +480,13 @@ class TimeInvariantWorldModel(BaseEstimator):
                 raise ValueError(
                     f"actions must have shape {(*lead, act.shape[-1])}, got {act.shape}"
                 )
+        return obs, act, mem, lead
+
+    def _encode_inputs(
+        self, observations: Any, actions: Any, memory: Any
+    ) -> tuple[th.Tensor, th.Tensor, th.Tensor, tuple[int, ...]]:
+        """Validate and normalise ``predict``'s inputs; returns (obs, act, memory, batch shape)."""
+        obs, act, mem, lead = self._check_inputs(observations, actions, memory)
         dev = self.device
         obs_t = (th.as_tensor(obs, device=dev) - th.as_tensor(self.obs_mean_, device=dev)) / (
             th.as_tensor(self.obs_std_, device=dev)
@@ -501,6 +513,187 @@ class TimeInvariantWorldModel(BaseEstimator):
         )
         obs = np.asarray(observations, dtype=np.float32)
         return (obs + delta.cpu().numpy()).reshape(*lead, self.obs_dim)
+
+    # ------------------------------------------------------------------ online memory
+    def initial_memory(self, n: int) -> np.ndarray:
+        """
+        The memory before any transition, for ``n`` envs: what :meth:`memory` holds at index 0
+        and what a sub-env's memory is reset to at the start of an episode.
+
+        :param n: number of envs
+        :return: float32 zeros (n, hidden_size)
+        """
+        self._check_is_fitted()
+        n = check_int(n, "n", low=1)
+        return np.zeros((n, self.hidden_size), dtype=np.float32)
+
+    def memory_step(
+        self, memory: Any, observations: Any, actions: Any, next_observations: Any
+    ) -> np.ndarray:
+        """
+        Advance the GRU memory of a batch of envs by one transition each: O(1) per step,
+        where :meth:`memory` reads whole recorded trajectories. Starting from
+        :meth:`initial_memory` and stepping along a trajectory gives, after ``t`` steps,
+        ``memory(data)[:, t]`` (tested to 1e-5 in float32; on the CPU the two are identical),
+        for either ``memory_input``: the inputs are normalised with the fitted statistics exactly as in
+        training, encoded as ``(s_t, a_t, s_{t+1} - s_t)`` (``"transition"``) or
+        ``(s_t, a_t)`` (``"state_action"``, where ``next_observations`` is not read and may
+        be ``None``), and the GRU is applied once. The result is a new array; the inputs are
+        not changed. All rows are advanced: resetting a sub-env's memory at the start of its
+        episode (to :meth:`initial_memory`) is the caller's, and so is passing the true
+        ``s_{t+1}`` of an episode's last transition (under an SB3 ``VecEnv``, which resets a
+        finished sub-env at once, that is ``infos[i]["terminal_observation"]``, not the
+        returned observation). For tensors already on the model's device,
+        :meth:`memory_step_tensor` skips the NumPy conversion and the finiteness checks.
+
+        :param memory: memories (n, hidden_size), e.g. from :meth:`initial_memory` or the
+            previous call (any leading shape works, the same for every argument)
+        :param observations: observations ``s_t`` (n, obs_dim), raw (not normalised: the world
+            model must see what the env returns, so apply it before ``VecNormalize``)
+        :param actions: actions ``a_t``: (n,) integers for a ``Discrete`` action space, else
+            (n, act_dim)
+        :param next_observations: observations ``s_{t+1}`` (n, obs_dim) after ``actions``
+        :return: float32 memories (n, hidden_size) after the transitions
+        :raises ValueError: for a field of the wrong shape (the message names it and gives the
+            expected and actual shapes), non-finite values or actions outside the space
+        """
+        self._check_is_fitted()
+        obs, act, mem, lead = self._check_inputs(observations, actions, memory)
+        next_obs = self._check_next_observations(next_observations, obs.shape)
+        dev = self.device
+        act_shape = (-1, *self._action_shape())
+        with th.inference_mode():
+            out = self._memory_step_torch(
+                th.as_tensor(mem.reshape(-1, self.hidden_size), device=dev),
+                th.as_tensor(obs.reshape(-1, self.obs_dim), device=dev),
+                th.as_tensor(act.reshape(act_shape), device=dev),
+                None
+                if next_obs is None
+                else th.as_tensor(next_obs.reshape(-1, self.obs_dim), device=dev),
+            )
+            return out.cpu().numpy().reshape(*lead, self.hidden_size)
+
+    def memory_step_tensor(
+        self,
+        memory: th.Tensor,
+        observations: th.Tensor,
+        actions: th.Tensor,
+        next_observations: th.Tensor | None,
+    ) -> th.Tensor:
+        """
+        :meth:`memory_step` for callers that hold torch tensors (e.g. on the GPU): the same
+        result, as a tensor on the model's device, with no round trip through NumPy. Inputs
+        on another device or of another float dtype are moved or cast (a copy); the shapes
+        are checked, the values are not checked for NaN or infinity (that would cost a
+        device synchronisation). Runs under ``torch.no_grad()``: the result carries no
+        gradient and may be used as the input of a network being trained.
+
+        :param memory: memories (n, hidden_size)
+        :param observations: raw observations ``s_t`` (n, obs_dim)
+        :param actions: actions ``a_t``: (n,) integers for a ``Discrete`` action space, else
+            (n, act_dim)
+        :param next_observations: observations ``s_{t+1}`` (n, obs_dim) (``None`` allowed for
+            ``memory_input="state_action"``)
+        :return: float32 memories (n, hidden_size) on the model's device
+        :raises TypeError: if an argument is not a tensor
+        :raises ValueError: for a field of the wrong shape (named, with both shapes)
+        """
+        self._check_is_fitted()
+        fields = {"observations": observations, "memory": memory, "actions": actions}
+        if next_observations is not None:
+            fields["next_observations"] = next_observations
+        for name, value in fields.items():
+            if not isinstance(value, th.Tensor):
+                raise TypeError(f"{name} must be a torch.Tensor, got {type(value).__name__}")
+        if observations.ndim != 2:
+            raise ValueError(
+                f"observations must have shape (n, {self.obs_dim}), got {tuple(observations.shape)}"
+            )
+        n = observations.shape[0]
+        expected = {
+            "observations": (n, self.obs_dim),
+            "memory": (n, self.hidden_size),
+            "actions": (n, *self._action_shape()),
+            "next_observations": (n, self.obs_dim),
+        }
+        for name, value in fields.items():
+            if tuple(value.shape) != expected[name]:
+                raise ValueError(
+                    f"{name} must have shape {expected[name]}, got {tuple(value.shape)}"
+                )
+        self._require_next_observations(next_observations)
+        dev = self.device
+        with th.no_grad():
+            return self._memory_step_torch(
+                memory.to(dev, th.float32),
+                observations.to(dev, th.float32),
+                actions.to(dev),
+                None if next_observations is None else next_observations.to(dev, th.float32),
+            )
+
+    def _action_shape(self) -> tuple[int, ...]:
+        """The shape of one action: ``()`` for ``Discrete``, ``(act_dim,)`` for a Box."""
+        if isinstance(self.action_space, spaces.Discrete):
+            return ()
+        return (int(cast(spaces.Box, self.action_space).shape[0]),)
+
+    def _require_next_observations(self, next_observations: Any) -> Any:
+        """Raise if ``next_observations`` is ``None`` where the GRU reads it; return it."""
+        if next_observations is None and self.memory_input == "transition":
+            raise ValueError(
+                "next_observations must be given for memory_input='transition' (the GRU reads "
+                "s_{t+1} - s_t); it may be None only for memory_input='state_action'"
+            )
+        return next_observations
+
+    def _check_next_observations(
+        self, next_observations: Any, shape: tuple[int, ...]
+    ) -> np.ndarray | None:
+        """Validate ``memory_step``'s ``next_observations`` against the observations' shape."""
+        if self._require_next_observations(next_observations) is None:
+            return None
+        next_obs = as_float_array(next_observations, "next_observations", last_dim=self.obs_dim)
+        if next_obs.shape != shape:
+            raise ValueError(
+                f"next_observations must have shape {shape} to match observations, got "
+                f"{next_obs.shape}"
+            )
+        return next_obs
+
+    def _normalisation_tensors(self) -> tuple[th.Tensor, th.Tensor, th.Tensor, th.Tensor]:
+        """``obs_mean_``, ``obs_std_``, ``delta_mean_``, ``delta_std_`` as tensors on the
+        device, built once and kept while those arrays and the device stay the same."""
+        arrays = (self.obs_mean_, self.obs_std_, self.delta_mean_, self.delta_std_)
+        cache = self.__dict__.get("_normalisation_cache")
+        if (
+            cache is None
+            or cache[1] != self.device
+            or any(a is not b for a, b in zip(cache[0], arrays, strict=True))
+        ):
+            mean, std, d_mean, d_std = (th.as_tensor(a, device=self.device) for a in arrays)
+            tensors = (mean, std, d_mean, d_std)
+            cache = (arrays, self.device, tensors)
+            self._normalisation_cache = cache
+        return cache[2]
+
+    def _memory_step_torch(
+        self, memory: th.Tensor, obs: th.Tensor, act: th.Tensor, next_obs: th.Tensor | None
+    ) -> th.Tensor:
+        """
+        One GRU step for checked 2-D tensors on the device (float32 memory and observations,
+        raw actions), with no copies beyond the computation: the same normalisation and
+        encoding as :meth:`_tensors`, then the GRU's own weights applied as one cell step.
+        """
+        obs_mean, obs_std, delta_mean, delta_std = self._normalisation_tensors()
+        net = self.network
+        parts = [(obs - obs_mean) / obs_std, net.action_encoder(act)]
+        if self.memory_input == "transition":
+            assert next_obs is not None
+            parts.append((next_obs - obs - delta_mean) / delta_std)
+        weight_ih, weight_hh, bias_ih, bias_hh = net.gru.all_weights[0]  # the one layer
+        return th.gru_cell(
+            net.encoder(th.cat(parts, dim=-1)), memory, weight_ih, weight_hh, bias_ih, bias_hh
+        )
 
     # ------------------------------------------------------------------ files
     def save(self, path: PathLike) -> None:

@@ -95,6 +95,7 @@ class TimeInvariantWorldModel(BaseEstimator):
         "delta_std_",
         "history_",
         "data_metadata_",
+        "train_horizon_",
     )
     network: WorldModelNetwork
 
@@ -166,6 +167,9 @@ class TimeInvariantWorldModel(BaseEstimator):
         self.history_: pd.DataFrame | None = None
         #: what the training data's metadata said about its collection (``DATA_FACTS``)
         self.data_metadata_: dict[str, Any] | None = None
+        #: the longest training trajectory (transitions): where the online memory is held
+        #: (``memory_step(..., steps=...)``)
+        self.train_horizon_: int | None = None
         self._progress_position: int | None = None  # tqdm row when fitted beside other models
 
     def _build_network(self) -> WorldModelNetwork:
@@ -367,6 +371,7 @@ class TimeInvariantWorldModel(BaseEstimator):
         self.network.eval()
         self.history_ = pd.DataFrame(state.history)
         self.data_metadata_ = _data_facts(data.metadata)
+        self.train_horizon_ = int(train.lengths.max())
 
     def _train_epoch(
         self, tensors: dict[str, th.Tensor], state: FitState, steps_per_epoch: int
@@ -528,23 +533,45 @@ class TimeInvariantWorldModel(BaseEstimator):
         return np.zeros((n, self.hidden_size), dtype=np.float32)
 
     def memory_step(
-        self, memory: Any, observations: Any, actions: Any, next_observations: Any
+        self,
+        memory: Any,
+        observations: Any,
+        actions: Any,
+        next_observations: Any,
+        *,
+        steps: Any = None,
+        hold_after: int | str | None = "train_horizon",
     ) -> np.ndarray:
         """
         Advance the GRU memory of a batch of envs by one transition each: O(1) per step,
         where :meth:`memory` reads whole recorded trajectories. Starting from
         :meth:`initial_memory` and stepping along a trajectory gives, after ``t`` steps,
-        ``memory(data)[:, t]`` (tested to 1e-5 in float32; on the CPU the two are identical),
-        for either ``memory_input``: the inputs are normalised with the fitted statistics exactly as in
-        training, encoded as ``(s_t, a_t, s_{t+1} - s_t)`` (``"transition"``) or
-        ``(s_t, a_t)`` (``"state_action"``, where ``next_observations`` is not read and may
-        be ``None``), and the GRU is applied once. The result is a new array; the inputs are
-        not changed. All rows are advanced: resetting a sub-env's memory at the start of its
-        episode (to :meth:`initial_memory`) is the caller's, and so is passing the true
-        ``s_{t+1}`` of an episode's last transition (under an SB3 ``VecEnv``, which resets a
-        finished sub-env at once, that is ``infos[i]["terminal_observation"]``, not the
-        returned observation). For tensors already on the model's device,
-        :meth:`memory_step_tensor` skips the NumPy conversion and the finiteness checks.
+        ``memory(data)[:, t]`` (tested to 1e-5 in float32; on the CPU the two are
+        identical), for either ``memory_input``: the inputs are normalised with the fitted
+        statistics exactly as in training, encoded as ``(s_t, a_t, s_{t+1} - s_t)``
+        (``"transition"``) or ``(s_t, a_t)`` (``"state_action"``, where
+        ``next_observations`` is not read and may be ``None``), and the GRU is applied once.
+        The result is a new array; the inputs are not changed. Resetting a sub-env's memory
+        (to :meth:`initial_memory`) and its step count (to 0) at the start of its episode is
+        the caller's, and so is passing the true ``s_{t+1}`` of an episode's last transition
+        (under an SB3 ``VecEnv``, which resets a finished sub-env at once, that is
+        ``infos[i]["terminal_observation"]``, not the returned observation). For tensors
+        already on the model's device, :meth:`memory_step_tensor` skips the NumPy conversion
+        and the finiteness checks.
+
+        **Past the training horizon the memory is held** (pass ``steps``): a row whose memory
+        already summarises ``steps >= hold_after`` transitions is returned unchanged, by
+        default after ``train_horizon_`` transitions, the longest trajectory the model was
+        fitted on (the pipeline: 50). The GRU never ran longer in training, and run on, its
+        memory drifts and the estimate of the hidden parameter gets worse. Measured with
+        ``experiments/past_horizon.py`` on HP-MountainCar-v0 (the paper-scale models of
+        ``hp-analyze run``, horizon 50; kNN accuracy of the gravity scale from 30 labelled /
+        100 test trajectories, mean ± sd over 5 evaluation seeds) at steps 50 / 100 / 200:
+        Time-Invariant + Embedding running 0.966 ± 0.017 / 0.932 ± 0.023 / 0.892 ± 0.022,
+        Time-Invariant memory running 0.812 ± 0.050 / 0.758 ± 0.033 / 0.716 ± 0.026; held,
+        both keep their step-50 score (0.966, 0.812). See ``docs/method.md``, "Online memory
+        and the training horizon". Without ``steps`` every row is advanced (the memory keeps
+        running, as :meth:`memory` computes it).
 
         :param memory: memories (n, hidden_size), e.g. from :meth:`initial_memory` or the
             previous call (any leading shape works, the same for every argument)
@@ -553,24 +580,40 @@ class TimeInvariantWorldModel(BaseEstimator):
         :param actions: actions ``a_t``: (n,) integers for a ``Discrete`` action space, else
             (n, act_dim)
         :param next_observations: observations ``s_{t+1}`` (n, obs_dim) after ``actions``
+        :param steps: transitions each memory already summarises (n,) (the sub-env's step in
+            its episode before this transition; one integer for all rows is accepted), to hold
+            the memories that reached ``hold_after``; ``None``: advance every row
+        :param hold_after: with ``steps``: ``"train_horizon"`` (the default: the model's
+            ``train_horizon_``), a number of transitions, or ``None`` to keep every memory
+            running
         :return: float32 memories (n, hidden_size) after the transitions
         :raises ValueError: for a field of the wrong shape (the message names it and gives the
-            expected and actual shapes), non-finite values or actions outside the space
+            expected and actual shapes), non-finite values, actions outside the space, negative
+            steps, or ``hold_after="train_horizon"`` for a model that records no training
+            horizon (an archive older than 0.2 without data metadata: pass a number)
         """
         self._check_is_fitted()
         obs, act, mem, lead = self._check_inputs(observations, actions, memory)
         next_obs = self._check_next_observations(next_observations, obs.shape)
+        held = None
+        if steps is not None:
+            limit = self._resolve_hold_after(hold_after)
+            if limit is not None:
+                held = self._check_steps(steps, lead).reshape(-1) >= limit
         dev = self.device
         act_shape = (-1, *self._action_shape())
         with th.inference_mode():
+            mem_t = th.as_tensor(mem.reshape(-1, self.hidden_size), device=dev)
             out = self._memory_step_torch(
-                th.as_tensor(mem.reshape(-1, self.hidden_size), device=dev),
+                mem_t,
                 th.as_tensor(obs.reshape(-1, self.obs_dim), device=dev),
                 th.as_tensor(act.reshape(act_shape), device=dev),
                 None
                 if next_obs is None
                 else th.as_tensor(next_obs.reshape(-1, self.obs_dim), device=dev),
             )
+            if held is not None:
+                out = th.where(th.as_tensor(held, device=dev)[:, None], mem_t, out)
             return out.cpu().numpy().reshape(*lead, self.hidden_size)
 
     def memory_step_tensor(
@@ -579,12 +622,16 @@ class TimeInvariantWorldModel(BaseEstimator):
         observations: th.Tensor,
         actions: th.Tensor,
         next_observations: th.Tensor | None,
+        *,
+        steps: th.Tensor | None = None,
+        hold_after: int | str | None = "train_horizon",
     ) -> th.Tensor:
         """
         :meth:`memory_step` for callers that hold torch tensors (e.g. on the GPU): the same
-        result, as a tensor on the model's device, with no round trip through NumPy. Inputs
-        on another device or of another float dtype are moved or cast (a copy); the shapes
-        are checked, the values are not checked for NaN or infinity (that would cost a
+        result, as a tensor on the model's device, with no round trip through NumPy, and the
+        same rule past the training horizon (``steps``, ``hold_after``). Inputs on another
+        device or of another float dtype are moved or cast (a copy); the shapes are checked,
+        the values are not checked for NaN, infinity or negative steps (that would cost a
         device synchronisation). Runs under ``torch.no_grad()``: the result carries no
         gradient and may be used as the input of a network being trained.
 
@@ -594,6 +641,9 @@ class TimeInvariantWorldModel(BaseEstimator):
             (n, act_dim)
         :param next_observations: observations ``s_{t+1}`` (n, obs_dim) (``None`` allowed for
             ``memory_input="state_action"``)
+        :param steps: integer tensor (n,): transitions each memory already summarises; rows
+            with ``steps >= hold_after`` are held (``None``: advance every row)
+        :param hold_after: ``"train_horizon"`` (``train_horizon_``), a number, or ``None``
         :return: float32 memories (n, hidden_size) on the model's device
         :raises TypeError: if an argument is not a tensor
         :raises ValueError: for a field of the wrong shape (named, with both shapes)
@@ -602,6 +652,8 @@ class TimeInvariantWorldModel(BaseEstimator):
         fields = {"observations": observations, "memory": memory, "actions": actions}
         if next_observations is not None:
             fields["next_observations"] = next_observations
+        if steps is not None:
+            fields["steps"] = steps
         for name, value in fields.items():
             if not isinstance(value, th.Tensor):
                 raise TypeError(f"{name} must be a torch.Tensor, got {type(value).__name__}")
@@ -615,6 +667,7 @@ class TimeInvariantWorldModel(BaseEstimator):
             "memory": (n, self.hidden_size),
             "actions": (n, *self._action_shape()),
             "next_observations": (n, self.obs_dim),
+            "steps": (n,),
         }
         for name, value in fields.items():
             if tuple(value.shape) != expected[name]:
@@ -622,14 +675,59 @@ class TimeInvariantWorldModel(BaseEstimator):
                     f"{name} must have shape {expected[name]}, got {tuple(value.shape)}"
                 )
         self._require_next_observations(next_observations)
+        limit = None
+        if steps is not None:
+            if steps.dtype.is_floating_point or steps.dtype.is_complex or steps.dtype == th.bool:
+                raise ValueError(f"steps must be an integer tensor, got {steps.dtype}")
+            limit = self._resolve_hold_after(hold_after)
         dev = self.device
         with th.no_grad():
-            return self._memory_step_torch(
-                memory.to(dev, th.float32),
+            memory = memory.to(dev, th.float32)
+            out = self._memory_step_torch(
+                memory,
                 observations.to(dev, th.float32),
                 actions.to(dev),
                 None if next_observations is None else next_observations.to(dev, th.float32),
             )
+            if steps is not None and limit is not None:
+                out = th.where((steps.to(dev) >= limit)[:, None], memory, out)
+            return out
+
+    def _resolve_hold_after(self, hold_after: Any) -> int | None:
+        """``hold_after`` as a number of transitions (``None``: never hold)."""
+        if hold_after is None:
+            return None
+        if isinstance(hold_after, str):
+            if hold_after != "train_horizon":
+                raise ValueError(
+                    f"hold_after must be 'train_horizon', a number of transitions or None, got "
+                    f"{hold_after!r}"
+                )
+            if self.train_horizon_ is None:
+                raise ValueError(
+                    "hold_after='train_horizon', but this model records no training horizon "
+                    "(train_horizon_ is None: an archive without data metadata); pass "
+                    "hold_after=<transitions> (the pipeline trains on 50) or None"
+                )
+            return self.train_horizon_
+        return check_int(hold_after, "hold_after", low=0)
+
+    @staticmethod
+    def _check_steps(steps: Any, lead: tuple[int, ...]) -> np.ndarray:
+        """``memory_step``'s ``steps``: whole numbers >= 0 of shape ``lead`` (or one)."""
+        array = np.asarray(steps)
+        if array.dtype.kind not in "iu":
+            raise ValueError(f"steps must hold integers, got dtype {array.dtype}")
+        if array.ndim == 0:
+            array = np.broadcast_to(array, lead)
+        if array.shape != lead:
+            raise ValueError(
+                f"steps must have shape {lead} (one count per memory) or be one integer, got "
+                f"shape {array.shape}"
+            )
+        if array.size and array.min() < 0:
+            raise ValueError(f"steps must be >= 0, got {array.min()}")
+        return array
 
     def _action_shape(self) -> tuple[int, ...]:
         """The shape of one action: ``()`` for ``Discrete``, ``(act_dim,)`` for a Box."""
@@ -709,6 +807,7 @@ class TimeInvariantWorldModel(BaseEstimator):
                 "observation_space": space_to_dict(self.observation_space),
                 "action_space": space_to_dict(self.action_space),
                 "data_metadata": self.data_metadata_,
+                "train_horizon": self.train_horizon_,
             },
         )
 
@@ -738,7 +837,19 @@ class TimeInvariantWorldModel(BaseEstimator):
                     raise ValueError(f"normalisation {name} has shape {value.shape}")
                 setattr(model, name, value)
             model.data_metadata_ = metadata.get("data_metadata")
+            model.train_horizon_ = _saved_train_horizon(metadata)
         return model
+
+
+def _saved_train_horizon(metadata: dict[str, Any]) -> int | None:
+    """An archive's training horizon; archives from before it was saved (0.1) give their
+    data's collection horizon (``data_metadata["horizon"]``), or ``None`` if they have none."""
+    horizon = metadata.get("train_horizon")
+    if horizon is None:
+        horizon = (metadata.get("data_metadata") or {}).get("horizon")
+        if not isinstance(horizon, int) or isinstance(horizon, bool) or horizon < 1:
+            return None
+    return check_int(horizon, "train_horizon", low=1)
 
 
 def _data_facts(metadata: dict[str, Any]) -> dict[str, Any]:

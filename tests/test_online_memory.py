@@ -260,3 +260,150 @@ def test_normalisation_cache_follows_refits_and_loads(hp_data, wm_kwargs, tmp_pa
     model.save(tmp_path / "model.safetensors")
     loaded = TimeInvariantWorldModel.load(tmp_path / "model.safetensors", device="cpu")
     np.testing.assert_array_equal(loaded.memory_step(**inputs), model.memory_step(**inputs))
+
+
+# ---------------------------------------------------------------------- past the horizon
+@pytest.fixture(scope="module")
+def short_model(wm_kwargs) -> TimeInvariantWorldModel:
+    """A tiny model fitted on pieces of 20 transitions of HP-MountainCar-v0."""
+    data = collect_trajectories("HP-MountainCar-v0", 32, 20, seed=4, progress_bar=False)
+    model = TimeInvariantWorldModel(data.observation_space, data.action_space, **wm_kwargs)
+    return model.fit(data)
+
+
+def held_memory(model, data, **hold) -> np.ndarray:
+    """Memories stepped online with ``steps`` (each trajectory's step count) and ``hold``."""
+    memory = model.initial_memory(len(data))
+    out = [memory]
+    for t in range(data.horizon):
+        memory = model.memory_step(
+            memory,
+            data.observations[:, t],
+            data.actions[:, t],
+            data.observations[:, t + 1],
+            steps=np.minimum(t, data.lengths),  # a finished trajectory: held past its length
+            **hold,
+        )
+        memory = np.where((t < data.lengths)[:, None], memory, out[-1])
+        out.append(memory)
+    return np.stack(out, axis=1)
+
+
+def test_train_horizon_is_the_longest_training_trajectory(short_model, fitted):
+    assert short_model.train_horizon_ == 20
+    assert fitted["HP-MountainCar-v0", "transition"].train_horizon_ <= 200
+
+
+@pytest.mark.parametrize("hold", [{}, {"hold_after": 7}, {"hold_after": None}])
+def test_memory_step_holds_after_the_training_horizon(env_data, short_model, hold):
+    data = env_data["HP-MountainCar-v0"]  # 200 transitions, some episodes shorter
+    limit = hold.get("hold_after", short_model.train_horizon_)
+    full = short_model.memory(data)
+    index = np.arange(data.horizon + 1) if limit is None else np.minimum(np.arange(201), limit)
+    stepped = held_memory(short_model, data, **hold)
+    assert float(np.abs(stepped - full[:, index]).max()) <= TOLERANCE
+    if limit is not None:  # held: the memory at the end is the one after `limit` steps
+        np.testing.assert_array_equal(stepped[:, -1], stepped[:, limit])
+        assert np.abs(full[:, -1] - full[:, limit]).max() > 1e-3  # running would differ
+
+
+def test_memory_step_holds_per_row(short_model, hp_data):
+    inputs = _inputs(short_model, n=3)
+    inputs["memory"] = np.random.default_rng(1).normal(size=(3, 8)).astype(np.float32)
+    free = short_model.memory_step(**inputs)
+    out = short_model.memory_step(**inputs, steps=np.array([0, 19, 20]))
+    np.testing.assert_array_equal(out[:2], free[:2])
+    np.testing.assert_array_equal(out[2], inputs["memory"][2])
+    all_held = short_model.memory_step(**inputs, steps=25)  # one count for every row
+    np.testing.assert_array_equal(all_held, inputs["memory"])
+    tensors = {k: th.as_tensor(v) for k, v in inputs.items()}
+    out_t = short_model.memory_step_tensor(**tensors, steps=th.tensor([0, 19, 20]))
+    np.testing.assert_array_equal(out_t.numpy(), out)
+    out_t = short_model.memory_step_tensor(**tensors, steps=th.tensor([0, 19, 20]), hold_after=None)
+    np.testing.assert_array_equal(out_t.numpy(), free)
+
+
+@pytest.mark.parametrize(
+    ("changes", "error", "message"),
+    [
+        (
+            {"steps": np.array([0, 1])},
+            ValueError,
+            r"steps must have shape \(4,\) .*got shape \(2,\)",
+        ),
+        ({"steps": np.zeros(4)}, ValueError, "steps must hold integers, got dtype float64"),
+        ({"steps": np.array([0, 1, -1, 2])}, ValueError, "steps must be >= 0, got -1"),
+        ({"steps": 0, "hold_after": "horizon"}, ValueError, "hold_after must be 'train_horizon'"),
+        ({"steps": 0, "hold_after": -2}, ValueError, "hold_after must be an integer >= 0"),
+        ({"steps": 0, "hold_after": 2.5}, TypeError, "hold_after must be an integer"),
+    ],
+)
+def test_memory_step_bad_steps(short_model, changes, error, message):
+    with pytest.raises(error, match=message):
+        short_model.memory_step(**_inputs(short_model), **changes)
+
+
+def test_memory_step_tensor_bad_steps(short_model):
+    tensors = {k: th.as_tensor(v) for k, v in _inputs(short_model).items()}
+    with pytest.raises(ValueError, match=r"steps must have shape \(4,\), got \(4, 1\)"):
+        short_model.memory_step_tensor(**tensors, steps=th.zeros(4, 1, dtype=th.long))
+    with pytest.raises(ValueError, match=r"steps must be an integer tensor, got torch\.float32"):
+        short_model.memory_step_tensor(**tensors, steps=th.zeros(4))
+    with pytest.raises(TypeError, match=r"steps must be a torch\.Tensor, got ndarray"):
+        short_model.memory_step_tensor(**tensors, steps=np.zeros(4, int))
+
+
+def _rewrite_metadata(path: Path, **changes) -> None:
+    """Make ``path`` look like an older archive: metadata entries removed (None) or changed."""
+    from sb3_hiddenparam.io import load_archive, save_archive
+
+    arrays, metadata = load_archive(path, "TimeInvariantWorldModel")
+    for key, value in changes.items():
+        if value is None:
+            metadata.pop(key, None)
+        else:
+            metadata[key] = value
+    save_archive(path, "TimeInvariantWorldModel", arrays, metadata)
+
+
+def test_train_horizon_saved_and_read_from_older_archives(short_model, tmp_path):
+    path = tmp_path / "model.safetensors"
+    short_model.save(path)
+    assert TimeInvariantWorldModel.load(path, "cpu").train_horizon_ == 20
+    # 0.1 archives have no train_horizon: the data's collection horizon stands in
+    _rewrite_metadata(path, train_horizon=None)
+    assert TimeInvariantWorldModel.load(path, "cpu").train_horizon_ == 20
+    # ... and without data metadata there is none: holding needs an explicit number
+    _rewrite_metadata(path, data_metadata=None)
+    old = TimeInvariantWorldModel.load(path, "cpu")
+    assert old.train_horizon_ is None
+    inputs = _inputs(old)
+    with pytest.raises(ValueError, match="records no training horizon"):
+        old.memory_step(**inputs, steps=30)
+    np.testing.assert_array_equal(
+        old.memory_step(**inputs, steps=30, hold_after=None), old.memory_step(**inputs)
+    )
+    np.testing.assert_array_equal(old.memory_step(**inputs, steps=30, hold_after=20), 0)
+    _rewrite_metadata(path, train_horizon=0)
+    with pytest.raises(ValueError, match="train_horizon must be an integer >= 1"):
+        TimeInvariantWorldModel.load(path, "cpu")
+
+
+def test_past_horizon_experiment_quick(tmp_path, capsys):
+    import runpy
+
+    module = runpy.run_path(str(ROOT / "experiments" / "past_horizon.py"))
+    results = module["main"](["--quick", "--out", str(tmp_path / "past.csv")])
+    printed = capsys.readouterr().out
+    assert "| probe" in printed and "step 30" in printed
+    assert set(results["memory"]) == {"running", "held"}
+    assert set(results["features"]) == {
+        "Time-Invariant",
+        "Time-Invariant + Embedding",
+        "Baseline",
+    }
+    assert (tmp_path / "past.csv").is_file() and (tmp_path / "past_summary.csv").is_file()
+    # held: every later step scores what the training horizon (10) scores
+    held = results[(results["memory"] == "held") & (results["probe"] == "same step")]
+    per_step = held.pivot_table(index=["seed", "features"], columns="step", values="value")
+    np.testing.assert_array_equal(per_step[30], per_step[10])

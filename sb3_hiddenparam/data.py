@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Mapping
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 import pandas as pd
@@ -20,6 +20,11 @@ from sb3_hiddenparam.common import (
 )
 from sb3_hiddenparam.io import arrays_digest, load_archive, save_archive
 from sb3_hiddenparam.type_aliases import PathLike
+
+if TYPE_CHECKING:
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from sb3_hiddenparam.buffers import BufferSource
 
 _ARCHIVE_KIND = "TrajectoryDataset"
 
@@ -298,94 +303,116 @@ class TrajectoryDataset:
 
     # ------------------------------------------------------------------ SB3
     @classmethod
-    def from_replay_buffer(
+    def from_buffer(
         cls,
-        buffer: Any,
+        buffer: BufferSource,
         *,
+        vec_normalize: VecNormalize | None = None,
+        normalized: bool | None = None,
+        observation_key: str | None = None,
+        observation_space: spaces.Box | None = None,
+        strip_features: bool = False,
+        scaled_actions: bool | None = None,
         horizon: int | None = None,
         min_length: int = 1,
+        complete_episodes: bool = False,
         metadata: dict[str, Any] | None = None,
     ) -> TrajectoryDataset:
         """
-        Turn an SB3 ``ReplayBuffer`` into trajectories, split at episode ends (``dones``, which
-        include time-outs) for each of its parallel envs, in the order they were added.
+        Turn an SB3 buffer, or the buffer of an SB3 algorithm, into trajectories of raw
+        observations and the actions the env received (``fit`` calls this for a buffer).
 
-        :param buffer: a ``stable_baselines3.common.buffers.ReplayBuffer``
+        Each env column of the buffer is split at episode ends (terminations and time-outs), in
+        the order the transitions were added. A ``RolloutBuffer`` keeps no next observation:
+        a transition's is the next row of its column within the episode (``episode_starts``),
+        so the last row of each column, and the last transition of an episode that ended (the
+        buffer has no terminal observation), are dropped. A replay buffer with
+        ``optimize_memory_usage`` loses the last observation of each episode too.
+
+        What the buffer holds, for an algorithm, is known: an off-policy algorithm (SAC, TD3,
+        DQN) stores raw observations even under a ``VecNormalize`` (``get_original_obs``) and
+        Box actions scaled to [-1, 1]; an on-policy one (PPO, A2C) stores the observations the
+        policy saw (normalised under a ``VecNormalize`` with ``norm_obs``: they are
+        un-normalised with ``model.get_vec_normalize_env()``) and Box actions before clipping
+        (they are clipped, as the env got them). For a bare buffer, say what it holds where it
+        is ambiguous: a ``RolloutBuffer`` needs ``vec_normalize`` or ``normalized=False``; a
+        replay buffer with bounded Box actions other than [-1, 1] needs ``scaled_actions``.
+
+        Buffers filled through ``HiddenParamVecEnv`` carry the features: with Dict observations
+        the ``"observation"`` key is used (or ``observation_key``); with flat ones, pass
+        ``strip_features=True`` and the env's ``observation_space`` to keep the first entries.
+
+        Example::
+
+            data = TrajectoryDataset.from_buffer(sac)  # the algorithm: its replay buffer
+            data = TrajectoryDataset.from_buffer(
+                ppo.rollout_buffer, vec_normalize=ppo.get_vec_normalize_env()
+            )
+            data = TrajectoryDataset.from_buffer(
+                sac.replay_buffer, scaled_actions=True, horizon=50,
+                observation_space=env.observation_space, strip_features=True,
+            )
+
+        :param buffer: an SB3 ``ReplayBuffer``, ``DictReplayBuffer``, ``RolloutBuffer`` or
+            ``DictRolloutBuffer``, or an SB3 algorithm (its ``replay_buffer`` or
+            ``rollout_buffer``)
+        :param vec_normalize: the ``VecNormalize`` that normalised the buffer's observations;
+            they are un-normalised with it (``unnormalize_obs``). Not with an algorithm. A
+            warning says when its statistics were updating (``training=True``: the result is
+            approximate) or it clipped observations (``clip_obs``: their values are lost)
+        :param normalized: whether the buffer holds normalised observations (default: known for
+            an algorithm and a replay buffer, which hold raw ones unless ``vec_normalize`` is
+            given; a ``RolloutBuffer`` needs it or ``vec_normalize``)
+        :param observation_key: the key of the env's observations in Dict observations
+            (default ``"observation"``, as ``HiddenParamVecEnv`` names it)
+        :param observation_space: the env's observation space: the observations must have its
+            size (default: the buffer's, or its ``observation_key`` entry)
+        :param strip_features: keep the first ``observation_space.shape[0]`` entries of longer
+            flat observations (the features that ``HiddenParamVecEnv`` appends after them)
+        :param scaled_actions: whether Box actions are stored scaled to [-1, 1] (as SB3's
+            off-policy algorithms do, and on-policy ones with ``squash_output``); they are
+            mapped back to the action space (default: known for an algorithm; ``False`` for a
+            ``RolloutBuffer``; a replay buffer with bounded actions other than [-1, 1] needs it)
         :param horizon: cut longer episodes into consecutive pieces of this many transitions
             (default: the longest episode)
         :param min_length: drop pieces with fewer transitions
-        :param metadata: extra metadata
+        :param complete_episodes: keep only episodes seen from their reset to their end (a
+            buffer that has not wrapped starts after a reset; a rollout buffer says so in
+            ``episode_starts``); it is an error if there is none
+        :param metadata: extra metadata (the dataset's also says ``source`` and, for an
+            algorithm, ``algorithm``)
         :return: the dataset (no hidden-parameter labels: the buffer has none)
         """
-        if horizon is not None:
-            horizon = check_int(horizon, "horizon", low=1)
-        min_length = check_int(min_length, "min_length", low=1)
-        for field in ("observations", "actions", "dones", "pos", "full", "buffer_size"):
+        from sb3_hiddenparam.buffers import dataset_from_buffer
+
+        return dataset_from_buffer(
+            cls,
+            buffer,
+            vec_normalize=vec_normalize,
+            normalized=normalized,
+            observation_key=observation_key,
+            observation_space=observation_space,
+            strip_features=strip_features,
+            scaled_actions=scaled_actions,
+            horizon=horizon,
+            min_length=min_length,
+            complete_episodes=complete_episodes,
+            metadata=metadata,
+        )
+
+    @classmethod
+    def from_replay_buffer(cls, buffer: Any, **options: Any) -> TrajectoryDataset:
+        """
+        :meth:`from_buffer` for a replay buffer (the name of 0.1, kept as an alias).
+
+        :param buffer: an SB3 ``ReplayBuffer`` or ``DictReplayBuffer``
+        :param options: the options of :meth:`from_buffer`
+        :return: the dataset
+        """
+        for field in ("observations", "actions", "dones"):
             if not hasattr(buffer, field):
                 raise TypeError(
                     f"buffer must be an SB3 ReplayBuffer (missing {field!r}), got "
                     f"{type(buffer).__name__}"
                 )
-        if isinstance(buffer.observations, dict):
-            raise TypeError("DictReplayBuffer is not supported: flatten the observations first")
-        size = buffer.buffer_size if buffer.full else buffer.pos
-        order = (
-            (np.arange(size) + buffer.pos) % buffer.buffer_size if buffer.full else np.arange(size)
-        )
-        optimized = bool(getattr(buffer, "optimize_memory_usage", False))
-        if optimized and buffer.full:
-            # slot ``pos`` holds the newest next observation, not its own (SB3 never samples it)
-            order, size = order[1:], size - 1
-        if size <= 0:
-            raise ValueError("the replay buffer is empty: it holds 0 transitions")
-        pieces_obs: list[np.ndarray] = []
-        pieces_act: list[np.ndarray] = []
-        for env_index in range(buffer.n_envs):
-            obs = buffer.observations[order, env_index].reshape(size, -1)
-            act = buffer.actions[order, env_index].reshape(size, -1)
-            if optimized:
-                nxt = buffer.observations[(order + 1) % buffer.buffer_size, env_index]
-                nxt = nxt.reshape(size, -1)
-            else:
-                nxt = buffer.next_observations[order, env_index].reshape(size, -1)
-            dones = buffer.dones[order, env_index].astype(bool)
-            ends = np.flatnonzero(dones)
-            starts = np.concatenate([[0], ends + 1])
-            stops = np.concatenate([ends + 1, [size]])
-            for start, stop in zip(starts, stops, strict=True):
-                if optimized and stop - 1 in ends:
-                    # the final observation of an episode is overwritten by the next reset
-                    stop -= 1
-                step = horizon or (stop - start)
-                for piece in range(start, stop, max(step, 1)):
-                    end = min(piece + step, stop)
-                    if end - piece < min_length:
-                        continue
-                    pieces_obs.append(np.concatenate([obs[piece:end], nxt[end - 1 : end]]))
-                    pieces_act.append(act[piece:end])
-        if not pieces_obs:
-            raise ValueError(
-                f"the replay buffer holds no episode piece with at least {min_length} transitions"
-            )
-        lengths = np.array([len(a) for a in pieces_act], dtype=np.int64)
-        t = int(horizon or lengths.max())
-        n, obs_dim, act_dim = len(pieces_obs), pieces_obs[0].shape[1], pieces_act[0].shape[1]
-        observations = np.empty((n, t + 1, obs_dim), dtype=np.float32)
-        action_space = buffer.action_space
-        pad = action_space.start if isinstance(action_space, spaces.Discrete) else 0
-        actions = np.full((n, t, act_dim), pad, dtype=buffer.actions.dtype)
-        for i, (o, a) in enumerate(zip(pieces_obs, pieces_act, strict=True)):
-            observations[i, : len(o)] = o
-            observations[i, len(o) :] = o[-1]
-            actions[i, : len(a)] = a
-        if isinstance(action_space, spaces.Discrete):
-            actions = actions[..., 0]
-        return cls(
-            observations,
-            actions,
-            None,
-            lengths,
-            observation_space=buffer.observation_space,
-            action_space=action_space,
-            metadata={"source": "replay_buffer", **(metadata or {})},
-        )
+        return cls.from_buffer(buffer, **options)

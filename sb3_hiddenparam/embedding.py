@@ -13,6 +13,7 @@ import torch as th
 from tqdm.auto import tqdm
 
 from sb3_hiddenparam.base import BaseEstimator, archive_errors
+from sb3_hiddenparam.buffers import BufferSource, as_trajectory_dataset
 from sb3_hiddenparam.common import (
     as_float_array,
     check_bool,
@@ -192,14 +193,28 @@ class LatentBisimEmbedder(BaseEstimator):
         return result.cpu().numpy()
 
     # ------------------------------------------------------------------ fit
-    def fit(self, data: TrajectoryDataset) -> LatentBisimEmbedder:
+    def fit(
+        self, data: TrajectoryDataset | BufferSource, **buffer_options: Any
+    ) -> LatentBisimEmbedder:
         """
         Sample memories and state-action pairs from ``data``, then train the embedding (from
         the seeded initial weights, each time ``fit`` is called).
 
-        :param data: trajectories (usually the world model's training data)
+        ``data`` may be an SB3 buffer or algorithm, read as by
+        :meth:`TimeInvariantWorldModel.fit` (:meth:`TrajectoryDataset.from_buffer` with the
+        world model's observation space)::
+
+            embedder = LatentBisimEmbedder(world_model).fit(sac)
+
+        :param data: trajectories (usually the world model's training data): a
+            :class:`TrajectoryDataset`, an SB3 replay or rollout buffer, or an SB3 algorithm
+        :param buffer_options: for a buffer or an algorithm, the options of
+            :meth:`TrajectoryDataset.from_buffer`
         :return: self
         """
+        data = as_trajectory_dataset(
+            data, self.world_model.observation_space, "LatentBisimEmbedder.fit", **buffer_options
+        )
         with self._fitting():
             self._fit(data)
         return self

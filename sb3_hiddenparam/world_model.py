@@ -14,6 +14,7 @@ from gymnasium import spaces
 from tqdm.auto import tqdm
 
 from sb3_hiddenparam.base import BaseEstimator, archive_errors, check_device
+from sb3_hiddenparam.buffers import BufferSource, as_trajectory_dataset
 from sb3_hiddenparam.checkpoint import NORMALISATION, FitState, load_checkpoint, save_checkpoint
 from sb3_hiddenparam.common import (
     as_float_array,
@@ -286,14 +287,25 @@ class TimeInvariantWorldModel(BaseEstimator):
     # ------------------------------------------------------------------ fit
     def fit(
         self,
-        data: TrajectoryDataset,
+        data: TrajectoryDataset | BufferSource,
         *,
         checkpoint_path: PathLike | None = None,
         checkpoint_every: int = 1,
         resume_from: PathLike | None = None,
+        **buffer_options: Any,
     ) -> TimeInvariantWorldModel:
         """
         Train on ``data`` (a held-out share gives the validation loss in ``history_``).
+
+        ``data`` may be an SB3 buffer or algorithm: it is read by
+        :meth:`TrajectoryDataset.from_buffer` with this model's observation space and
+        ``buffer_options`` (episodes split per env, raw observations, the env's actions, the
+        features of ``HiddenParamVecEnv`` stripped)::
+
+            world_model.fit(sac)  # its replay buffer
+            world_model.fit(ppo)  # its rollout buffer, un-normalised by its VecNormalize
+            world_model.fit(sac.replay_buffer, scaled_actions=True, horizon=50)
+            world_model.fit(ppo.rollout_buffer, vec_normalize=ppo.get_vec_normalize_env())
 
         With ``checkpoint_path``, the fit is saved there (atomically) every
         ``checkpoint_every`` epochs and after the last one: weights, normalisation, optimizer
@@ -303,13 +315,22 @@ class TimeInvariantWorldModel(BaseEstimator):
         from a model with the same settings (``n_epochs`` included) fitting the same data;
         ``resume_from`` and ``checkpoint_path`` may be the same file.
 
-        :param data: training trajectories
+        :param data: training trajectories: a :class:`TrajectoryDataset`, an SB3
+            ``ReplayBuffer``, ``DictReplayBuffer``, ``RolloutBuffer`` or ``DictRolloutBuffer``,
+            or an SB3 algorithm (its buffer)
         :param checkpoint_path: where to save checkpoints (default: no checkpoints)
         :param checkpoint_every: epochs between checkpoints
         :param resume_from: a checkpoint written by an earlier fit, to continue from
+        :param buffer_options: for a buffer or an algorithm, the options of
+            :meth:`TrajectoryDataset.from_buffer` (``vec_normalize``, ``normalized``,
+            ``observation_key``, ``strip_features``, ``scaled_actions``, ``horizon``,
+            ``min_length``, ``complete_episodes``, ``metadata``)
         :return: self
         :raises ValueError: if the checkpoint is from another model configuration or other data
         """
+        data = as_trajectory_dataset(
+            data, self.observation_space, "TimeInvariantWorldModel.fit", **buffer_options
+        )
         self._check_data(data)
         checkpoint_every = check_int(checkpoint_every, "checkpoint_every", low=1)
         with self._fitting():

@@ -567,8 +567,8 @@ class TimeInvariantWorldModel(BaseEstimator):
         Advance the GRU memory of a batch of envs by one transition each: O(1) per step,
         where :meth:`memory` reads whole recorded trajectories. Starting from
         :meth:`initial_memory` and stepping along a trajectory gives, after ``t`` steps,
-        ``memory(data)[:, t]`` (tested to 1e-5 in float32; on the CPU the two are
-        identical), for either ``memory_input``: the inputs are normalised with the fitted
+        ``memory(data)[:, t]`` (tested to 1e-5 in float32; measured: 0 to 1e-7 apart on the
+        CPU), for either ``memory_input``: the inputs are normalised with the fitted
         statistics exactly as in training, encoded as ``(s_t, a_t, s_{t+1} - s_t)``
         (``"transition"``) or ``(s_t, a_t)`` (``"state_action"``, where
         ``next_observations`` is not read and may be ``None``), and the GRU is applied once.
@@ -620,22 +620,29 @@ class TimeInvariantWorldModel(BaseEstimator):
         if steps is not None:
             limit = self._resolve_hold_after(hold_after)
             if limit is not None:
-                held = self._check_steps(steps, lead).reshape(-1) >= limit
+                held = self._check_steps(steps, lead) >= limit  # 0-d for one count
+                held = held.reshape(-1) if held.ndim else held
+        flat_mem = mem.reshape(-1, self.hidden_size)
+        if held is not None and held.all():  # every memory is past the horizon: no GRU step
+            return flat_mem.copy().reshape(*lead, self.hidden_size)
         dev = self.device
         act_shape = (-1, *self._action_shape())
         with th.inference_mode():
-            mem_t = th.as_tensor(mem.reshape(-1, self.hidden_size), device=dev)
-            out = self._memory_step_torch(
-                mem_t,
-                th.as_tensor(obs.reshape(-1, self.obs_dim), device=dev),
-                th.as_tensor(act.reshape(act_shape), device=dev),
-                None
-                if next_obs is None
-                else th.as_tensor(next_obs.reshape(-1, self.obs_dim), device=dev),
+            out = (
+                self._memory_step_torch(
+                    th.as_tensor(flat_mem, device=dev),
+                    th.as_tensor(obs.reshape(-1, self.obs_dim), device=dev),
+                    th.as_tensor(act.reshape(act_shape), device=dev),
+                    None
+                    if next_obs is None
+                    else th.as_tensor(next_obs.reshape(-1, self.obs_dim), device=dev),
+                )
+                .cpu()
+                .numpy()
             )
-            if held is not None:
-                out = th.where(th.as_tensor(held, device=dev)[:, None], mem_t, out)
-            return out.cpu().numpy().reshape(*lead, self.hidden_size)
+        if held is not None and held.any():
+            out = np.where(held[:, None], flat_mem, out)
+        return out.reshape(*lead, self.hidden_size)
 
     def memory_step_tensor(
         self,
@@ -735,13 +742,11 @@ class TimeInvariantWorldModel(BaseEstimator):
 
     @staticmethod
     def _check_steps(steps: Any, lead: tuple[int, ...]) -> np.ndarray:
-        """``memory_step``'s ``steps``: whole numbers >= 0 of shape ``lead`` (or one)."""
+        """``memory_step``'s ``steps``: whole numbers >= 0 of shape ``lead``, or one (0-d)."""
         array = np.asarray(steps)
         if array.dtype.kind not in "iu":
             raise ValueError(f"steps must hold integers, got dtype {array.dtype}")
-        if array.ndim == 0:
-            array = np.broadcast_to(array, lead)
-        if array.shape != lead:
+        if array.ndim and array.shape != lead:
             raise ValueError(
                 f"steps must have shape {lead} (one count per memory) or be one integer, got "
                 f"shape {array.shape}"

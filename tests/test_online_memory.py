@@ -407,3 +407,14 @@ def test_past_horizon_experiment_quick(tmp_path, capsys):
     held = results[(results["memory"] == "held") & (results["probe"] == "same step")]
     per_step = held.pivot_table(index=["seed", "features"], columns="step", values="value")
     np.testing.assert_array_equal(per_step[30], per_step[10])
+
+
+def test_online_memory_benchmark_quick(tmp_path, capsys):
+    import runpy
+
+    module = runpy.run_path(str(ROOT / "benchmarks" / "bench_online_memory.py"))
+    assert module["main"](["--quick", "--out", str(tmp_path / "bench.md")]) == 0
+    printed = capsys.readouterr().out
+    for way in ("memory_step", "memory_step_tensor", "memory(data) over history"):
+        assert f"| {way} " in printed
+    assert "max abs difference" in printed and (tmp_path / "bench.md").is_file()

@@ -287,12 +287,22 @@ def _statistics_count(vec_normalize: VecNormalize, key: str | None) -> float:
 
 
 def _check_clipping(stored: list[Any], vec_normalize: VecNormalize, key: str | None) -> None:
-    """Warn if VecNormalize clipped some of the observations to use (their values are lost)."""
+    """Refuse observations that ``vec_normalize`` cannot have normalised (beyond ``clip_obs``);
+    warn if it clipped some (their values are lost)."""
     keys = vec_normalize.norm_obs_keys
     if not vec_normalize.norm_obs or (key is not None and key not in (keys or ())):
         return
-    arrays = [np.asarray(obs[key] if key is not None else obs) for obs in stored]
-    clipped = sum(int(np.count_nonzero(np.abs(a) >= vec_normalize.clip_obs)) for a in arrays)
+    arrays = [np.abs(np.asarray(obs[key] if key is not None else obs)) for obs in stored]
+    clip = vec_normalize.clip_obs
+    largest = max(float(a.max()) for a in arrays)
+    if largest > clip * (1 + 1e-6):
+        raise ValueError(
+            f"the buffer's observations reach {largest:.4g} in absolute value, beyond "
+            f"vec_normalize.clip_obs={clip}: they were not normalised by it (SB3's off-policy "
+            "algorithms store raw observations in their replay buffers, even under a "
+            "VecNormalize): leave vec_normalize out"
+        )
+    clipped = sum(int(np.count_nonzero(a >= clip)) for a in arrays)
     if clipped:
         warnings.warn(
             f"{clipped} of the buffer's normalised observation entries are at "

@@ -320,6 +320,12 @@ def test_replay_buffer_un_normalised_when_asked():
     """SB3 stores raw observations in replay buffers; one filled with normalised ones can say so."""
     vec = frozen_vec_normalize()
     buffer = filled_buffer(20)
+    vec.clip_obs = 0.1  # raw positions reach -1.13: not normalised by vec
+    with pytest.raises(
+        ValueError, match=r"reach 1.13 in absolute value, beyond vec_normalize.clip_obs"
+    ):
+        TrajectoryDataset.from_buffer(buffer, vec_normalize=vec)
+    vec.clip_obs = 10.0
     for name in ("observations", "next_observations"):
         setattr(buffer, name, vec.normalize_obs(getattr(buffer, name)))
     data = TrajectoryDataset.from_buffer(buffer, vec_normalize=vec)

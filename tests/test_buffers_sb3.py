@@ -2,9 +2,6 @@
 step where none is needed): the trajectories that were stepped, raw observations under
 VecNormalize, the env's actions, the features of HiddenParamVecEnv's layouts stripped."""
 
-from types import SimpleNamespace
-
-import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
@@ -18,9 +15,15 @@ from buffer_helpers import (
 from conftest import TINY_EMBEDDER, TINY_WORLD_MODEL
 from stable_baselines3 import DQN, PPO, SAC
 from stable_baselines3.common.env_util import make_vec_env
-from stable_baselines3.common.vec_env import VecEnvWrapper, VecNormalize
+from stable_baselines3.common.vec_env import VecNormalize
 
-from sb3_hiddenparam import LatentBisimEmbedder, TimeInvariantWorldModel, TrajectoryDataset
+from sb3_hiddenparam import (
+    LatentBisimEmbedder,
+    TimeInvariantWorldModel,
+    TrajectoryDataset,
+    collect_trajectories,
+)
+from sb3_hiddenparam.sb3 import HiddenParamVecEnv
 
 N_ENVS = 2
 EPISODE_STEPS = 7
@@ -123,72 +126,57 @@ def test_ppo_under_an_updating_vec_normalize_warns():
     assert 1e-3 < error < 0.2
 
 
-class FakeFeatures(VecEnvWrapper):
-    """Adds 3 features to the observations in HiddenParamVecEnv's layouts and records the
-    layout as it does (``features_layout``); an independent stand-in for the wrapper."""
-
-    def __init__(self, venv, kind: str) -> None:
-        self.features_layout = SimpleNamespace(
-            kind=kind, observation_dim=2, features_dim=3, observation_key="env_obs"
-        )
-        box = gym.spaces.Box(-np.inf, np.inf, (3,), np.float32)
-        env_space = venv.observation_space
-        if kind == "dict":
-            space = gym.spaces.Dict({"env_obs": env_space, "hidden_params": box})
-        else:
-            low = np.concatenate([env_space.low, box.low])
-            space = gym.spaces.Box(low, np.concatenate([env_space.high, box.high]))
-        super().__init__(venv, observation_space=space)
-
-    def _join(self, obs):
-        features = np.full((len(obs), 3), 7.0, np.float32)
-        if self.features_layout.kind == "dict":
-            return {"env_obs": obs, "hidden_params": features}
-        return np.concatenate([obs, features], axis=1)
-
-    def reset(self):
-        return self._join(self.venv.reset())
-
-    def step_wait(self):
-        obs, rewards, dones, infos = self.venv.step_wait()
-        for i, done in enumerate(dones):
-            if done:
-                infos[i]["terminal_observation"] = self._join(
-                    infos[i]["terminal_observation"][None]
-                )
-                if self.features_layout.kind == "dict":
-                    infos[i]["terminal_observation"] = {
-                        k: v[0] for k, v in infos[i]["terminal_observation"].items()
-                    }
-                else:
-                    infos[i]["terminal_observation"] = infos[i]["terminal_observation"][0]
-        return self._join(obs), rewards, dones, infos
+@pytest.fixture(scope="module")
+def fitted():
+    """A tiny world model and embedder for HiddenParamVecEnv."""
+    data = collect_trajectories(ENV_ID, 16, 8, seed=0, progress_bar=False)
+    model = world_model(data.observation_space, data.action_space).fit(data)
+    return model, LatentBisimEmbedder(model, **TINY_EMBEDDER).fit(data)
 
 
-@pytest.mark.parametrize("kind", ["dict", "flat"])
-def test_the_wrapper_layout_is_stripped(kind):
+@pytest.mark.parametrize("layout", ["dict", "flat"])
+def test_the_wrapper_features_are_stripped(fitted, layout):
     venv, recorder = recorded_venv()
-    policy = "MultiInputPolicy" if kind == "dict" else "MlpPolicy"
-    model = DQN(policy, FakeFeatures(venv, kind), learning_starts=1000, buffer_size=200, seed=0)
+    wrapped = HiddenParamVecEnv(venv, *fitted, observation_layout=layout)
+    policy = "MultiInputPolicy" if layout == "dict" else "MlpPolicy"
+    model = DQN(policy, wrapped, learning_starts=1000, buffer_size=200, seed=0, device="cpu")
     model.learn(30)
     raw = stepped(recorder)
-    model_space = recorder.observation_space
-    direct = world_model(model_space, recorder.action_space).fit(model)
-    by_hand = world_model(model_space, recorder.action_space)
-    by_hand.fit(TrajectoryDataset.from_buffer(model, observation_space=model_space))
     assert_same_trajectories(TrajectoryDataset.from_buffer(model), raw)
+    space, actions = recorder.observation_space, recorder.action_space
+    direct = world_model(space, actions).fit(model)
+    by_hand = world_model(space, actions)
+    by_hand.fit(TrajectoryDataset.from_buffer(model, observation_space=space))
     for name, value in direct.network.state_dict().items():
         th.testing.assert_close(value, by_hand.network.state_dict()[name], rtol=0, atol=0)
-    # the bare buffer: no layout recorded, so the features are stripped only when asked
-    if kind == "flat":
-        with pytest.raises(ValueError, match="observations have 5 entries"):
-            world_model(model_space, recorder.action_space).fit(model.replay_buffer)
+    # the bare buffer records no layout: flat features are stripped only when asked
+    if layout == "flat":
+        features = wrapped.features_dim
+        with pytest.raises(ValueError, match=f"observations have {2 + features} entries"):
+            world_model(space, actions).fit(model.replay_buffer)
         data = TrajectoryDataset.from_buffer(
-            model.replay_buffer, observation_space=model_space, strip_features=True
+            model.replay_buffer, observation_space=space, strip_features=True
         )
     else:
-        data = TrajectoryDataset.from_buffer(model.replay_buffer, observation_key="env_obs")
+        data = TrajectoryDataset.from_buffer(model.replay_buffer)
     assert_same_trajectories(data, raw)
+
+
+@pytest.mark.parametrize("layout", ["dict", "flat"])
+def test_the_wrapper_inside_vec_normalize(fitted, layout):
+    """PPO on VecNormalize(HiddenParamVecEnv(...)) (the documented order): the features and
+    the observations are normalised; the raw observations come back."""
+    venv, recorder = recorded_venv()
+    wrapped = VecNormalize(HiddenParamVecEnv(venv, *fitted, observation_layout=layout))
+    wrapped.reset()
+    for _ in range(30):
+        wrapped.step(np.random.default_rng(0).integers(3, size=N_ENVS))
+    wrapped.training = False
+    policy = "MultiInputPolicy" if layout == "dict" else "MlpPolicy"
+    model = PPO(policy, wrapped, n_steps=16, batch_size=32, n_epochs=1, seed=0, device="cpu")
+    model.learn(64)
+    data = TrajectoryDataset.from_buffer(model)
+    assert_same_trajectories(data, stepped(recorder, last=16, rollout=True), atol=ATOL)
 
 
 def test_fit_on_an_algorithm_equals_fit_on_its_dataset():

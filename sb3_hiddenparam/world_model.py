@@ -618,7 +618,7 @@ class TimeInvariantWorldModel(BaseEstimator):
         next_obs = self._check_next_observations(next_observations, obs.shape)
         held = None
         if steps is not None:
-            limit = self._resolve_hold_after(hold_after)
+            limit = self.resolve_hold_after(hold_after)
             if limit is not None:
                 held = self._check_steps(steps, lead) >= limit  # 0-d for one count
                 held = held.reshape(-1) if held.ndim else held
@@ -707,7 +707,7 @@ class TimeInvariantWorldModel(BaseEstimator):
         if steps is not None:
             if steps.dtype.is_floating_point or steps.dtype.is_complex or steps.dtype == th.bool:
                 raise ValueError(f"steps must be an integer tensor, got {steps.dtype}")
-            limit = self._resolve_hold_after(hold_after)
+            limit = self.resolve_hold_after(hold_after)
         dev = self.device
         with th.no_grad():
             memory = memory.to(dev, th.float32)
@@ -721,8 +721,18 @@ class TimeInvariantWorldModel(BaseEstimator):
                 out = th.where((steps.to(dev) >= limit)[:, None], memory, out)
             return out
 
-    def _resolve_hold_after(self, hold_after: Any) -> int | None:
-        """``hold_after`` as a number of transitions (``None``: never hold)."""
+    def resolve_hold_after(self, hold_after: int | str | None = "train_horizon") -> int | None:
+        """
+        The number of transitions after which :meth:`memory_step` holds a memory, for its
+        ``hold_after`` argument (a wrapper can check it once, when it is built).
+
+        :param hold_after: ``"train_horizon"`` (``train_horizon_``), a number of transitions
+            (>= 0), or ``None`` (never hold)
+        :return: the number, or ``None``
+        :raises ValueError: for another string, a negative number, or ``"train_horizon"`` when
+            ``train_horizon_`` is ``None``
+        :raises TypeError: for a value that is not a string, an integer or ``None``
+        """
         if hold_after is None:
             return None
         if isinstance(hold_after, str):

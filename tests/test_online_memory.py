@@ -418,3 +418,11 @@ def test_online_memory_benchmark_quick(tmp_path, capsys):
     for way in ("memory_step", "memory_step_tensor", "memory(data) over history"):
         assert f"| {way} " in printed
     assert "max abs difference" in printed and (tmp_path / "bench.md").is_file()
+
+
+def test_resolve_hold_after(short_model):
+    assert short_model.resolve_hold_after() == short_model.train_horizon_ == 20
+    assert short_model.resolve_hold_after(35) == 35
+    assert short_model.resolve_hold_after(None) is None
+    with pytest.raises(ValueError, match="hold_after must be 'train_horizon'"):
+        short_model.resolve_hold_after("50")

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import warnings
-from typing import TYPE_CHECKING, Any, NamedTuple, cast
+from typing import Any, NamedTuple, cast
 
 import numpy as np
 from gymnasium import spaces
@@ -14,9 +14,7 @@ from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_hiddenparam.common import check_bool, check_int, check_spaces
-
-if TYPE_CHECKING:
-    from sb3_hiddenparam.data import TrajectoryDataset
+from sb3_hiddenparam.data import TrajectoryDataset
 
 #: What :meth:`TrajectoryDataset.from_buffer` reads: SB3 buffers (the Dict ones are
 #: subclasses) and SB3 algorithms, which hold one.
@@ -73,8 +71,6 @@ def as_trajectory_dataset(
     :param options: options of :meth:`TrajectoryDataset.from_buffer`
     :return: the dataset
     """
-    from sb3_hiddenparam.data import TrajectoryDataset
-
     unknown = sorted(set(options) - set(BUFFER_OPTIONS))
     if unknown:
         raise TypeError(

@@ -24,6 +24,7 @@ _ENVS = (
     ),
     ("HP-Pusher-v0", "pusher:HPPusherEnv", "pusher_vector:HPPusherVectorEnv", 100),
     ("HP-UAV-v0", "uav:HPUAVEnv", "uav:HPUAVVectorEnv", 400),
+    ("HP-UAVHover-v0", "uav_hover:HPUAVHoverEnv", "uav_hover:HPUAVHoverVectorEnv", 200),
 )
 
 for _id, _entry_point, _vector_entry_point, _max_episode_steps in _ENVS:

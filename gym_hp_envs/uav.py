@@ -69,6 +69,7 @@ def _build_priors(
     hidden: Any,
     hidden_param_values: Any,
     hidden_param_range: Any,
+    default_ranges: Mapping[str, tuple[float, float]] = DEFAULT_HIDDEN_PARAM_RANGES,
 ) -> tuple[str, str, HiddenParamPrior, HiddenParamPrior, HiddenParamPrior]:
     """Validate the constructor kwargs.
 
@@ -82,11 +83,11 @@ def _build_priors(
         # the defaults are ranges, which HiddenParamPrior.from_kwargs cannot take as defaults
         defaults = {
             name: bounds
-            for name, bounds in DEFAULT_HIDDEN_PARAM_RANGES.items()
+            for name, bounds in default_ranges.items()
             if name not in values and name not in ranges
         }
         ranges = {**defaults, **ranges}
-    placeholder = {name: [bounds[0]] for name, bounds in DEFAULT_HIDDEN_PARAM_RANGES.items()}
+    placeholder = {name: [bounds[0]] for name, bounds in default_ranges.items()}
     full = HiddenParamPrior.from_kwargs(placeholder, values, ranges)
     for name in PARAM_NAMES:
         kind = "hidden_param_values" if full.kind(name) == "discrete" else "hidden_param_range"
@@ -116,6 +117,18 @@ class _UAVSetup(UAVRenderingMixin):
     _obs_low: np.ndarray
     _obs_high: np.ndarray
     _params: dict[str, np.ndarray]
+    #: The task hooks (HP-UAVHover-v0 sets its own): the id in messages, the default priors,
+    #: the start states and targets, and the reward and termination made from simulate's.
+    _env_id = "HP-UAV-v0"
+    _default_param_ranges: Mapping[str, tuple[float, float]] = DEFAULT_HIDDEN_PARAM_RANGES
+
+    def _sample_starts(self, rng: np.random.Generator, k: int) -> tuple[np.ndarray, np.ndarray]:
+        return sample_starts(rng, k)
+
+    def _task(
+        self, state: np.ndarray, actions: np.ndarray, reward: np.ndarray, terminated: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        return reward, terminated
 
     def _configure(
         self,
@@ -137,7 +150,9 @@ class _UAVSetup(UAVRenderingMixin):
             self.param_prior,
             self.hidden_param_prior,
             self.visible_param_prior,
-        ) = _build_priors(hidden, hidden_param_values, hidden_param_range)
+        ) = _build_priors(
+            hidden, hidden_param_values, hidden_param_range, self._default_param_ranges
+        )
         self.render_mode = render_mode
         self._params = {}
         self._init_rendering(n)
@@ -374,7 +389,7 @@ class HPUAVEnv(_UAVSetup, Env):
         if not np.all(np.isfinite(a)):
             raise ValueError(f"action must be finite, got {action!r}")
         a = np.clip(a, -1.0, 1.0).reshape(1, 4)
-        reward, terminated = simulate(self._state, self._consts, a)
+        reward, terminated = self._task(self._state, a, *simulate(self._state, self._consts, a))
         obs = observations(self._state, self._params[self.visible_param_name], bool(terminated[0]))
         self._record_trails(self._state)
         if self.render_mode == "human":
@@ -394,7 +409,7 @@ class HPUAVEnv(_UAVSetup, Env):
         """
         super().reset(seed=seed)
         params = self.param_prior.draw(self.np_random, options, check=_check_override_limits)
-        state, target = sample_starts(self.np_random, 1)
+        state, target = self._sample_starts(self.np_random, 1)
         self.hidden_params = {self.hidden_param_name: params[self.hidden_param_name]}
         self.visible_params = {self.visible_param_name: params[self.visible_param_name]}
         self._params = {name: np.array([params[name]]) for name in PARAM_NAMES}
@@ -414,7 +429,7 @@ class HPUAVEnv(_UAVSetup, Env):
             ``"human"`` (shown in a window) or without a render mode.
         """
         if self.render_mode is None:
-            warn_no_render_mode("HP-UAV-v0")
+            warn_no_render_mode(self._env_id)
             return None
         if self._state is None:
             raise ResetNeeded("Cannot call render() before reset(); call env.reset() first.")
@@ -507,7 +522,7 @@ class HPUAVVectorEnv(_UAVSetup, NextStepAutoreset, VectorEnv):
         if self.state is None:
             raise ResetNeeded("Cannot call step() before reset(); call envs.reset() first.")
         a = self._check_actions(actions)
-        reward, terminated = simulate(self.state, self._consts, a)
+        reward, terminated = self._task(self.state, a, *simulate(self.state, self._consts, a))
         truncated = self._end_step(reward, terminated)
         self._record_trails(self.state)
         obs = self._observation(bool(terminated.any()))
@@ -523,7 +538,7 @@ class HPUAVVectorEnv(_UAVSetup, NextStepAutoreset, VectorEnv):
     def _start_episodes(self, idx: np.ndarray, params: dict[str, np.ndarray]) -> None:
         """Start new episodes in the sub-envs ``idx`` (autoreset), with the parameters drawn."""
         self._set_params(idx, params)
-        state, target = sample_starts(self.np_random, idx.size)
+        state, target = self._sample_starts(self.np_random, idx.size)
         assert self.state is not None
         self.state[:, idx] = state
         self.target[:, idx] = target
@@ -561,7 +576,7 @@ class HPUAVVectorEnv(_UAVSetup, NextStepAutoreset, VectorEnv):
         # views: autoresets update them in place
         self.hidden_params = {self.hidden_param_name: self._params[self.hidden_param_name]}
         self.visible_params = {self.visible_param_name: self._params[self.visible_param_name]}
-        self.state, self.target = sample_starts(self.np_random, n)
+        self.state, self.target = self._sample_starts(self.np_random, n)
         self._begin_episodes()
         self._record_trails(self.state, restart=slice(None))
         return self._observation(False), self._info()
@@ -573,7 +588,7 @@ class HPUAVVectorEnv(_UAVSetup, NextStepAutoreset, VectorEnv):
             render mode.
         """
         if self.render_mode is None:
-            warn_no_render_mode("HP-UAV-v0", "make_vec")
+            warn_no_render_mode(self._env_id, "make_vec")
             return None
         if self.state is None:
             raise ResetNeeded("Cannot call render() before reset(); call envs.reset() first.")

@@ -44,6 +44,7 @@ ENV_IDS = registered_env_ids()
 EXTRA_KWARGS = {
     "HP-MountainCar-v0": [{"start_distribution": "classic"}],
     "HP-UAV-v0": [{"hidden": "ambient_temperature"}],
+    "HP-UAVHover-v0": [{"hidden": "ambient_temperature"}],
 }
 
 #: Warnings that ``check_env`` may give: Gymnasium's advice against infinite Box bounds

@@ -1,0 +1,134 @@
+"""HP-UAVHover-v0: why knowing the payload pays (the trim and the offsets of memoryless
+feedback, checked on the dynamics), and the task (reward, start, episode end, the dynamics
+shared with HP-UAV-v0). The contract every env keeps is tested in ``test_env_contract.py``."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import gym_hp_envs  # noqa: F401
+from gym_hp_envs.uav_dynamics import simulate, vehicle_constants
+from gym_hp_envs.uav_hover import (
+    MAX_EPISODE_STEPS,
+    SET_POINT_ALTITUDE,
+    hover_reward,
+    trim_actions,
+)
+
+PAYLOADS = np.array([0.0, 0.125, 0.25, 0.375, 0.5])
+
+
+def hold(payloads, gains, trimmed, steps=300):
+    """Fly a linear position-hold policy from rest at the set point (heading 0, so body and
+    world axes agree) for every payload; the mean |error| per axis over the last 100 steps.
+
+    :param gains: ``(kz, kvz, kx, kvx)``, action units per m and per m/s.
+    :param trimmed: add the payload's trim (collective, pitch) to the actions: the oracle.
+    :return: ``(3, len(payloads))``: mean |x|, |y|, |z - set point| in m.
+    """
+    n = len(payloads)
+    consts = vehicle_constants(payloads, np.full(n, 15.0))
+    state = np.zeros((13, n))
+    state[2], state[12] = SET_POINT_ALTITUDE, 1.0
+    trim = np.array([trim_actions(p) for p in payloads]) if trimmed else np.zeros((n, 2))
+    kz, kvz, kx, kvx = gains
+    errors = []
+    for _ in range(steps):
+        a = np.zeros((n, 4))
+        a[:, 0] = trim[:, 0] + kz * (SET_POINT_ALTITUDE - state[2]) - kvz * state[8]
+        a[:, 1] = kx * state[1] + kvx * state[7]  # roll right-down pushes towards -y
+        a[:, 2] = trim[:, 1] - kx * state[0] - kvx * state[6]  # pitch nose-down: towards +x
+        simulate(state, consts, np.clip(a, -1.0, 1.0))
+        errors.append(np.abs(state[:3] - np.array([[0.0], [0.0], [SET_POINT_ALTITUDE]])))
+    return np.mean(errors[-100:], axis=0)
+
+
+def test_trim_depends_on_the_payload_and_holds_the_hover():
+    trims = np.array([trim_actions(p) for p in PAYLOADS])
+    # the nominal payload needs no trim; 0 and 0.5 kg need -+0.48 collective, +-0.19 pitch
+    np.testing.assert_allclose(trims[2], [0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(trims[[0, 4], 0], [-0.476, 0.476], atol=1e-3)
+    np.testing.assert_allclose(trims[[0, 4], 1], [0.190, -0.190], atol=1e-3)
+    # the trim alone (no feedback) holds every payload within 1 cm for 30 s
+    assert hold(PAYLOADS, (0.0, 0.0, 0.0, 0.0), trimmed=True).max() < 0.01
+
+
+def test_memoryless_feedback_holds_a_payload_dependent_offset():
+    # altitude: a proportional gain kz leaves |collective trim| / kz (m), which the trim removes
+    for kz in (1.0, 3.0, 10.0):
+        offset = hold(PAYLOADS, (kz, 1.0, 0.0, 0.0), trimmed=False)[2]
+        expected = np.abs([trim_actions(p)[0] for p in PAYLOADS]) / kz
+        np.testing.assert_allclose(offset, expected, atol=2e-3)
+    assert hold(PAYLOADS, (1.0, 1.0, 0.0, 0.0), trimmed=True)[2].max() < 1e-3
+    # position: the pitch torque of the payload's centre of mass must be cancelled by standing
+    # off; the attitude loop's lag caps the stable gain, so the best payload-agnostic linear
+    # policy over a grid keeps >= 0.1 m at 0 and 0.5 kg; with the trim, the same gains: ~0
+    worst = {}
+    for kx in (0.25, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0):
+        for kvx in (0.5, 1.0, 1.5, 2.0, 3.0):
+            worst[kx, kvx] = hold(PAYLOADS[[0, 4]], (10.0, 1.0, kx, kvx), trimmed=False)[0].max()
+    best = min(worst, key=worst.get)
+    assert worst[best] > 0.1, (best, worst[best])
+    trimmed = hold(PAYLOADS[[0, 4]], (10.0, 1.0, *best), trimmed=True)
+    assert trimmed[0].max() < 0.01
+    assert hold(PAYLOADS[[2]], (10.0, 1.0, *best), trimmed=False)[0].max() < 0.01  # nominal
+
+
+def test_reward_and_set_point():
+    state = np.zeros((13, 3))
+    state[2] = SET_POINT_ALTITUDE + np.array([0.0, 0.5, 5.0])
+    np.testing.assert_allclose(hover_reward(state, np.zeros((3, 4))), [1.0, 0.5, 1 / 11])
+    # the action cost: 0.01 x the mean squared action
+    np.testing.assert_allclose(hover_reward(state[:, :1], np.ones((1, 4))), [0.99])
+
+
+def test_start_episode_end_and_priors():
+    env = gym.make("HP-UAVHover-v0")
+    assert env.spec.max_episode_steps == MAX_EPISODE_STEPS == 200
+    prior = env.unwrapped.param_prior
+    assert prior.bounds("payload_mass") == (0.0, 0.5)
+    assert prior.bounds("ambient_temperature") == (0.0, 30.0)
+    starts = []
+    for seed in range(20):
+        obs, _ = env.reset(seed=seed)
+        starts.append(obs)
+        np.testing.assert_array_equal(env.unwrapped.target, [0.0, 0.0])
+    starts = np.array(starts)
+    assert np.abs(starts[:, :2]).max() <= 1.0
+    assert np.abs(starts[:, 2] - SET_POINT_ALTITUDE).max() <= 1.0
+    assert np.abs(starts[:, 5]).max() <= 0.2 and starts[:, 12].min() >= 0.8
+    # a hovering policy (the trim) is truncated after 200 steps, every reward in (0, 1]
+    env.reset(seed=0, options={"hidden_params": {"payload_mass": 0.5}})
+    collective, pitch = trim_actions(0.5)
+    rewards, steps, terminated, truncated = [], 0, False, False
+    while not (terminated or truncated):
+        obs, reward, terminated, truncated, _ = env.step(np.array([collective, 0, pitch, 0]))
+        rewards.append(reward)
+        steps += 1
+    assert (steps, terminated, truncated) == (200, False, True)
+    assert 0.0 < min(rewards) and max(rewards) <= 1.0
+    # falling to the ground (zero collective, the heaviest payload) ends the episode
+    env.reset(seed=0, options={"hidden_params": {"payload_mass": 0.5}})
+    for steps in range(1, 200):  # noqa: B007
+        obs, reward, terminated, truncated, _ = env.step(np.array([-1.0, 0, 0, 0]))
+        if terminated:
+            break
+    assert terminated and obs[2] == 0.0 and steps < 50
+    env.close()
+
+
+@pytest.mark.parametrize("payload", [0.0, 0.5])
+def test_dynamics_are_hp_uav_v0s(payload):
+    """The same parameters, state and actions give the same trajectory as HP-UAV-v0."""
+    params = {"payload_mass": payload, "ambient_temperature": 10.0}
+    hover = gym.make("HP-UAVHover-v0").unwrapped
+    mission = gym.make("HP-UAV-v0").unwrapped
+    hover.reset(seed=1, options={"hidden_params": params})
+    mission.reset(seed=1, options={"hidden_params": params})
+    mission.state = hover.state
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        action = rng.uniform(-0.3, 0.3, size=4).astype(np.float32)
+        obs_h, *_ = hover.step(action)
+        obs_m, *_ = mission.step(action)
+        np.testing.assert_array_equal(obs_h, obs_m)

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any, cast
 
 import numpy as np
+import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, unwrap_vec_normalize
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
@@ -32,8 +33,9 @@ class HiddenParamVecEnv(VecEnvWrapper):
     Adds features of the hidden parameters to the observations of a ``VecEnv``, computed while
     the agent acts: the wrapper keeps one world-model memory ``h_t`` per sub-env (the
     summary of the transitions of its current episode so far), advances all of them with one
-    batched :meth:`~sb3_hiddenparam.TimeInvariantWorldModel.memory_step` call per vector step,
-    and zeroes a sub-env's memory when its episode starts (at :meth:`reset` and at each
+    batched GRU step per vector step
+    (:meth:`~sb3_hiddenparam.TimeInvariantWorldModel.memory_step_tensor`: ``memory_step`` on
+    tensors, the memories staying on the world model's device), and zeroes a sub-env's memory when its episode starts (at :meth:`reset` and at each
     auto-reset). After ``t`` transitions of an episode the features are those of
     ``world_model.memory(data)[:, t]`` for the same transitions: the first observation of an
     episode carries the features of the empty memory.
@@ -143,11 +145,11 @@ class HiddenParamVecEnv(VecEnvWrapper):
         )
         super().__init__(venv, observation_space=self.features_layout.observation_space(env_space))
         self._discrete = isinstance(world_model.action_space, spaces.Discrete)
-        #: the current memory of every sub-env (num_envs, hidden_size)
-        self.memory = world_model.initial_memory(self.num_envs)
+        # the memories stay a tensor on the world model's device between steps
+        self._memory = self._initial_memory()
         #: transitions seen in every sub-env's current episode (num_envs,)
         self.episode_steps = np.zeros(self.num_envs, dtype=np.int64)
-        self._initial_features = self._features_of(world_model.initial_memory(1))[0]
+        self._initial_features = self._features_of(self._initial_memory()[:1])[0]
         self._last_obs: np.ndarray | None = None
         self._actions: np.ndarray | None = None
         self._warned_terminal = False
@@ -157,15 +159,33 @@ class HiddenParamVecEnv(VecEnvWrapper):
         """Size of the features added to each observation."""
         return self.features_layout.features_dim
 
+    @property
+    def memory(self) -> np.ndarray:
+        """The current memory of every sub-env, float32 (num_envs, hidden_size) (a copy)."""
+        return self._memory.cpu().numpy().copy()
+
     # ------------------------------------------------------------------ features
-    def _features_of(self, memory: np.ndarray) -> np.ndarray:
-        """The features (n, features_dim) of memories (n, hidden_size)."""
+    def _initial_memory(self) -> th.Tensor:
+        """The memories before any transition, a tensor on the world model's device."""
+        memory = self.world_model.initial_memory(self.num_envs)
+        return th.as_tensor(memory, device=self.world_model.device)
+
+    @th.inference_mode()
+    def _features_of(self, memory: th.Tensor) -> np.ndarray:
+        """
+        The features (n, features_dim) of memories (n, hidden_size), a new float32 array:
+        ``embedder.transform(memory)`` (computed on the tensor, as ``transform`` does it, with
+        no round trip through NumPy and no input checks), or memory units.
+        """
         if self.features == "embedding":
-            assert self.embedder is not None
-            return self.embedder.transform(memory)
-        if self.features == "time_invariant_memory":
-            return memory[:, : self.world_model.invariant_size].copy()
-        return memory.copy()
+            embedder = self.embedder
+            assert embedder is not None and embedder.distance_scale_ is not None
+            out = embedder.network(memory[:, : embedder.input_size]) * embedder.distance_scale_
+        elif self.features == "time_invariant_memory":
+            out = memory[:, : self.world_model.invariant_size]
+        else:
+            out = memory
+        return out.to("cpu", th.float32).numpy().copy()  # a copy, never a view of the memory
 
     # ------------------------------------------------------------------ VecEnv API
     def reset(self) -> VecEnvObs:
@@ -175,7 +195,7 @@ class HiddenParamVecEnv(VecEnvWrapper):
         :return: the first observations, with the features of the empty memory
         """
         obs = np.asarray(self.venv.reset())
-        self.memory = self.world_model.initial_memory(self.num_envs)
+        self._memory = self._initial_memory()
         self.episode_steps[:] = 0
         self._last_obs = obs.copy()
         self._actions = None
@@ -227,23 +247,33 @@ class HiddenParamVecEnv(VecEnvWrapper):
                     continue
                 terminal[i] = np.asarray(final)
                 next_obs[i] = final
-        memory = self.world_model.memory_step(
-            self.memory,
-            self._last_obs,
-            self._actions,
-            next_obs,
-            steps=self.episode_steps,
-            hold_after=self.hold_limit,
-        )
+        if not np.isfinite(next_obs).all():
+            bad = int(np.argwhere(~np.isfinite(next_obs))[0, 0])
+            raise ValueError(
+                f"sub-env {bad} returned a non-finite observation {next_obs[bad]}; the world "
+                "model cannot read it"
+            )
+        # one batched GRU step for all sub-envs, on tensors (memory_step's checked NumPy path
+        # gives the same result; the inputs here are the venv's own arrays)
+        with th.inference_mode():  # no autograd bookkeeping: the memories are never trained
+            memory = self.world_model.memory_step_tensor(
+                self._memory,
+                th.as_tensor(self._last_obs),
+                th.as_tensor(self._actions),
+                th.as_tensor(next_obs),
+                steps=th.as_tensor(self.episode_steps),
+                hold_after=self.hold_limit,
+            )
+            features = self._features_of(memory)
+            if ended.size:
+                memory[th.as_tensor(ended, device=memory.device)] = 0.0  # a new episode began
         self.episode_steps += 1
-        features = self._features_of(memory)
         for i, final in terminal.items():
             infos[i]["terminal_observation"] = self.features_layout.join(final, features[i].copy())
         if ended.size:
-            memory[ended] = 0.0  # the initial memory: the next episode has begun
             self.episode_steps[ended] = 0
             features[ended] = self._initial_features
-        self.memory = memory
+        self._memory = memory
         self._last_obs = obs.copy()
         self._actions = None
         return self.features_layout.join(obs, features), rewards, dones, infos

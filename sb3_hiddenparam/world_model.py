@@ -611,7 +611,7 @@ class TimeInvariantWorldModel(BaseEstimator):
         :raises ValueError: for a field of the wrong shape (the message names it and gives the
             expected and actual shapes), non-finite values, actions outside the space, negative
             steps, or ``hold_after="train_horizon"`` for a model that records no training
-            horizon (an archive older than 0.2 without data metadata: pass a number)
+            horizon (an archive from 0.1 without data metadata: pass a number)
         """
         self._check_is_fitted()
         obs, act, mem, lead = self._check_inputs(observations, actions, memory)

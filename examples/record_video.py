@@ -22,9 +22,7 @@ import numpy as np
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecVideoRecorder
 
-import gym_hp_envs  # noqa: F401  (registers the HP-* ids)
-
-ENV_IDS = ("HP-MountainCar-v0", "HP-Pusher-v0", "HP-UAV-v0")
+from gym_hp_envs import ENV_IDS  # registers the HP-* ids
 
 
 def record(env_id: str, out: Path, steps: int, seed: int = 0) -> Path:

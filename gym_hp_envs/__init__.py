@@ -7,7 +7,7 @@ from gym_hp_envs.hidden_params import HiddenParamPrior
 
 __version__ = "0.1.0"
 
-__all__ = ["HiddenParamPrior", "__version__"]
+__all__ = ["ENV_IDS", "HiddenParamPrior", "__version__"]
 
 # Headless machines render HP-Pusher-v0 offscreen with EGL unless MUJOCO_GL says otherwise;
 # set before any gym_hp_envs module imports MuJoCo.
@@ -26,6 +26,9 @@ _ENVS = (
     ("HP-UAV-v0", "uav:HPUAVEnv", "uav:HPUAVVectorEnv", 400),
     ("HP-UAVHover-v0", "uav_hover:HPUAVHoverEnv", "uav_hover:HPUAVHoverVectorEnv", 200),
 )
+
+#: The ids of the envs this package registers.
+ENV_IDS: tuple[str, ...] = tuple(env[0] for env in _ENVS)
 
 for _id, _entry_point, _vector_entry_point, _max_episode_steps in _ENVS:
     if _id not in registry:  # importing the package again must not register twice

@@ -456,6 +456,14 @@ def test_other_bad_arguments(ti_model, embedder, hp_data):
     with pytest.raises(RuntimeError, match="call reset"):
         venv.step_wait()
 
+    def broken() -> gym.Env:
+        env = gym.make(ENV_ID)
+        return gym.wrappers.TransformObservation(env, lambda o: o * np.nan, env.observation_space)
+
+    venv = HiddenParamVecEnv(DummyVecEnv([_make(ENV_ID, 5, 0), broken]), ti_model, embedder)
+    with pytest.raises(ValueError, match=r"sub-env 1 returned a non-finite observation"):
+        venv.reset()
+
 
 # ---------------------------------------------------------------------------- example
 def test_example_quick_run(tmp_path):

@@ -100,7 +100,9 @@ class HiddenParamFeaturesExtractor(BaseFeaturesExtractor):
     features (key ``features_key``) passed through a small MLP (``features_net_arch``; each
     layer ``Linear`` + activation, as in SB3's ``MlpExtractor``; ``()``: the features as they
     are). ``features_dim`` is the observation size plus the MLP's last size (or the features'
-    size). Use it through ``policy_kwargs``::
+    size).
+
+    Use it through ``policy_kwargs``::
 
         PPO("MultiInputPolicy", venv, policy_kwargs=dict(
             features_extractor_class=HiddenParamFeaturesExtractor,

@@ -35,10 +35,11 @@ class HiddenParamVecEnv(VecEnvWrapper):
     summary of the transitions of its current episode so far), advances all of them with one
     batched GRU step per vector step
     (:meth:`~sb3_hiddenparam.TimeInvariantWorldModel.memory_step_tensor`: ``memory_step`` on
-    tensors, the memories staying on the world model's device), and zeroes a sub-env's memory when its episode starts (at :meth:`reset` and at each
-    auto-reset). After ``t`` transitions of an episode the features are those of
-    ``world_model.memory(data)[:, t]`` for the same transitions: the first observation of an
-    episode carries the features of the empty memory.
+    tensors, the memories staying on the world model's device), and zeroes a sub-env's
+    memory when its episode starts (at :meth:`reset` and at each auto-reset). After ``t``
+    transitions of an episode the features are those of ``world_model.memory(data)[:, t]``
+    for the same transitions: the first observation of an episode carries the features of
+    the empty memory.
 
     Features (``features``): ``"embedding"`` (default), ``embedder.transform(memory)``;
     ``"time_invariant_memory"``, the first ``world_model.invariant_size`` units of the memory;
@@ -195,6 +196,7 @@ class HiddenParamVecEnv(VecEnvWrapper):
         :return: the first observations, with the features of the empty memory
         """
         obs = np.asarray(self.venv.reset())
+        _check_finite(obs)
         self._memory = self._initial_memory()
         self.episode_steps[:] = 0
         self._last_obs = obs.copy()
@@ -247,12 +249,7 @@ class HiddenParamVecEnv(VecEnvWrapper):
                     continue
                 terminal[i] = np.asarray(final)
                 next_obs[i] = final
-        if not np.isfinite(next_obs).all():
-            bad = int(np.argwhere(~np.isfinite(next_obs))[0, 0])
-            raise ValueError(
-                f"sub-env {bad} returned a non-finite observation {next_obs[bad]}; the world "
-                "model cannot read it"
-            )
+        _check_finite(next_obs)
         # one batched GRU step for all sub-envs, on tensors (memory_step's checked NumPy path
         # gives the same result; the inputs here are the venv's own arrays)
         with th.inference_mode():  # no autograd bookkeeping: the memories are never trained
@@ -348,6 +345,16 @@ class HiddenParamVecEnv(VecEnvWrapper):
         except (TypeError, ValueError) as error:
             raise ValueError(f"cannot wrap this venv with {path}: {error}") from error
         return cls(venv, world_model, embedder, **settings)
+
+
+def _check_finite(observations: np.ndarray) -> None:
+    """Raise, naming the sub-env, if an observation holds NaN or infinity."""
+    if not np.isfinite(observations).all():
+        bad = int(np.argwhere(~np.isfinite(observations))[0, 0])
+        raise ValueError(
+            f"sub-env {bad} returned a non-finite observation {observations[bad]}; the world "
+            "model cannot read it"
+        )
 
 
 def _file_bytes(path: Path) -> np.ndarray:

@@ -74,6 +74,8 @@ class Args:
     threads: int = 1
     #: tiny sizes, a smoke test whose numbers mean nothing
     quick: bool = False
+    #: train nothing: summarise the CSVs of earlier runs (their folders; seeds pooled)
+    summarize_from: tuple[str, ...] = ()
 
 
 def parse_args(argv: Sequence[str] | None = None) -> Args:
@@ -86,10 +88,12 @@ def parse_args(argv: Sequence[str] | None = None) -> Args:
             parser.add_argument(flag, action="store_true")
         elif isinstance(default, tuple):
             kind = type(default[0]) if default else str
+            default = default or None
             parser.add_argument(flag, type=kind, nargs="+", default=default)
         else:
             parser.add_argument(flag, type=type(default), default=default)
     ns = vars(parser.parse_args(argv))
+    ns["summarize_from"] = ns["summarize_from"] or ()
     args = Args(**{k: tuple(v) if isinstance(v, list) else v for k, v in ns.items()})
     if args.quick:
         args = dataclasses.replace(
@@ -246,9 +250,11 @@ def summarize(args: Args, episodes: list[dict[str, Any]]) -> list[dict[str, Any]
                 [e for e in episodes if (e["arm"], e["seed"], e["value"]) == (arm, s, value)]
                 for s in args.seeds
             ]
+            # an episode that ended in the first half has no steady errors (nan)
             ret = [np.mean([e["return"] for e in eps]) for eps in per_seed]
-            dist = [np.mean([e["steady_distance"] for e in eps]) for eps in per_seed]
-            zerr = [np.mean([e["steady_z_error"] for e in eps]) for eps in per_seed]
+            dist = [np.nanmean([e["steady_distance"] for e in eps]) for eps in per_seed]
+            zerr = [np.nanmean([e["steady_z_error"] for e in eps]) for eps in per_seed]
+            ended = sum(np.isnan(e["steady_distance"]) for eps in per_seed for e in eps)
             rows.append(
                 {
                     "split": split,
@@ -258,6 +264,7 @@ def summarize(args: Args, episodes: list[dict[str, Any]]) -> list[dict[str, Any]
                     "return_sd": float(np.std(ret, ddof=1)) if len(ret) > 1 else 0.0,
                     "steady_distance_mean": float(np.mean(dist)),
                     "steady_z_error_mean": float(np.mean(zerr)),
+                    "episodes_ended_early": int(ended),
                     "seed_returns": " ".join(f"{r:.1f}" for r in ret),
                 }
             )
@@ -316,8 +323,61 @@ def gap_verdict(args: Args, episodes: list[dict[str, Any]]) -> str:
     )
 
 
+def curve_milestones(args: Args, curves: list[dict[str, Any]]) -> None:
+    """The training return (stochastic actions, SB3's Monitor) at 1/4, 1/2 and all of the
+    budget, mean ± sd over seeds: how fast each arm learns."""
+    for arm in args.arms:
+        cells = []
+        for fraction in (0.25, 0.5, 1.0):
+            at = []
+            for seed in args.seeds:
+                points = [c for c in curves if (c["arm"], c["seed"]) == (arm, seed)]
+                points = [c for c in points if c["timesteps"] <= fraction * args.total_timesteps]
+                if points:
+                    at.append(points[-1]["return"])
+            sd = np.std(at, ddof=1) if len(at) > 1 else 0.0
+            cells.append(f"{fraction:.0%}: {np.mean(at):.1f} ± {sd:.1f}" if at else "-")
+        print(f"training return, {arm}: " + ", ".join(cells))
+
+
+def read_csv(path: Path) -> list[dict[str, Any]]:
+    with path.open() as f:
+        rows = list(csv.DictReader(f))
+    numeric = {"seed", "value", "episode", "return", "steady_distance", "steady_z_error"}
+    numeric |= {"timesteps"}
+    for row in rows:
+        for key in numeric & set(row):
+            row[key] = int(row[key]) if key in ("seed", "episode", "timesteps") else float(row[key])
+    return rows
+
+
+def report(args: Args, episodes: list[dict[str, Any]], curves: list[dict[str, Any]]) -> None:
+    summary = summarize(args, episodes)
+    write_csv(args.out / "summary.csv", summary)
+    print(f"\n{args.env_id}, {args.total_timesteps} env steps per run, seeds {list(args.seeds)}, "
+          f"{args.eval_episodes} episodes per value; return: mean ± sd over seeds; dist: mean "
+          "distance (m) from the set point over the second half of the episodes")  # fmt: skip
+    print_table(args, summary)
+    verdict = gap_verdict(args, episodes)
+    if verdict:
+        print(verdict)
+    if curves:
+        curve_milestones(args, curves)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
+    if args.summarize_from:
+        episodes, curves = [], []
+        for folder in args.summarize_from:
+            episodes += read_csv(Path(folder) / "episodes.csv")
+            if (Path(folder) / "learning_curves.csv").is_file():
+                curves += read_csv(Path(folder) / "learning_curves.csv")
+        seeds = tuple(sorted({e["seed"] for e in episodes}))
+        args = dataclasses.replace(args, seeds=seeds)
+        args.out.mkdir(parents=True, exist_ok=True)
+        report(args, episodes, curves)
+        return 0
     import torch
 
     torch.set_num_threads(args.threads)
@@ -349,18 +409,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                 flush=True,
             )
             write_csv(args.out / "episodes.csv", episodes)  # as it goes: a killed run keeps them
-    summary = summarize(args, episodes)
-    write_csv(args.out / "summary.csv", summary)
     write_csv(args.out / "runs.csv", runs)
     if curves:
         write_csv(args.out / "learning_curves.csv", curves)
-    print(f"\n{args.env_id}, {args.total_timesteps} env steps per run, seeds {list(args.seeds)}, "
-          f"{args.eval_episodes} episodes per value; return: mean ± sd over seeds; dist: mean "
-          "distance (m) from the set point over the second half of the episodes")  # fmt: skip
-    print_table(args, summary)
-    verdict = gap_verdict(args, episodes)
-    if verdict:
-        print(verdict)
+    report(args, episodes, curves)
     total = sum(r["train_s"] + r["eval_s"] for r in runs)
     print(f"compute: {total / 60:.1f} min ({args.threads} torch thread); CSVs in {args.out}")
     return 0

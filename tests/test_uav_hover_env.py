@@ -22,7 +22,8 @@ def hold(payloads, gains, trimmed, steps=300):
     """Fly a linear position-hold policy from rest at the set point (heading 0, so body and
     world axes agree) for every payload; the mean |error| per axis over the last 100 steps.
 
-    :param gains: ``(kz, kvz, kx, kvx)``, action units per m and per m/s.
+    :param gains: ``(kz, kvz, kx, kvx)`` or ``(kz, kvz, kx, kvx, k_tilt)``: action units per
+        m, per m/s and per rad of roll and pitch (attitude feedback, 0 if not given).
     :param trimmed: add the payload's trim (collective, pitch) to the actions: the oracle.
     :return: ``(3, len(payloads))``: mean |x|, |y|, |z - set point| in m.
     """
@@ -31,13 +32,13 @@ def hold(payloads, gains, trimmed, steps=300):
     state = np.zeros((13, n))
     state[2], state[12] = SET_POINT_ALTITUDE, 1.0
     trim = np.array([trim_actions(p) for p in payloads]) if trimmed else np.zeros((n, 2))
-    kz, kvz, kx, kvx = gains
+    kz, kvz, kx, kvx, k_tilt = (*gains, 0.0)[:5]
     errors = []
     for _ in range(steps):
         a = np.zeros((n, 4))
         a[:, 0] = trim[:, 0] + kz * (SET_POINT_ALTITUDE - state[2]) - kvz * state[8]
-        a[:, 1] = kx * state[1] + kvx * state[7]  # roll right-down pushes towards -y
-        a[:, 2] = trim[:, 1] - kx * state[0] - kvx * state[6]  # pitch nose-down: towards +x
+        a[:, 1] = kx * state[1] + kvx * state[7] - k_tilt * state[3]  # roll right-down: -y
+        a[:, 2] = trim[:, 1] - kx * state[0] - kvx * state[6] - k_tilt * state[4]  # nose-down: +x
         simulate(state, consts, np.clip(a, -1.0, 1.0))
         errors.append(np.abs(state[:3] - np.array([[0.0], [0.0], [SET_POINT_ALTITUDE]])))
     return np.mean(errors[-100:], axis=0)
@@ -61,8 +62,9 @@ def test_memoryless_feedback_holds_a_payload_dependent_offset():
         np.testing.assert_allclose(offset, expected, atol=2e-3)
     assert hold(PAYLOADS, (1.0, 1.0, 0.0, 0.0), trimmed=True)[2].max() < 1e-3
     # position: the pitch torque of the payload's centre of mass must be cancelled by standing
-    # off; the attitude loop's lag caps the stable gain, so the best payload-agnostic linear
-    # policy over a grid keeps >= 0.1 m at 0 and 0.5 kg; with the trim, the same gains: ~0
+    # off; fed back from position and velocity only, the attitude loop's lag caps the stable
+    # gain, so the best such policy of a grid keeps >= 0.1 m at 0 and 0.5 kg; with the trim,
+    # the same gains: ~0
     worst = {}
     for kx in (0.25, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0):
         for kvx in (0.5, 1.0, 1.5, 2.0, 3.0):
@@ -72,6 +74,11 @@ def test_memoryless_feedback_holds_a_payload_dependent_offset():
     trimmed = hold(PAYLOADS[[0, 4]], (10.0, 1.0, *best), trimmed=True)
     assert trimmed[0].max() < 0.01
     assert hold(PAYLOADS[[2]], (10.0, 1.0, *best), trimmed=False)[0].max() < 0.01  # nominal
+    # ... but attitude feedback (the policy sees roll and pitch) lifts that cap: the offset then
+    # falls as |pitch trim| / kx, so a memoryless policy can shrink both offsets with its gains
+    for kx in (2.0, 4.0):
+        offset = hold(PAYLOADS[[0, 4]], (10.0, 1.0, kx, 1.0, 8.0), trimmed=False)[0]
+        np.testing.assert_allclose(offset, 0.19 / kx, rtol=0.05)
 
 
 def test_reward_and_set_point():

@@ -4,8 +4,8 @@ What HiddenParamVecEnv adds to PPO's wall time, and its step time alone.
 One table, every row measured in the same run:
 
 1. **PPO wall time**, the same env steps and seeds, SB3's PPO defaults with ``n_steps=512``
-   and 8 envs from ``make_vec_env`` in ``VecNormalize`` (the issue's setting): ``blind``
-   (``MlpPolicy`` on the env's observations), ``wrapper, flat`` (``MlpPolicy`` on
+   and 8 envs (``--n-envs``) from ``make_vec_env`` in ``VecNormalize`` (the issue's setting):
+   ``blind`` (``MlpPolicy`` on the env's observations), ``wrapper, flat`` (``MlpPolicy`` on
    ``VecNormalize(HiddenParamVecEnv(..., observation_layout="flat"))``: the wrapper's cost on
    the same policy, which only gets ``embedding_dim`` more inputs), ``wrapper, dict (SB3's
    CombinedExtractor)`` (``MultiInputPolicy`` as it is: what SB3's Dict observations cost on
@@ -71,12 +71,15 @@ def fit_models(env_id: str, quick: bool) -> tuple[TimeInvariantWorldModel, Laten
 
 
 def ppo_arms(
-    env_id: str, world_model: TimeInvariantWorldModel, embedder: LatentBisimEmbedder
+    env_id: str,
+    world_model: TimeInvariantWorldModel,
+    embedder: LatentBisimEmbedder,
+    n_envs: int = 8,
 ) -> dict[str, Callable[[], tuple[VecEnv, str, dict[str, Any]]]]:
     """Arm name -> a builder of (env, policy, policy_kwargs), built afresh for each run."""
 
     def venv() -> VecEnv:
-        return make_vec_env(env_id, n_envs=8, seed=0)
+        return make_vec_env(env_id, n_envs=n_envs, seed=0)
 
     def blind() -> tuple[VecEnv, str, dict[str, Any]]:
         return VecNormalize(venv()), "MlpPolicy", {}
@@ -156,7 +159,10 @@ def memory_step_median(world_model: TimeInvariantWorldModel, n_envs: int, calls:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     parser.add_argument("--env", default="HP-MountainCar-v0", help="env id")
-    parser.add_argument("--steps", type=int, default=8 * 512 * 3, help="PPO env steps per run")
+    parser.add_argument("--n-envs", type=int, default=8, help="PPO's sub-envs (default 8)")
+    parser.add_argument(
+        "--steps", type=int, default=None, help="PPO env steps per run (default 3 rollouts)"
+    )
     parser.add_argument("--repeats", type=int, default=3, help="PPO runs per arm (median)")
     parser.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
     parser.add_argument("--quick", action="store_true", help="tiny sizes (a smoke test)")
@@ -164,17 +170,20 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     th.set_num_threads(args.threads)
     n_steps = 64 if args.quick else 512
-    steps = 8 * n_steps if args.quick else args.steps
+    steps = args.n_envs * n_steps * (1 if args.quick else 3)
+    if args.steps is not None and not args.quick:
+        steps = args.steps
     repeats = 1 if args.quick else args.repeats
     step_calls = 200 if args.quick else 3000
     print(
         f"torch {th.__version__} ({th.get_num_threads()} threads), numpy {np.__version__}, "
         f"{os.cpu_count()} CPUs, {platform.processor() or platform.machine()}, "
-        f"Python {platform.python_version()}; env {args.env}, PPO {steps} steps x {repeats}"
+        f"Python {platform.python_version()}; env {args.env}, PPO {steps} steps x {repeats} "
+        f"with {args.n_envs} envs"
     )
     world_model, embedder = fit_models(args.env, args.quick)
     rows = []
-    arms = ppo_arms(args.env, world_model, embedder)
+    arms = ppo_arms(args.env, world_model, embedder, args.n_envs)
     seconds: dict[str, list[float]] = {name: [] for name in arms}
     for _ in range(repeats):
         for name, build in arms.items():

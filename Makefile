@@ -52,6 +52,8 @@ type: install
 bench: install
 	$(PY) benchmarks/bench_mountain_car.py
 	$(PY) benchmarks/bench_envs.py
+	$(PY) benchmarks/bench_online_memory.py
+	$(PY) benchmarks/bench_sb3_wrapper.py --threads 1
 
 # The Sphinx site, warnings as errors (-E: a fresh read, so no warning hides in a cached page);
 # the environment pages and the API reference are generated from the code at every build.

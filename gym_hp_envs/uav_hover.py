@@ -141,11 +141,10 @@ class HPUAVHoverEnv(_HoverTask, HPUAVEnv):
     collective and a pitch set-point that depend on the payload (`trim_actions`): from -0.48
     to +0.48 in collective and from +0.19 to -0.19 in pitch (payload 0 to 0.5 kg; the pitch
     set-point cancels the torque of the payload's forward centre of mass). A policy that sees
-    only the current state makes them from the position error, and so holds the set point with
-    an offset (a steady-state error, the offset of a proportional controller): to cancel the
-    pitch torque it must stand off horizontally, and the attitude loop's lag caps the position
-    gain that keeps it stable. A policy that knows the payload can feed the trim forward.
-    The measured offsets and the PPO gap are in `docs/environments.md`.
+    only the current state makes them from its errors, and so holds the set point with an
+    offset (the steady-state error of a proportional controller) that shrinks only as its
+    gains grow; a policy that knows the payload can feed the trim forward instead. The
+    measured offsets and the PPO gap are in `docs/environments.md`.
 
     A native vector version, `HPUAVHoverVectorEnv`, is used by `gymnasium.make_vec`; both step
     with HP-UAV-v0's batched function, so they give bit-identical trajectories.

@@ -19,7 +19,7 @@ Settings: SB3's ``PPO("MlpPolicy")`` with ``make_vec_env`` (``n_envs`` copies in
 norm_reward=True, clip_obs=10, gamma=gamma)``; the evaluation uses the frozen observation
 statistics (``training=False``) and the raw rewards. One torch thread.
 
-    python experiments/oracle_gap.py                 # the study (~30 min of one core)
+    python experiments/oracle_gap.py                 # seeds 0-2: about 15 min of one core
     python experiments/oracle_gap.py --quick --out /tmp/gap   # a smoke test, seconds
 """
 

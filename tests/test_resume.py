@@ -267,7 +267,8 @@ def test_a_killed_run_resumes_to_the_same_results(tmp_path):
     assert "collect reused" in stdout.getvalue() and "world_model resumed" in stdout.getvalue()
     for name in ("results_per_seed.csv", "results.csv", "training_history.csv"):
         assert (out / name).read_bytes() == (tmp_path / "reference" / name).read_bytes(), name
-    assert not (out / CHECKPOINT_DIR).exists()  # a finished run leaves no checkpoints
+    left = sorted(p.name for p in (out / CHECKPOINT_DIR).glob("*"))
+    assert not (out / CHECKPOINT_DIR).exists(), left  # a finished run leaves no checkpoints
     stages = json.loads((out / "config.json").read_text())["stages"]
     assert stages["collect"] == "reused" and "resumed" in stages.values()
     assert "Resumed run" in (out / "report.md").read_text()

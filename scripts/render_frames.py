@@ -23,7 +23,12 @@ from matplotlib import image
 import gym_hp_envs  # noqa: F401  (registers the HP-* ids)
 
 #: (env id, steps before the frame, seed)
-FRAMES = [("HP-MountainCar-v0", 60, 1), ("HP-Pusher-v0", 25, 2), ("HP-UAV-v0", 180, 4)]
+FRAMES = [
+    ("HP-MountainCar-v0", 60, 1),
+    ("HP-Pusher-v0", 25, 2),
+    ("HP-UAV-v0", 180, 4),
+    ("HP-UAVHover-v0", 150, 4),
+]
 
 
 def sticky_actions(space: gym.Space, steps: int, seed: int) -> list:
@@ -54,7 +59,7 @@ def render_frame(env_id: str, steps: int, seed: int) -> np.ndarray:
     env = gym.make(env_id, render_mode="rgb_array")
     obs, _ = env.reset(seed=seed)
     for action in sticky_actions(env.action_space, steps, seed):
-        if env_id == "HP-UAV-v0":
+        if env_id.startswith("HP-UAV"):
             action = fly_to_target(obs)
         obs, _, terminated, truncated, _ = env.step(action)
         if terminated or truncated:

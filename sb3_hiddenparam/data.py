@@ -416,3 +416,19 @@ class TrajectoryDataset:
                     f"{type(buffer).__name__}"
                 )
         return cls.from_buffer(buffer, **options)
+
+
+#: The entries of a dataset's ``metadata`` that a fitted model keeps (``data_metadata_``).
+DATA_FACTS = ("env_id", "env_kwargs", "policy", "hold_probability", "seed", "horizon", "source")
+
+
+def collection_facts(metadata: dict[str, Any]) -> dict[str, Any]:
+    """The ``DATA_FACTS`` entries of a dataset's metadata that JSON can hold."""
+    facts = {}
+    for name in DATA_FACTS:
+        if name in metadata:
+            try:
+                facts[name] = json.loads(json.dumps(metadata[name], allow_nan=False))
+            except (TypeError, ValueError):
+                continue
+    return facts

@@ -44,7 +44,7 @@ test-slow: install
 
 lint: install
 	$(VENV)/bin/ruff check .
-	$(VENV)/bin/ruff format --check sb3_hiddenparam gym_hp_envs tests benchmarks examples scripts docs
+	$(VENV)/bin/ruff format --check sb3_hiddenparam gym_hp_envs tests benchmarks examples scripts docs experiments
 
 type: install
 	$(VENV)/bin/mypy

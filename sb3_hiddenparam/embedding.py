@@ -303,11 +303,26 @@ class LatentBisimEmbedder(BaseEstimator):
         self._check_is_fitted()
         lead = np.shape(memory)[:-1]
         flat = self._as_memory(memory, "memory")
-        out = []
-        for start in range(0, len(flat), 65536):
-            out.append(self.network(flat[start : start + 65536]) * self.distance_scale_)
+        out = [self._embed(flat[start : start + 65536]) for start in range(0, len(flat), 65536)]
         z = th.cat(out) if out else flat.new_zeros(0, self.embedding_dim)
         return z.cpu().numpy().reshape(*lead, self.embedding_dim)
+
+    def transform_tensor(self, memory: th.Tensor) -> th.Tensor:
+        """
+        :meth:`transform` for callers that hold the memories as a tensor on the model's device
+        (e.g. an SB3 wrapper at every vector step): the same embeddings, as a tensor, with no
+        round trip through NumPy and no input checks.
+
+        :param memory: world-model memories (..., hidden_size), on the model's device
+        :return: embeddings (..., embedding_dim), in the units of ``d``
+        """
+        self._check_is_fitted()
+        return self._embed(memory[..., : self.input_size])
+
+    def _embed(self, invariant_memory: th.Tensor) -> th.Tensor:
+        """The embedding network on the time-invariant memory units, scaled to ``d``'s units."""
+        assert self.distance_scale_ is not None
+        return self.network(invariant_memory) * self.distance_scale_
 
     # ------------------------------------------------------------------ files
     def save(self, path: PathLike) -> None:

@@ -15,7 +15,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, unwrap_vec_n
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
 
 from sb3_hiddenparam.base import archive_errors, check_device
-from sb3_hiddenparam.common import check_choice, check_int, check_is_fitted, space_to_dict
+from sb3_hiddenparam.common import check_choice, check_is_fitted, space_to_dict
 from sb3_hiddenparam.embedding import LatentBisimEmbedder, world_model_digest
 from sb3_hiddenparam.io import load_archive, save_archive
 from sb3_hiddenparam.sb3.layout import FEATURES_KEY, LAYOUTS, OBSERVATION_KEY, FeaturesLayout
@@ -122,7 +122,7 @@ class HiddenParamVecEnv(VecEnvWrapper):
         #: the ``hold_after`` argument; :attr:`hold_limit` is the number it resolves to
         self.hold_after = hold_after
         #: transitions after which a sub-env's memory is held (``None``: never)
-        self.hold_limit = _resolve_hold_after(hold_after, world_model)
+        self.hold_limit = world_model.resolve_hold_after(hold_after)
         _check_embedder(embedder, world_model, self.features)
         check_venv_spaces(venv, world_model)
         _check_no_inner_normalisation(venv)
@@ -174,14 +174,12 @@ class HiddenParamVecEnv(VecEnvWrapper):
     @th.inference_mode()
     def _features_of(self, memory: th.Tensor) -> np.ndarray:
         """
-        The features (n, features_dim) of memories (n, hidden_size), a new float32 array:
-        ``embedder.transform(memory)`` (computed on the tensor, as ``transform`` does it, with
-        no round trip through NumPy and no input checks), or memory units.
+        The features (n, features_dim) of memories (n, hidden_size), a new float32 array: the
+        embedding (``embedder.transform_tensor``, on the tensor), or memory units.
         """
         if self.features == "embedding":
-            embedder = self.embedder
-            assert embedder is not None and embedder.distance_scale_ is not None
-            out = embedder.network(memory[:, : embedder.input_size]) * embedder.distance_scale_
+            assert self.embedder is not None
+            out = self.embedder.transform_tensor(memory)
         elif self.features == "time_invariant_memory":
             out = memory[:, : self.world_model.invariant_size]
         else:
@@ -435,26 +433,6 @@ def _check_embedder(
             f"model's {world_model_digest(world_model)[:12]}...); pass the world model the "
             "embedder was fitted on (embedder.world_model), or fit an embedder on this one"
         )
-
-
-def _resolve_hold_after(hold_after: Any, world_model: TimeInvariantWorldModel) -> int | None:
-    """``hold_after`` as a number of transitions (``None``: never hold), checked at once."""
-    if hold_after is None:
-        return None
-    if isinstance(hold_after, str):
-        if hold_after != "train_horizon":
-            raise ValueError(
-                "hold_after must be 'train_horizon', a number of transitions or None, got "
-                f"{hold_after!r}"
-            )
-        if world_model.train_horizon_ is None:
-            raise ValueError(
-                "hold_after='train_horizon', but the world model records no training horizon "
-                "(train_horizon_ is None: an archive without data metadata); pass "
-                "hold_after=<transitions> (the length of its training trajectories) or None"
-            )
-        return int(world_model.train_horizon_)
-    return check_int(hold_after, "hold_after", low=0)
 
 
 def _check_no_inner_normalisation(venv: VecEnv) -> None:

@@ -59,9 +59,7 @@ def save_checkpoint(
     :param state: the fit's state after ``state.epoch`` epochs
     :param data_digest: ``TrajectoryDataset.digest()`` of the data being fitted
     """
-    arrays = model._network_arrays()
-    for name in NORMALISATION:
-        arrays[f"normalisation.{name}"] = getattr(model, name)
+    arrays = {**model._network_arrays(), **model._normalisation_arrays()}
     optimizer = state.optimizer.state_dict()
     shapes = {}  # 0-d tensors (Adam's step) are saved with shape (1,): keep the true shapes
     for index, slots in optimizer["state"].items():
@@ -110,11 +108,7 @@ def load_checkpoint(
     _check_compatible(path, model, metadata, data_digest)
     with archive_errors(path, CHECKPOINT_KIND):
         model._load_network_arrays(arrays)
-        for name in NORMALISATION:
-            value = arrays[f"normalisation.{name}"]
-            if value.shape != (model.obs_dim,):
-                raise ValueError(f"normalisation {name} has shape {value.shape}")
-            setattr(model, name, value)
+        model._load_normalisation(arrays)
         slots: dict[int, dict[str, th.Tensor]] = {}
         for name, shape in metadata["optimizer_state_shapes"].items():
             _, _, index, key = name.split(".", 3)

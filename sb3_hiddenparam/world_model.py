@@ -539,6 +539,18 @@ class TimeInvariantWorldModel(BaseEstimator, OnlineMemoryMixin):
         return (obs + delta.cpu().numpy()).reshape(*lead, self.obs_dim)
 
     # ------------------------------------------------------------------ files
+    def _normalisation_arrays(self) -> dict[str, np.ndarray]:
+        """The fitted normalisation, named ``normalisation.<attribute>`` (archives, checkpoints)."""
+        return {f"normalisation.{name}": getattr(self, name) for name in NORMALISATION}
+
+    def _load_normalisation(self, arrays: dict[str, np.ndarray]) -> None:
+        """Set the normalisation from :meth:`_normalisation_arrays`' entries, checking shapes."""
+        for name in NORMALISATION:
+            value = arrays[f"normalisation.{name}"]
+            if value.shape != (self.obs_dim,):
+                raise ValueError(f"normalisation {name} has shape {value.shape}")
+            setattr(self, name, value)
+
     def save(self, path: PathLike) -> None:
         """
         Save weights and settings to one safetensors file (JSON metadata, no pickle, atomic).
@@ -547,7 +559,7 @@ class TimeInvariantWorldModel(BaseEstimator, OnlineMemoryMixin):
         """
         self._save_archive(
             path,
-            {f"normalisation.{name}": getattr(self, name) for name in NORMALISATION},
+            self._normalisation_arrays(),
             {
                 "observation_space": space_to_dict(self.observation_space),
                 "action_space": space_to_dict(self.action_space),
@@ -576,11 +588,7 @@ class TimeInvariantWorldModel(BaseEstimator, OnlineMemoryMixin):
                 **cls._params_from_metadata(metadata),
             )
             model._restore(arrays, metadata)
-            for name in NORMALISATION:
-                value = arrays[f"normalisation.{name}"]
-                if value.shape != (model.obs_dim,):
-                    raise ValueError(f"normalisation {name} has shape {value.shape}")
-                setattr(model, name, value)
+            model._load_normalisation(arrays)
             model.data_metadata_ = metadata.get("data_metadata")
             model.train_horizon_ = saved_train_horizon(metadata)
         return model

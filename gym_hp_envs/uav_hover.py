@@ -76,18 +76,21 @@ def sample_hover_starts(rng: np.random.Generator, k: int) -> tuple[np.ndarray, n
     return state, np.zeros((2, k))
 
 
-def hover_reward(state: np.ndarray, actions: np.ndarray) -> np.ndarray:
-    """The reward of every vehicle: ``1 / (1 + d / REWARD_LENGTH) - ACTION_COST * mean(a^2)``.
+def hover_reward(
+    state: np.ndarray, actions: np.ndarray, reward_length: float = REWARD_LENGTH
+) -> np.ndarray:
+    """The reward of every vehicle: ``1 / (1 + d / reward_length) - ACTION_COST * mean(a^2)``.
 
     :param state: float64 ``(13, n)`` after the step.
     :param actions: float64 ``(n, 4)`` in ``[-1, 1]``, the step's actions.
+    :param reward_length: m, the distance at which the distance term is 0.5.
     :return: float64 ``(n,)``, in ``[-ACTION_COST, 1]``; ``d`` is the distance (m) from the
         set point.
     """
     x, y, z = state[0:3]
     dz = z - SET_POINT_ALTITUDE
     distance = np.sqrt(x * x + y * y + dz * dz)
-    reward: np.ndarray = 1.0 / (1.0 + distance * (1.0 / REWARD_LENGTH))
+    reward: np.ndarray = 1.0 / (1.0 + distance * (1.0 / reward_length))
     reward -= ACTION_COST * np.mean(actions * actions, axis=1)
     return reward
 
@@ -113,6 +116,15 @@ class _HoverTask:
 
     _env_id = "HP-UAVHover-v0"
     _default_param_ranges: Mapping[str, tuple[float, float]] = HOVER_PARAM_RANGES
+    reward_length: float = REWARD_LENGTH
+
+    def _set_reward_length(self, reward_length: float) -> None:
+        value = float(reward_length) if isinstance(reward_length, (int, float)) else None
+        if isinstance(reward_length, bool) or value is None or not (0.0 < value < np.inf):
+            raise ValueError(
+                f"reward_length must be a positive finite distance in m, got {reward_length!r}"
+            )
+        self.reward_length = value
 
     def _sample_starts(self, rng: np.random.Generator, k: int) -> tuple[np.ndarray, np.ndarray]:
         """Start near the set point."""
@@ -122,7 +134,7 @@ class _HoverTask:
         self, state: np.ndarray, actions: np.ndarray, reward: np.ndarray, terminated: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         """The hover reward; the mission's terminations (crash, out of bounds, battery, ground)."""
-        return hover_reward(state, actions), terminated
+        return hover_reward(state, actions, self.reward_length), terminated
 
 
 class HPUAVHoverEnv(_HoverTask, HPUAVEnv):
@@ -186,9 +198,10 @@ class HPUAVHoverEnv(_HoverTask, HPUAVEnv):
     At every step, with *d* the distance (m) from the set point after the step and *a* the
     action (clipped):
 
-    *r = 1 / (1 + d / 0.5) - 0.01 mean(a<sup>2</sup>)*
+    *r = 1 / (1 + d / L) - 0.01 mean(a<sup>2</sup>)*
 
-    so 1 at the set point, 0.5 at 0.5 m, 0.09 at 5 m: dense, and steepest near the set point,
+    with *L* = `reward_length` (0.5 m by default): so 1 at the set point, 0.5 at 0.5 m, 0.09
+    at 5 m: dense, and steepest near the set point,
     where the offsets are. The reward is never below -0.01, so ending an episode early never
     pays: a crash only forgoes the rest of the episode's reward (no penalty is added).
 
@@ -240,6 +253,8 @@ class HPUAVHoverEnv(_HoverTask, HPUAVEnv):
     |                       |                  | priors, by name                                  |
     | `hidden_param_range`  | `None`           | continuous `(low, high)` ranges that replace the |
     |                       |                  | default priors, by name                          |
+    | `reward_length`       | `0.5`            | *L* (m) of the reward: its distance term is 0.5  |
+    |                       |                  | at *L*; smaller asks for a tighter hold          |
 
     ```python
     >>> import gymnasium as gym
@@ -259,6 +274,23 @@ class HPUAVHoverEnv(_HoverTask, HPUAVEnv):
     * v0: Initial version.
     """
 
+    def __init__(
+        self,
+        render_mode: str | None = None,
+        *,
+        hidden: str = "payload_mass",
+        hidden_param_values: Mapping[str, Sequence[float]] | None = None,
+        hidden_param_range: Mapping[str, tuple[float, float]] | None = None,
+        reward_length: float = REWARD_LENGTH,
+    ) -> None:
+        self._set_reward_length(reward_length)
+        super().__init__(
+            render_mode,
+            hidden=hidden,
+            hidden_param_values=hidden_param_values,
+            hidden_param_range=hidden_param_range,
+        )
+
 
 class HPUAVHoverVectorEnv(_HoverTask, HPUAVVectorEnv):
     """A native NumPy vector version of :class:`HPUAVHoverEnv`, as :class:`HPUAVVectorEnv` is
@@ -271,6 +303,7 @@ class HPUAVHoverVectorEnv(_HoverTask, HPUAVVectorEnv):
     :param hidden: ``"payload_mass"`` (default) or ``"ambient_temperature"``.
     :param hidden_param_values: discrete value sets that replace the default priors, by name.
     :param hidden_param_range: continuous ``(low, high)`` ranges that replace the default priors.
+    :param reward_length: m, the distance at which the reward's distance term is 0.5.
     """
 
     def __init__(
@@ -282,7 +315,9 @@ class HPUAVHoverVectorEnv(_HoverTask, HPUAVVectorEnv):
         hidden: str = "payload_mass",
         hidden_param_values: Mapping[str, Sequence[float]] | None = None,
         hidden_param_range: Mapping[str, tuple[float, float]] | None = None,
+        reward_length: float = REWARD_LENGTH,
     ) -> None:
+        self._set_reward_length(reward_length)
         super().__init__(
             num_envs,
             max_episode_steps,

@@ -89,6 +89,41 @@ def test_reward_and_set_point():
     np.testing.assert_allclose(hover_reward(state[:, :1], np.ones((1, 4))), [0.99])
 
 
+def test_reward_length_sets_the_reward_scale():
+    state = np.zeros((13, 2))
+    state[2] = SET_POINT_ALTITUDE + np.array([0.1, 0.5])
+    np.testing.assert_allclose(hover_reward(state, np.zeros((2, 4)), 0.1), [0.5, 1 / 6])
+    actions = np.random.default_rng(0).uniform(-1, 1, (30, 4))
+    rewards = {}
+    for length in (0.5, 0.1):
+        single = gym.make("HP-UAVHover-v0", reward_length=length)
+        single.reset(seed=3)
+        vector = gym.make_vec(
+            "HP-UAVHover-v0", num_envs=1, vectorization_mode="vector_entry_point",
+            reward_length=length,
+        )  # fmt: skip
+        vector.reset(seed=3)
+        steps = [(single.step(a)[1], vector.step(a[None])[1][0]) for a in actions]
+        np.testing.assert_allclose(*zip(*steps, strict=True))  # single and vector agree
+        rewards[length] = np.array([r for r, _ in steps])
+        assert single.unwrapped.reward_length == length
+    # the same flight (the dynamics do not read the reward); a tighter scale pays less off it
+    assert (rewards[0.1] < rewards[0.5]).all()
+
+
+@pytest.mark.parametrize("bad", [0, -0.5, float("inf"), float("nan"), "1", True, None])
+def test_reward_length_must_be_a_positive_distance(bad):
+    for make in (
+        lambda: gym.make("HP-UAVHover-v0", reward_length=bad),
+        lambda: gym.make_vec(
+            "HP-UAVHover-v0", num_envs=2, vectorization_mode="vector_entry_point",
+            reward_length=bad,
+        ),
+    ):  # fmt: skip
+        with pytest.raises(ValueError, match="reward_length must be a positive finite distance"):
+            make()
+
+
 def test_start_episode_end_and_priors():
     env = gym.make("HP-UAVHover-v0")
     assert env.spec.max_episode_steps == MAX_EPISODE_STEPS == 200

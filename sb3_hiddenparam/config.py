@@ -188,6 +188,8 @@ ENV_PRESETS: dict[str, dict[str, Any]] = {
         "ordinary_loss_weight": 0.0,
     },
 }
+#: The hover task flies the same vehicle: the same world-model settings.
+ENV_PRESETS["HP-UAVHover-v0"] = dict(ENV_PRESETS["HP-UAV-v0"])
 
 #: A tiny budget for smoke tests (``--quick``).
 QUICK_OVERRIDES: dict[str, Any] = {

@@ -201,6 +201,23 @@ def test_memory_is_held_past_the_horizon(ti_model, embedder, hold_after):
     assert np.abs(expected[-1] - expected[limit]).max() > 1e-4  # holding made a difference
 
 
+def test_held_and_running_sub_envs_in_one_step(ti_model, embedder):
+    """Sub-envs on different steps of their episodes: in one vector step some memories are
+    held (only the others go through the GRU) and some start again; each sub-env's features
+    are still those of its own recorded episodes, held after 3 transitions."""
+    venv = HiddenParamVecEnv(_venv(steps=(5, 8, 3)), ti_model, embedder, hold_after=3)
+    actions = _actions(n_envs=3)
+    steps = _run(venv, actions)
+    n_checked = 0
+    for env in range(3):
+        for observations, acts, feats, _ in _episodes(steps, actions, env):
+            expected = _expected(ti_model, embedder, observations, acts, "embedding")
+            held = np.array([expected[min(t, 3)] for t in range(len(feats))])
+            np.testing.assert_allclose(feats, held, atol=ATOL)
+            n_checked += len(feats)
+    assert n_checked >= 13 * 3
+
+
 def test_layouts(ti_model, embedder):
     dict_env = HiddenParamVecEnv(_venv(), ti_model, embedder)
     flat_env = HiddenParamVecEnv(_venv(), ti_model, embedder, observation_layout="flat")

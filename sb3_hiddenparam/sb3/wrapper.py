@@ -151,6 +151,8 @@ class HiddenParamVecEnv(VecEnvWrapper):
         #: transitions seen in every sub-env's current episode (num_envs,)
         self.episode_steps = np.zeros(self.num_envs, dtype=np.int64)
         self._initial_features = self._features_of(self._initial_memory()[:1])[0]
+        # the features of every sub-env's current memory: a held memory's do not change
+        self._features = np.repeat(self._initial_features[None], self.num_envs, axis=0)
         self._last_obs: np.ndarray | None = None
         self._actions: np.ndarray | None = None
         self._warned_terminal = False
@@ -197,11 +199,10 @@ class HiddenParamVecEnv(VecEnvWrapper):
         _check_finite(obs)
         self._memory = self._initial_memory()
         self.episode_steps[:] = 0
+        self._features = np.repeat(self._initial_features[None], self.num_envs, axis=0)
         self._last_obs = obs.copy()
         self._actions = None
-        return self.features_layout.join(
-            obs, np.repeat(self._initial_features[None], self.num_envs, axis=0)
-        )
+        return self.features_layout.join(obs, self._features)
 
     def step_async(self, actions: np.ndarray) -> None:
         """
@@ -248,18 +249,8 @@ class HiddenParamVecEnv(VecEnvWrapper):
                 terminal[i] = np.asarray(final)
                 next_obs[i] = final
         _check_finite(next_obs)
-        # one batched GRU step for all sub-envs, on tensors (memory_step's checked NumPy path
-        # gives the same result; the inputs here are the venv's own arrays)
         with th.inference_mode():  # no autograd bookkeeping: the memories are never trained
-            memory = self.world_model.memory_step_tensor(
-                self._memory,
-                th.as_tensor(self._last_obs),
-                th.as_tensor(self._actions),
-                th.as_tensor(next_obs),
-                steps=th.as_tensor(self.episode_steps),
-                hold_after=self.hold_limit,
-            )
-            features = self._features_of(memory)
+            memory, features = self._advance(next_obs)
             if ended.size:
                 memory[th.as_tensor(ended, device=memory.device)] = 0.0  # a new episode began
         self.episode_steps += 1
@@ -269,9 +260,45 @@ class HiddenParamVecEnv(VecEnvWrapper):
             self.episode_steps[ended] = 0
             features[ended] = self._initial_features
         self._memory = memory
+        self._features = features
         self._last_obs = obs.copy()
         self._actions = None
         return self.features_layout.join(obs, features), rewards, dones, infos
+
+    def _advance(self, next_obs: np.ndarray) -> tuple[th.Tensor, np.ndarray]:
+        """
+        One batched GRU step (on tensors: memory_step's checked NumPy path gives the same
+        result; the inputs here are the venv's own arrays) for the sub-envs whose memory is not
+        held, and their new features; a held memory and its features are kept as they are, and
+        when every memory is held (past the training horizon, most of a long episode) the
+        world model does not run at all. Call under ``torch.inference_mode()``.
+
+        :return: the memories (a new tensor) and the features (a new array) of every sub-env
+        """
+        assert self._last_obs is not None and self._actions is not None
+        active = np.arange(self.num_envs)
+        if self.hold_limit is not None:
+            active = np.flatnonzero(self.episode_steps < self.hold_limit)
+        memory, features = self._memory.clone(), self._features.copy()
+        if active.size == 0:
+            return memory, features
+        rows = None if active.size == self.num_envs else th.as_tensor(active)
+
+        def take(array: np.ndarray) -> th.Tensor:
+            return th.as_tensor(array if rows is None else array[active])
+
+        stepped = self.world_model.memory_step_tensor(
+            self._memory if rows is None else self._memory[rows.to(memory.device)],
+            take(self._last_obs),
+            take(self._actions),
+            take(next_obs),
+        )
+        if rows is None:
+            memory = stepped
+        else:
+            memory[rows.to(memory.device)] = stepped
+        features[active] = self._features_of(stepped)
+        return memory, features
 
     # ------------------------------------------------------------------ files
     def save(self, path: PathLike) -> None:

@@ -51,6 +51,8 @@ class Args:
     env_id: str = "HP-UAVHover-v0"
     #: the hidden parameter (the oracle's extra observation)
     hidden: str = "payload_mass"
+    #: HP-UAVHover-v0's reward_length (m)
+    reward_length: float = 0.5
     #: the training prior: a discrete set of the hidden parameter
     train_values: tuple[float, ...] = (0.0, 0.125, 0.25, 0.375, 0.5)
     interp_values: tuple[float, ...] = (0.0625, 0.3125)
@@ -138,7 +140,11 @@ class AppendHiddenParam(gym.ObservationWrapper):
 
 
 def env_kwargs(args: Args) -> dict[str, Any]:
-    return {"hidden": args.hidden, "hidden_param_values": {args.hidden: list(args.train_values)}}
+    return {
+        "hidden": args.hidden,
+        "hidden_param_values": {args.hidden: list(args.train_values)},
+        "reward_length": args.reward_length,
+    }
 
 
 def train(args: Args, arm: str, seed: int) -> tuple[Any, Any, list[dict[str, float]]]:

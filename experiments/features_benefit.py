@@ -1,0 +1,569 @@
+"""Do our features help an SB3 policy? Six arms, the same env steps and seeds, per-value returns.
+
+Trains, on HP-UAVHover-v0 (payload hidden) with the same env steps, settings and seeds:
+
+- ``blind``: PPO on the observations alone;
+- ``oracle``: PPO with the true payload appended (CARL's visible context);
+- ``frame_stack``: PPO on a window of the last ``frame_stack`` observations (``VecFrameStack``);
+- ``recurrent_ppo``: sb3-contrib's ``RecurrentPPO`` (``MlpLstmPolicy``);
+- ``ours``: PPO with the latent bisimulation embedding of the time-invariant world model's
+  memory appended (``HiddenParamVecEnv(features="embedding", observation_layout="flat")``);
+- ``baseline_memory``: the ablation, PPO with the baseline world model's full memory appended.
+
+Every arm is SB3's ``MlpPolicy`` (``MlpLstmPolicy`` for RecurrentPPO) on ``make_vec_env``
+inside ``VecNormalize(norm_obs=True, norm_reward=True, clip_obs=10)``, the wrappers of each arm
+between them. The world models are those of ``hp-analyze run --env HP-UAVHover-v0 --out
+runs/uav_hover`` (5000 random-policy trajectories of 50 steps, the paper's scale), fitted
+before and frozen; their data and time are reported in their own columns.
+
+Each trained policy is evaluated per payload: the training values, interpolated values and
+extrapolated values, ``eval_episodes`` episodes each, deterministic actions, frozen
+normalisation statistics, raw rewards, the same start states for every arm and seed, the
+arm's own wrappers (so ``ours`` runs through ``HiddenParamVecEnv`` online). Reported per arm
+and split: the mean return over seeds (± sd), the IQM over seeds x values with a 95 %
+stratified-bootstrap interval (``rliable``), and the fraction of the oracle gap closed,
+``(R - R_blind) / (R_oracle - R_blind)``, with a 95 % bootstrap interval over seeds. Writes to
+``--out``: ``episodes.csv``, ``runs.csv``, ``summary.csv``, ``learning_curves.csv`` and
+``learning_curves.png``.
+
+    python experiments/features_benefit.py --jobs 2       # 3 seeds x 6 arms, about 1 h
+    python experiments/features_benefit.py --quick --out /tmp/benefit   # a smoke test
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures
+import csv
+import dataclasses
+import itertools
+import multiprocessing
+import re
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import gym_hp_envs  # noqa: F401  (registers the HP-* ids)
+
+ARMS = ("blind", "oracle", "frame_stack", "recurrent_ppo", "ours", "baseline_memory")
+#: arms that use the pre-trained world models
+PRETRAINED = {"ours": "time_invariant_world_model", "baseline_memory": "baseline_world_model"}
+
+
+@dataclass
+class Args:
+    """The experiment's arguments (CleanRL style: every field is a ``--flag``)."""
+
+    env_id: str = "HP-UAVHover-v0"
+    hidden: str = "payload_mass"
+    #: HP-UAVHover-v0's reward_length (m)
+    reward_length: float = 0.5
+    train_values: tuple[float, ...] = (0.0, 0.125, 0.25, 0.375, 0.5)
+    interp_values: tuple[float, ...] = (0.0625, 0.3125)
+    extrap_values: tuple[float, ...] = (0.6, 0.7)
+    seeds: tuple[int, ...] = (0, 1, 2)
+    arms: tuple[str, ...] = ARMS
+    total_timesteps: int = 300_000
+    n_envs: int = 8
+    n_steps: int = 256
+    batch_size: int = 256
+    n_epochs: int = 10
+    learning_rate: float = 3e-4
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    log_std_init: float = -1.0
+    #: the window of the frame_stack arm (observations)
+    frame_stack: int = 8
+    #: the LSTM size of the recurrent_ppo arm (sb3-contrib's default is 256)
+    lstm_hidden_size: int = 64
+    #: the report folder of ``hp-analyze run`` whose models/ the ours arms use
+    pretrained: Path = Path("runs/uav_hover")
+    eval_episodes: int = 20
+    #: evaluate each policy after these fractions of total_timesteps (1.0: the trained one)
+    eval_at: tuple[float, ...] = (0.5, 1.0)
+    eval_seed: int = 10_000
+    bootstrap_reps: int = 2000
+    out: Path = Path("runs/features_benefit")
+    #: processes training in parallel (one torch thread each)
+    jobs: int = 1
+    #: tiny sizes (and a tiny pre-training run), a smoke test whose numbers mean nothing
+    quick: bool = False
+    #: train nothing: summarise the episodes.csv and learning_curves.csv in --out
+    summarize_only: bool = False
+
+
+def parse_args(argv: Sequence[str] | None = None) -> Args:
+    """An ``argparse`` parser made from the fields of :class:`Args`."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    for f in dataclasses.fields(Args):
+        flag = "--" + f.name.replace("_", "-")
+        default = f.default
+        if isinstance(default, bool):
+            parser.add_argument(flag, action="store_true")
+        elif isinstance(default, tuple):
+            parser.add_argument(flag, type=type(default[0]), nargs="+", default=default)
+        else:
+            parser.add_argument(flag, type=type(default), default=default)
+    ns = vars(parser.parse_args(argv))
+    args = Args(**{k: tuple(v) if isinstance(v, list) else v for k, v in ns.items()})
+    unknown = set(args.arms) - set(ARMS)
+    if unknown:
+        parser.error(f"--arms: unknown {sorted(unknown)}; choose from {list(ARMS)}")
+    if args.quick:
+        args = dataclasses.replace(
+            args,
+            train_values=args.train_values[::4],
+            interp_values=args.interp_values[:1],
+            extrap_values=args.extrap_values[:1],
+            seeds=args.seeds[:2],
+            total_timesteps=256,
+            n_envs=2,
+            n_steps=64,
+            batch_size=64,
+            n_epochs=1,
+            frame_stack=2,
+            lstm_hidden_size=8,
+            eval_episodes=2,
+            bootstrap_reps=50,
+            pretrained=args.out / "pretrained",
+        )
+    return args
+
+
+def env_kwargs(args: Args) -> dict[str, Any]:
+    return {
+        "hidden": args.hidden,
+        "hidden_param_values": {args.hidden: list(args.train_values)},
+        "reward_length": args.reward_length,
+    }
+
+
+def pretrain(args: Args) -> dict[str, float]:
+    """The pre-training facts of the world models: transitions and seconds (from the
+    pipeline's report). In ``--quick`` mode, runs a tiny pipeline first."""
+    report = args.pretrained / "report.md"
+    if args.quick and not report.is_file():
+        from sb3_hiddenparam.config import default_config
+        from sb3_hiddenparam.pipeline import run_pipeline
+
+        config = default_config(args.env_id, quick=True, env_kwargs={"hidden": args.hidden})
+        run_pipeline(config, args.pretrained, progress_bar=False)
+    if not report.is_file():
+        raise FileNotFoundError(
+            f"{report} not found: fit the world models first with `hp-analyze run --env "
+            f"{args.env_id} --out {args.pretrained}` (or pass --pretrained DIR)"
+        )
+    text = report.read_text()
+    timings = text.partition("## Timings (seconds)")[2].partition("\n## ")[0]
+    seconds = {
+        name: float(value)
+        for name, value in re.findall(r"^\| (\w+) +\| +([\d.]+) *\|$", timings, flags=re.M)
+    }
+    data = re.search(r"Data: (\d+) trajectories, mean length ([\d.]+) transitions", text)
+    if data is None or "total" not in seconds:
+        raise ValueError(f"{report}: no data line or timings table")
+    return {
+        "pretrain_transitions": round(int(data.group(1)) * float(data.group(2))),
+        "pretrain_s": seconds.get("collect", 0.0)
+        + seconds.get("fit_world_models", 0.0)
+        + seconds.get("fit_embedder", 0.0),
+    }
+
+
+def make_venv(args: Args, arm: str, n_envs: int, seed: int, options: dict | None = None) -> Any:
+    """The arm's VecEnv, before VecNormalize: ``make_vec_env`` with the arm's wrappers."""
+    from oracle_gap import AppendHiddenParam
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecFrameStack
+
+    oracle = arm == "oracle"
+    venv = make_vec_env(
+        args.env_id,
+        n_envs=n_envs,
+        seed=seed,
+        env_kwargs=env_kwargs(args),
+        wrapper_class=AppendHiddenParam if oracle else None,
+        wrapper_kwargs={"name": args.hidden} if oracle else None,
+    )
+    if options is not None:
+        venv.set_options(options)
+    if arm == "frame_stack":
+        return VecFrameStack(venv, n_stack=args.frame_stack)
+    if arm in PRETRAINED:
+        from sb3_hiddenparam import LatentBisimEmbedder, TimeInvariantWorldModel
+        from sb3_hiddenparam.sb3 import HiddenParamVecEnv
+
+        models = args.pretrained / "models"
+        world_model = TimeInvariantWorldModel.load(models / f"{PRETRAINED[arm]}.safetensors")
+        world_model.progress_bar = False
+        if arm == "ours":
+            embedder = LatentBisimEmbedder.load(models / "embedder.safetensors", world_model)
+            return HiddenParamVecEnv(
+                venv, world_model, embedder, features="embedding", observation_layout="flat"
+            )
+        return HiddenParamVecEnv(venv, world_model, features="memory", observation_layout="flat")
+    return venv
+
+
+def train(
+    args: Args, arm: str, seed: int
+) -> tuple[list[dict[str, Any]], list[dict[str, float]], float]:
+    """Train one arm with one seed, evaluating it at each of ``eval_at``: ``(evaluated
+    episodes, learning curve, seconds spent evaluating)``."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    venv = VecNormalize(
+        make_venv(args, arm, args.n_envs, seed),
+        norm_obs=True,
+        norm_reward=True,
+        clip_obs=10.0,
+        gamma=args.gamma,
+    )
+    curve: list[dict[str, float]] = []
+    episodes: list[dict[str, Any]] = []
+    budgets = sorted({max(1, round(f * args.total_timesteps)) for f in args.eval_at})
+    eval_seconds = [0.0]
+
+    def evaluate_all(model: Any, env_steps: int) -> None:
+        start = time.perf_counter()
+        for split, value in splits(args):
+            for i, row in enumerate(evaluate(args, arm, model, venv, value)):
+                episodes.append(
+                    {"arm": arm, "seed": seed, "env_steps": env_steps, "split": split}
+                    | {"value": value, "episode": i}
+                    | row
+                )
+        eval_seconds[0] += time.perf_counter() - start
+
+    class Curve(BaseCallback):
+        def _on_step(self) -> bool:
+            if budgets and budgets[0] < args.total_timesteps and self.num_timesteps >= budgets[0]:
+                evaluate_all(self.model, budgets.pop(0))
+            return True
+
+        def _on_rollout_end(self) -> None:
+            returns = [info["r"] for info in self.model.ep_info_buffer]
+            if returns:
+                curve.append({"timesteps": self.num_timesteps, "return": float(np.mean(returns))})
+
+    settings: dict[str, Any] = dict(
+        n_steps=args.n_steps,
+        batch_size=args.batch_size,
+        n_epochs=args.n_epochs,
+        learning_rate=args.learning_rate,
+        gamma=args.gamma,
+        gae_lambda=args.gae_lambda,
+        seed=seed,
+        device="cpu",
+        verbose=0,
+    )
+    if arm == "recurrent_ppo":
+        from sb3_contrib import RecurrentPPO
+
+        policy_kwargs = {
+            "log_std_init": args.log_std_init,
+            "lstm_hidden_size": args.lstm_hidden_size,
+        }
+        model = RecurrentPPO("MlpLstmPolicy", venv, policy_kwargs=policy_kwargs, **settings)
+    else:
+        policy_kwargs = {"log_std_init": args.log_std_init}
+        model = PPO("MlpPolicy", venv, policy_kwargs=policy_kwargs, **settings)
+    model.learn(total_timesteps=args.total_timesteps, callback=Curve())
+    if budgets:
+        evaluate_all(model, args.total_timesteps)
+    return episodes, curve, eval_seconds[0]
+
+
+def evaluate(args: Args, arm: str, model: Any, trained_venv: Any, value: float) -> list[dict]:
+    """``eval_episodes`` episodes (one per sub-env) with the hidden parameter at ``value``,
+    through the arm's own wrappers, the trained normalisation frozen; one row per episode."""
+    import gymnasium as gym
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    n = args.eval_episodes
+    options = {"hidden_params": {args.hidden: value}}
+    venv = VecNormalize(
+        make_venv(args, arm, n, args.eval_seed, options),
+        training=False,
+        norm_obs=True,
+        norm_reward=False,
+        clip_obs=10.0,
+    )
+    venv.obs_rms = trained_venv.obs_rms
+    obs = venv.reset()
+    returns, done = np.zeros(n), np.zeros(n, dtype=bool)
+    distances: list[list[float]] = [[] for _ in range(n)]
+    state, episode_start = None, np.ones(n, dtype=bool)
+    step, horizon = 0, gym.spec(args.env_id).max_episode_steps or 0
+    while not done.all():
+        action, state = model.predict(
+            obs, state=state, episode_start=episode_start, deterministic=True
+        )
+        obs, reward, dones, _ = venv.step(action)
+        live = ~done
+        returns[live] += reward[live]
+        if step >= horizon // 2:
+            raw = venv.get_original_obs()
+            # the newest frame is last in VecFrameStack's window; the env's observation is
+            # first in every other arm's
+            position = raw[:, -14:-11] if arm == "frame_stack" else raw[:, :3]
+            for i in np.flatnonzero(live & ~dones):
+                x, y, z = (float(v) for v in position[i])
+                distances[i].append(float(np.sqrt(x * x + y * y + (z - 10.0) ** 2)))
+        done |= dones
+        episode_start = dones
+        step += 1
+    venv.close()
+    return [
+        {
+            "return": float(returns[i]),
+            "steady_distance": float(np.mean(distances[i])) if distances[i] else float("nan"),
+        }
+        for i in range(n)
+    ]
+
+
+def splits(args: Args) -> list[tuple[str, float]]:
+    return (
+        [("train", v) for v in args.train_values]
+        + [("interp", v) for v in args.interp_values]
+        + [("extrap", v) for v in args.extrap_values]
+    )
+
+
+def run_one(args: Args, arm: str, seed: int) -> dict[str, Any]:
+    """Train and evaluate one (arm, seed) in this process (one torch thread)."""
+    import torch
+
+    torch.set_num_threads(1)
+    start = time.perf_counter()
+    episodes, curve, eval_s = train(args, arm, seed)
+    total = time.perf_counter() - start
+    return {
+        "episodes": episodes,
+        "curve": [{"arm": arm, "seed": seed} | point for point in curve],
+        "run": {"arm": arm, "seed": seed, "train_s": total - eval_s, "eval_s": eval_s},
+    }
+
+
+def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    with tmp.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    tmp.replace(path)
+
+
+def per_seed_returns(episodes: Any, arm: str, split: str) -> np.ndarray:
+    """``(n_seeds, n_values)``: the mean return per seed and value of one arm on one split."""
+    rows = episodes[(episodes.arm == arm) & (episodes.split == split)]
+    table = rows.groupby(["seed", "value"])["return"].mean().unstack("value")
+    return table.sort_index().to_numpy()
+
+
+def gap_closed(
+    scores: dict[str, np.ndarray], arm: str, reps: int, rng: np.random.Generator
+) -> tuple[float, float, float]:
+    """The fraction of the oracle gap closed, ``(R - R_blind) / (R_oracle - R_blind)`` on the
+    mean over seeds and values, and a 95 % percentile bootstrap interval (seeds resampled
+    within each arm)."""
+
+    def fraction(per_arm: dict[str, np.ndarray]) -> float:
+        blind, oracle = per_arm["blind"].mean(), per_arm["oracle"].mean()
+        return float((per_arm[arm].mean() - blind) / (oracle - blind))
+
+    point = fraction(scores)
+    draws = []
+    for _ in range(reps):
+        sample = {
+            name: s[rng.integers(0, len(s), len(s))] for name, s in scores.items()
+            if name in ("blind", "oracle", arm)
+        }  # fmt: skip
+        draws.append(fraction(sample))
+    low, high = np.percentile(draws, [2.5, 97.5])
+    return point, float(low), float(high)
+
+
+def iqm_interval(
+    scores: np.ndarray, reps: int, rng: np.random.Generator
+) -> tuple[float, float, float]:
+    """The interquartile mean of ``(n_runs, n_tasks)`` scores (``rliable.metrics.aggregate_iqm``)
+    and its 95 % stratified-bootstrap interval: the runs resampled within each task, as
+    ``rliable.library.StratifiedBootstrap`` does (its ``library`` module needs ``arch<8``,
+    which fails to import with pandas 3, so the resampling is done here; percentile interval)."""
+    from rliable.metrics import aggregate_iqm
+
+    n_runs, n_tasks = scores.shape
+    columns = np.arange(n_tasks)
+    draws = [
+        aggregate_iqm(scores[rng.integers(0, n_runs, (n_runs, n_tasks)), columns])
+        for _ in range(reps)
+    ]
+    low, high = np.percentile(draws, [2.5, 97.5])
+    return float(aggregate_iqm(scores)), float(low), float(high)
+
+
+def summarize(args: Args, episodes: Any, facts: dict[str, float]) -> Any:
+    """Per arm and split: mean ± sd over seeds, IQM with its interval, the gap closed."""
+    import pandas as pd
+
+    arms = [arm for arm in ARMS if arm in set(episodes.arm)]
+    rows = []
+    rng = np.random.default_rng(0)
+    for env_steps, split in itertools.product(
+        sorted(set(episodes.env_steps)), ("train", "interp", "extrap")
+    ):
+        at = episodes[(episodes.env_steps == env_steps) & (episodes.split == split)]
+        scores = {arm: per_seed_returns(at, arm, split) for arm in arms}
+        if not all(s.size for s in scores.values()):
+            continue
+        for arm in arms:
+            iqm, iqm_low, iqm_high = iqm_interval(scores[arm], args.bootstrap_reps, rng)
+            seed_means = scores[arm].mean(axis=1)
+            row = {
+                "env_steps": int(env_steps),
+                "split": split,
+                "arm": arm,
+                "n_seeds": len(seed_means),
+                "return_mean": float(seed_means.mean()),
+                "return_sd": float(seed_means.std(ddof=1)) if len(seed_means) > 1 else 0.0,
+                "iqm": iqm,
+                "iqm_low": iqm_low,
+                "iqm_high": iqm_high,
+                "steady_distance": float(at[at.arm == arm]["steady_distance"].mean()),
+            }
+            if {"blind", "oracle"} <= set(arms):
+                frac, low, high = gap_closed(scores, arm, args.bootstrap_reps, rng)
+                row |= {"gap_closed": frac, "gap_closed_low": low, "gap_closed_high": high}
+            pre = arm in PRETRAINED
+            row["pretrain_transitions"] = facts["pretrain_transitions"] if pre else 0
+            row["pretrain_s"] = round(facts["pretrain_s"], 1) if pre else 0.0
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def print_table(summary: Any, args: Args) -> None:
+    print(
+        f"\n{args.env_id} ({args.hidden}, reward_length {args.reward_length} m), "
+        f"{args.total_timesteps} env steps per run, seeds {list(args.seeds)}, "
+        f"{args.eval_episodes} episodes per value. Return: mean ± sd over seeds; IQM over "
+        "seeds x values [95% stratified bootstrap]; gap closed: (R - R_blind) / (R_oracle - "
+        "R_blind) [95% bootstrap over seeds]; d: mean distance (m) from the set point over "
+        "the second half; pre-training: world-model data (transitions) and seconds"
+    )
+    head = (
+        f"{'steps':>7} {'split':6} {'arm':16} {'return':>14} {'IQM [95% CI]':>24}"
+        f" {'gap closed [95% CI]':>22} {'d m':>6} {'pre-training':>16}"
+    )
+    print(head)
+    for row in summary.itertuples():
+        closed = (
+            f"{row.gap_closed:6.2f} [{row.gap_closed_low:5.2f}, {row.gap_closed_high:5.2f}]"
+            if hasattr(row, "gap_closed")
+            else "-"
+        )
+        pre = f"{row.pretrain_transitions} / {row.pretrain_s:.0f} s" if row.pretrain_s else "-"
+        print(
+            f"{row.env_steps:7d} {row.split:6} {row.arm:16} "
+            f"{row.return_mean:6.1f} ± {row.return_sd:5.1f} "
+            f"{row.iqm:7.1f} [{row.iqm_low:6.1f}, {row.iqm_high:6.1f}] {closed:>22}"
+            f" {row.steady_distance:6.3f} {pre:>16}"
+        )
+
+
+def plot_curves(curves: Any, path: Path) -> None:
+    """Training return (SB3's Monitor, stochastic actions) against env steps: the mean over
+    seeds and a 95 % bootstrap band per arm (seaborn)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import seaborn as sns
+
+    data = curves.copy()
+    # rollouts end at the same env steps in every run: bin them so seeds line up
+    step = max(1, int(data.timesteps.diff().abs().median() or 1)) * 4
+    data["env steps"] = (data.timesteps // step + 1) * step
+    data = data.groupby(["arm", "seed", "env steps"], as_index=False)["return"].mean()
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    sns.lineplot(data=data, x="env steps", y="return", hue="arm", errorbar=("ci", 95), ax=ax)
+    ax.set_ylabel("training episode return")
+    ax.set_title("HP-UAVHover-v0 (payload hidden): mean over seeds, 95% CI")
+    fig.tight_layout()
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    fig.savefig(tmp, dpi=120)
+    plt.close(fig)
+    tmp.replace(path)
+
+
+def report(args: Args, facts: dict[str, float]) -> Any:
+    import pandas as pd
+
+    episodes = pd.read_csv(args.out / "episodes.csv")
+    summary = summarize(args, episodes, facts)
+    write_csv(args.out / "summary.csv", summary.to_dict("records"))
+    print_table(summary, args)
+    curves_path = args.out / "learning_curves.csv"
+    if curves_path.is_file():
+        curves = pd.read_csv(curves_path)
+        plot_curves(curves, args.out / "learning_curves.png")
+        final = curves[curves.timesteps > 0.9 * curves.timesteps.max()]
+        last = final.groupby(["arm", "seed"])["return"].mean().groupby("arm").agg(["mean", "std"])
+        print("training return over the last 10% of steps, mean (sd) over seeds: " + ", ".join(
+            f"{arm} {r['mean']:.1f} ({r['std']:.1f})" for arm, r in last.iterrows()
+        ))  # fmt: skip
+    return summary
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    facts = pretrain(args)
+    if args.summarize_only:
+        report(args, facts)
+        return 0
+    # the longest runs first, so that parallel workers finish together
+    jobs = sorted(
+        ((arm, seed) for seed in args.seeds for arm in args.arms),
+        key=lambda job: (job[0] != "recurrent_ppo", job[1]),
+    )
+    episodes: list[dict[str, Any]] = []
+    curves: list[dict[str, Any]] = []
+    runs: list[dict[str, Any]] = []
+    context = multiprocessing.get_context("spawn")
+    with concurrent.futures.ProcessPoolExecutor(args.jobs, mp_context=context) as pool:
+        futures = {pool.submit(run_one, args, arm, seed): (arm, seed) for arm, seed in jobs}
+        for future in concurrent.futures.as_completed(futures):
+            result = future.result()
+            episodes += result["episodes"]
+            curves += result["curve"]
+            pre = result["run"]["arm"] in PRETRAINED
+            run = result["run"] | {key: value if pre else 0 for key, value in facts.items()}
+            runs.append(run)
+            print(
+                f"{run['arm']} seed {run['seed']}: trained {args.total_timesteps} steps in "
+                f"{run['train_s']:.0f} s, evaluated in {run['eval_s']:.0f} s",
+                flush=True,
+            )
+            # as it goes: a killed run keeps what finished
+            write_csv(args.out / "episodes.csv", episodes)
+            write_csv(args.out / "runs.csv", runs)
+            if curves:
+                write_csv(args.out / "learning_curves.csv", curves)
+    report(args, facts)
+    total = sum(r["train_s"] + r["eval_s"] for r in runs)
+    print(f"compute: {total / 60:.1f} min of one core ({args.jobs} jobs); CSVs in {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.path.insert(0, str(Path(__file__).resolve().parent))  # oracle_gap, in spawned workers
+    sys.exit(main())

@@ -1,0 +1,100 @@
+"""``experiments/features_benefit.py``: the six-arm PPO study runs end to end in ``--quick``
+mode (a tiny pre-training run, every arm through its own wrappers, two evaluation budgets),
+and its statistics (IQM with a stratified-bootstrap interval, the fraction of the oracle gap
+closed) are right on scores whose answers are known."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+from env_helpers import ROOT
+
+SCRIPT = ROOT / "experiments" / "features_benefit.py"
+
+
+def load_script():
+    import importlib.util
+
+    sys.path.insert(0, str(SCRIPT.parent))  # it imports oracle_gap from its folder
+    spec = importlib.util.spec_from_file_location("features_benefit", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault("features_benefit", module)  # dataclasses look their module up there
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_iqm_interval_on_known_scores():
+    script = load_script()
+    rng = np.random.default_rng(0)
+    scores = np.array([[0.0, 10.0], [1.0, 11.0], [2.0, 12.0], [100.0, 13.0]])  # 4 runs, 2 tasks
+    iqm, low, high = script.iqm_interval(scores, 500, rng)
+    # the middle half of the 8 scores (2, 10, 11, 12): the outlier 100 and 0, 1, 13 trimmed
+    assert iqm == pytest.approx(np.mean([2.0, 10.0, 11.0, 12.0]))
+    assert low <= iqm <= high
+    constant = np.full((3, 4), 7.0)
+    assert script.iqm_interval(constant, 100, rng) == (7.0, 7.0, 7.0)
+
+
+def test_gap_closed_on_known_scores():
+    script = load_script()
+    rng = np.random.default_rng(0)
+    scores = {
+        "blind": np.array([[10.0, 10.0], [12.0, 12.0]]),
+        "oracle": np.array([[30.0, 30.0], [32.0, 32.0]]),
+        "ours": np.array([[20.0, 20.0], [22.0, 22.0]]),
+    }
+    point, low, high = script.gap_closed(scores, "ours", 300, rng)
+    assert point == pytest.approx(0.5)
+    assert low <= 0.5 <= high
+    assert script.gap_closed(scores, "oracle", 50, rng)[0] == pytest.approx(1.0)
+    assert script.gap_closed(scores, "blind", 50, rng)[0] == pytest.approx(0.0)
+
+
+def test_unknown_arm_is_refused():
+    done = subprocess.run(
+        [sys.executable, str(SCRIPT), "--arms", "blind", "psychic"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=ROOT,
+    )
+    assert done.returncode == 2 and "unknown ['psychic']" in done.stderr
+
+
+def test_quick_mode_runs_every_arm_and_writes_its_report(tmp_path):
+    out = tmp_path / "benefit"
+    done = subprocess.run(
+        [sys.executable, str(SCRIPT), "--quick", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=ROOT,
+    )
+    assert done.returncode == 0, done.stderr
+    assert "gap closed" in done.stdout and "IQM" in done.stdout
+    for name in ("episodes.csv", "summary.csv", "runs.csv", "learning_curves.csv"):
+        assert (out / name).is_file(), name
+    assert (out / "learning_curves.png").stat().st_size > 10_000
+    summary = pd.read_csv(out / "summary.csv")
+    arms = {"blind", "oracle", "frame_stack", "recurrent_ppo", "ours", "baseline_memory"}
+    assert set(summary.arm) == arms
+    assert set(summary.split) == {"train", "interp", "extrap"}
+    assert sorted(set(summary.env_steps)) == [128, 256]  # half and all of the quick budget
+    assert len(summary) == 6 * 3 * 2
+    by_arm = summary.set_index(["env_steps", "split", "arm"])
+    for env_steps in (128, 256):
+        for split in ("train", "interp", "extrap"):
+            assert by_arm.loc[(env_steps, split, "blind"), "gap_closed"] == pytest.approx(0.0)
+            assert by_arm.loc[(env_steps, split, "oracle"), "gap_closed"] == pytest.approx(1.0)
+    # the pre-training column: only the arms that use the world models have one
+    pretrained = summary[summary.pretrain_transitions > 0].arm
+    assert set(pretrained) == {"ours", "baseline_memory"}
+    episodes = pd.read_csv(out / "episodes.csv")
+    # 2 seeds x 6 arms x 2 budgets x 4 values (2 training, 1 interpolated, 1 extrapolated)
+    # x 2 episodes
+    assert len(episodes) == 2 * 6 * 2 * 4 * 2
+    assert set(episodes.value) == {0.0, 0.5, 0.0625, 0.6}
+    runs = pd.read_csv(out / "runs.csv")
+    assert len(runs) == 12 and (runs.train_s > 0).all()

@@ -4,10 +4,17 @@ from gymnasium.envs.registration import register, registry
 
 from gym_hp_envs.headless import default_mujoco_gl
 from gym_hp_envs.hidden_params import HiddenParamPrior
+from gym_hp_envs.observation_metadata import observation_names, observation_units
 
 __version__ = "0.1.0"
 
-__all__ = ["ENV_IDS", "HiddenParamPrior", "__version__"]
+__all__ = [
+    "ENV_IDS",
+    "HiddenParamPrior",
+    "__version__",
+    "observation_names",
+    "observation_units",
+]
 
 # Headless machines render HP-Pusher-v0 offscreen with EGL unless MUJOCO_GL says otherwise;
 # set before any gym_hp_envs module imports MuJoCo.

@@ -1,0 +1,152 @@
+"""Named observation entries: what an env declares in its ``metadata``, and the readers.
+
+The contract, for any Gymnasium env with a 1-D ``Box`` observation space (not only ours):
+
+- ``metadata["observation_names"]``: a tuple of short, human-readable names, one per entry of
+  the observation, all different and non-empty (e.g. ``("position", "velocity")``);
+- ``metadata["observation_units"]`` (optional): a tuple of as many units, strings, ``""``
+  where an entry is unitless or its unit unknown (e.g. ``("m", "m/step")``).
+
+Gymnasium envs carry a class-level ``metadata`` dict, so an env declares them there; an env
+whose observation depends on its kwargs sets an instance attribute in ``__init__`` instead:
+``self.metadata = {**type(self).metadata, "observation_names": ...}``.
+
+:func:`observation_names` and :func:`observation_units` read them from an env, a wrapped env
+(Gymnasium wrappers pass their env's ``metadata`` on) or a vector env (Gymnasium's
+``SyncVectorEnv`` and ``AsyncVectorEnv`` copy their sub-env's), check them against the
+observation space and fall back to ``("x0", ..., "x{n-1}")`` and ``""`` where an env declares
+none.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import gymnasium as gym
+from gymnasium import spaces
+from gymnasium.vector import VectorEnv
+
+__all__ = [
+    "OBSERVATION_NAMES_KEY",
+    "OBSERVATION_UNITS_KEY",
+    "default_observation_names",
+    "observation_names",
+    "observation_units",
+]
+
+#: The ``metadata`` key of the names of the observation entries.
+OBSERVATION_NAMES_KEY = "observation_names"
+#: The ``metadata`` key of their units.
+OBSERVATION_UNITS_KEY = "observation_units"
+
+
+def default_observation_names(n: int) -> tuple[str, ...]:
+    """The names of an observation of ``n`` entries whose env declares none: ``x0`` to ``x{n-1}``.
+
+    :param n: the number of entries.
+    :return: ``("x0", ..., f"x{n - 1}")``.
+    """
+    return tuple(f"x{i}" for i in range(n))
+
+
+def _describe(env: Any) -> str:
+    """The env in messages: its id if it was made with ``gymnasium.make``, else its class."""
+    spec = getattr(env, "spec", None)
+    if getattr(spec, "id", None):
+        return str(spec.id)
+    return type(getattr(env, "unwrapped", env)).__name__
+
+
+def _size_and_metadata(env: Any) -> tuple[int, Mapping[str, Any]]:
+    """The number of entries of one observation of ``env``, and its ``metadata``.
+
+    :raises TypeError: if ``env`` is not a Gymnasium env or vector env, its (single-env)
+        observation space is not a 1-D ``Box``, or its ``metadata`` is not a dict.
+    """
+    if isinstance(env, VectorEnv):
+        space = env.single_observation_space
+    elif isinstance(env, gym.Env):
+        space = env.observation_space
+    else:
+        raise TypeError(
+            f"env must be a Gymnasium Env or VectorEnv (wrapped or not), got {type(env).__name__}"
+        )
+    if not isinstance(space, spaces.Box) or len(space.shape) != 1:
+        raise TypeError(
+            f"{_describe(env)}: named observation entries need a 1-D Box observation space, "
+            f"got {space}"
+        )
+    metadata = env.metadata
+    if not isinstance(metadata, Mapping):
+        raise TypeError(f"{_describe(env)}: metadata must be a dict, got {type(metadata).__name__}")
+    return int(space.shape[0]), metadata
+
+
+def _declared(env: Any, key: str, n: int, metadata: Mapping[str, Any]) -> tuple[str, ...] | None:
+    """``metadata[key]`` checked: a sequence of ``n`` strings (``None`` if absent).
+
+    :raises ValueError: on a value that is not a list or tuple of ``n`` strings.
+    """
+    value = metadata.get(key)
+    if value is None:
+        return None
+    field = f"{_describe(env)}: metadata[{key!r}]"
+    if not isinstance(value, (tuple, list)):
+        raise ValueError(f"{field} must be a tuple of strings, got {type(value).__name__}")
+    if len(value) != n:
+        raise ValueError(
+            f"{field} must have one entry per observation entry: expected {n} (the observation "
+            f"space's length), got {len(value)}"
+        )
+    bad = [item for item in value if not isinstance(item, str)]
+    if bad:
+        raise ValueError(f"{field} must hold strings, got {bad[0]!r} ({type(bad[0]).__name__})")
+    return tuple(value)
+
+
+def observation_names(env: gym.Env | VectorEnv) -> tuple[str, ...]:
+    """The names of the entries of ``env``'s observations.
+
+    Reads ``env.metadata["observation_names"]`` (see the module's docstring: a wrapper passes
+    its env's on, a vector env holds its sub-envs'), checked against the observation space
+    (a vector env's ``single_observation_space``).
+
+    :param env: a Gymnasium env or vector env, wrapped or not, with a 1-D ``Box`` observation
+        space.
+    :return: one name per observation entry; ``("x0", ..., "x{n-1}")`` if ``env`` declares none.
+    :raises ValueError: if the declared names are not ``n`` different non-empty strings (the
+        message names the env, the expected length and the actual one).
+    :raises TypeError: if ``env`` is not a Gymnasium env or its observation space not a 1-D
+        ``Box``.
+    """
+    n, metadata = _size_and_metadata(env)
+    names = _declared(env, OBSERVATION_NAMES_KEY, n, metadata)
+    if names is None:
+        return default_observation_names(n)
+    field = f"{_describe(env)}: metadata[{OBSERVATION_NAMES_KEY!r}]"
+    empty = [i for i, name in enumerate(names) if not name.strip()]
+    if empty:
+        i = empty[0]
+        raise ValueError(f"{field} must hold non-empty names, got {names[i]!r} at {i}")
+    repeated = sorted({name for name in names if names.count(name) > 1})
+    if repeated:
+        raise ValueError(f"{field} must hold different names, got {repeated[0]!r} more than once")
+    return names
+
+
+def observation_units(env: gym.Env | VectorEnv) -> tuple[str, ...]:
+    """The units of the entries of ``env``'s observations (``""``: unitless or unknown).
+
+    Reads ``env.metadata["observation_units"]``, checked as :func:`observation_names` checks
+    the names (the same number of strings; they may repeat and be empty).
+
+    :param env: a Gymnasium env or vector env, wrapped or not, with a 1-D ``Box`` observation
+        space.
+    :return: one unit per observation entry; all ``""`` if ``env`` declares none.
+    :raises ValueError: if the declared units are not ``n`` strings.
+    :raises TypeError: as :func:`observation_names`.
+    """
+    n, metadata = _size_and_metadata(env)
+    units = _declared(env, OBSERVATION_UNITS_KEY, n, metadata)
+    return ("",) * n if units is None else units

@@ -1,0 +1,147 @@
+"""Named observation entries: the ``metadata`` contract, its readers, and every env's names."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium import spaces
+from gymnasium.vector import SyncVectorEnv
+from gymnasium.wrappers import FlattenObservation, TimeLimit
+
+from gym_hp_envs import observation_names, observation_units
+from gym_hp_envs.observation_metadata import default_observation_names
+
+
+class PlainEnv(gym.Env):
+    """A user's env with a 1-D Box observation of three entries and nothing declared."""
+
+    metadata = {"render_modes": []}  # noqa: RUF012
+
+    def __init__(self, size: int = 3):
+        self.observation_space = spaces.Box(-1.0, 1.0, (size,), np.float32)
+        self.action_space = spaces.Discrete(2)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return np.zeros(self.observation_space.shape, np.float32), {}
+
+    def step(self, action):
+        return np.zeros(self.observation_space.shape, np.float32), 0.0, False, False, {}
+
+
+class NamedEnv(PlainEnv):
+    """A user's env that declares its names and units at the class level."""
+
+    metadata = {  # noqa: RUF012
+        "render_modes": [],
+        "observation_names": ("angle", "angular velocity", "battery"),
+        "observation_units": ("rad", "rad/s", ""),
+    }
+
+
+def with_metadata(**entries) -> PlainEnv:
+    env = PlainEnv()
+    env.metadata = {**PlainEnv.metadata, **entries}
+    return env
+
+
+def test_an_env_without_names_gets_the_defaults():
+    env = PlainEnv()
+    assert observation_names(env) == ("x0", "x1", "x2")
+    assert observation_units(env) == ("", "", "")
+    assert default_observation_names(0) == ()
+
+
+def test_declared_names_and_units_are_read():
+    env = NamedEnv()
+    assert observation_names(env) == ("angle", "angular velocity", "battery")
+    assert observation_units(env) == ("rad", "rad/s", "")
+    # lists are accepted (JSON gives lists) and returned as tuples
+    env = with_metadata(observation_names=["a", "b", "c"], observation_units=["m", "m", "m"])
+    assert observation_names(env) == ("a", "b", "c")
+    assert observation_units(env) == ("m", "m", "m")
+
+
+def test_names_pass_through_wrappers_and_vector_envs():
+    env = TimeLimit(NamedEnv(), max_episode_steps=5)
+    assert observation_names(env) == observation_names(NamedEnv())
+    vector = SyncVectorEnv([NamedEnv, NamedEnv])
+    assert observation_names(vector) == observation_names(NamedEnv())
+    assert observation_units(vector) == ("rad", "rad/s", "")
+    vector.close()
+    assert observation_names(SyncVectorEnv([PlainEnv])) == ("x0", "x1", "x2")
+
+
+def test_a_wrapper_that_changes_the_observation_must_declare_its_own_names():
+    class DictEnv(NamedEnv):
+        def __init__(self):
+            super().__init__()
+            self.observation_space = spaces.Dict(
+                {"a": spaces.Box(-1, 1, (3,)), "b": spaces.Box(-1, 1, (2,))}
+            )
+
+    flat = FlattenObservation(DictEnv())  # 5 entries, the env's 3 names passed on
+    with pytest.raises(ValueError, match=r"DictEnv: .*'observation_names'.* expected 5 .* got 3"):
+        observation_names(flat)
+    flat.metadata = {**flat.metadata, "observation_names": tuple("abcde"), "observation_units": ()}
+    assert observation_names(flat) == tuple("abcde")
+    with pytest.raises(ValueError, match=r"'observation_units'.* expected 5 .* got 0"):
+        observation_units(flat)
+
+
+@pytest.mark.parametrize(
+    "names, message",
+    [
+        (("a", "b"), r"PlainEnv: metadata\['observation_names'\] must have one entry per "
+         r"observation entry: expected 3 \(the observation space's length\), got 2"),
+        (("a", "b", "c", "d"), r"expected 3 .*, got 4"),
+        ("abc", r"must be a tuple of strings, got str"),
+        (("a", 1, "c"), r"must hold strings, got 1 \(int\)"),
+        (("a", "", "c"), r"must hold non-empty names, got '' at 1"),
+        (("a", " ", "c"), r"must hold non-empty names, got ' ' at 1"),
+        (("a", "b", "a"), r"must hold different names, got 'a' more than once"),
+    ],
+)  # fmt: skip
+def test_bad_names_are_rejected(names, message):
+    with pytest.raises(ValueError, match=message):
+        observation_names(with_metadata(observation_names=names))
+
+
+@pytest.mark.parametrize(
+    "units, message",
+    [
+        (("m",), r"PlainEnv: metadata\['observation_units'\] .* expected 3 .*, got 1"),
+        (("m", None, "s"), r"must hold strings, got None"),
+        ({"m": 1}, r"must be a tuple of strings, got dict"),
+    ],
+)
+def test_bad_units_are_rejected(units, message):
+    with pytest.raises(ValueError, match=message):
+        observation_units(with_metadata(observation_units=units))
+    # units may repeat and be empty; names are checked on their own
+    env = with_metadata(observation_units=("", "m", "m"))
+    assert observation_units(env) == ("", "m", "m")
+    assert observation_names(env) == ("x0", "x1", "x2")
+
+
+def test_an_env_made_by_id_is_named_by_its_id():
+    gym.register("NamedTest-v0", entry_point=lambda: with_metadata(observation_names=("a",)))
+    try:
+        with pytest.raises(ValueError, match=r"^NamedTest-v0: metadata\['observation_names'\]"):
+            observation_names(gym.make("NamedTest-v0", disable_env_checker=True))
+    finally:
+        del gym.registry["NamedTest-v0"]
+
+
+def test_what_has_no_1d_box_observation_is_refused():
+    with pytest.raises(TypeError, match="env must be a Gymnasium Env or VectorEnv"):
+        observation_names(spaces.Box(-1, 1, (3,)))
+    with pytest.raises(TypeError, match=r"^FrozenLake-v1: .*1-D Box .*, got Discrete\(16\)"):
+        observation_names(gym.make("FrozenLake-v1", disable_env_checker=True))
+    env = PlainEnv()
+    env.observation_space = spaces.Box(-1, 1, (2, 2))
+    with pytest.raises(TypeError, match=r"PlainEnv: .*1-D Box.*got Box\(-1.0, 1.0, \(2, 2\)"):
+        observation_units(env)
+    env = PlainEnv()
+    env.metadata = None
+    with pytest.raises(TypeError, match="metadata must be a dict, got NoneType"):
+        observation_names(env)

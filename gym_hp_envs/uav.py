@@ -26,6 +26,12 @@ from gym_hp_envs.uav_dynamics import (
     simulate,
     vehicle_constants,
 )
+from gym_hp_envs.uav_params import (
+    DEFAULT_HIDDEN_PARAM_RANGES,
+    PARAM_NAMES,
+    build_priors,
+    check_override_limits,
+)
 from gym_hp_envs.uav_rendering import UAVRenderingMixin
 
 __all__ = [
@@ -37,65 +43,6 @@ __all__ = [
     "HPUAVEnv",
     "HPUAVVectorEnv",
 ]
-
-#: The two parameters; ``hidden=`` picks which one is hidden, the other is observed.
-PARAM_NAMES: tuple[str, str] = ("payload_mass", "ambient_temperature")
-#: The default priors: continuous uniform ranges (kg, degC), drawn at every reset.
-DEFAULT_HIDDEN_PARAM_RANGES: dict[str, tuple[float, float]] = {
-    "payload_mass": (0.0, 0.5),
-    "ambient_temperature": (-20.0, 20.0),
-}
-
-
-def _check_hidden(hidden: Any) -> tuple[str, str]:
-    """Return ``(hidden, visible)`` parameter names or raise a ``ValueError``."""
-    if not isinstance(hidden, str) or hidden not in PARAM_NAMES:
-        raise ValueError(f"hidden must be one of {list(PARAM_NAMES)}, got {hidden!r}")
-    return hidden, PARAM_NAMES[1 - PARAM_NAMES.index(hidden)]
-
-
-def _check_limits(name: str, field: str, low: float, high: float) -> None:
-    """Raise a ``ValueError`` if ``[low, high]`` leaves the physical limits of ``name``."""
-    lo, hi = PHYSICAL_LIMITS[name]
-    if low < lo or high > hi:
-        unit = "kg" if name == "payload_mass" else "degC"
-        raise ValueError(
-            f"{field} must lie within the model's limits [{lo}, {hi}] {unit} for {name!r}, "
-            f"got values in [{low}, {high}]"
-        )
-
-
-def _build_priors(
-    hidden: Any,
-    hidden_param_values: Any,
-    hidden_param_range: Any,
-    default_ranges: Mapping[str, tuple[float, float]] = DEFAULT_HIDDEN_PARAM_RANGES,
-) -> tuple[str, str, HiddenParamPrior, HiddenParamPrior, HiddenParamPrior]:
-    """Validate the constructor kwargs.
-
-    :return: ``(hidden_name, visible_name, full prior, hidden prior, visible prior)``; the full
-        prior holds both parameters (draw order: payload mass, then temperature).
-    """
-    hidden_name, visible_name = _check_hidden(hidden)
-    values = {} if hidden_param_values is None else hidden_param_values
-    ranges = {} if hidden_param_range is None else hidden_param_range
-    if isinstance(values, Mapping) and isinstance(ranges, Mapping):
-        # the defaults are ranges, which HiddenParamPrior.from_kwargs cannot take as defaults
-        defaults = {
-            name: bounds
-            for name, bounds in default_ranges.items()
-            if name not in values and name not in ranges
-        }
-        ranges = {**defaults, **ranges}
-    placeholder = {name: [bounds[0]] for name, bounds in default_ranges.items()}
-    full = HiddenParamPrior.from_kwargs(placeholder, values, ranges)
-    for name in PARAM_NAMES:
-        kind = "hidden_param_values" if full.kind(name) == "discrete" else "hidden_param_range"
-        _check_limits(name, f"{kind}[{name!r}]", *full.bounds(name))
-    spec = full.to_dict()
-    hidden_prior = HiddenParamPrior.from_dict({hidden_name: spec[hidden_name]})
-    visible_prior = HiddenParamPrior.from_dict({visible_name: spec[visible_name]})
-    return hidden_name, visible_name, full, hidden_prior, visible_prior
 
 
 class _UAVSetup(UAVRenderingMixin):
@@ -150,7 +97,7 @@ class _UAVSetup(UAVRenderingMixin):
             self.param_prior,
             self.hidden_param_prior,
             self.visible_param_prior,
-        ) = _build_priors(
+        ) = build_priors(
             hidden, hidden_param_values, hidden_param_range, self._default_param_ranges
         )
         self.render_mode = render_mode
@@ -159,15 +106,6 @@ class _UAVSetup(UAVRenderingMixin):
         self._obs_low, self._obs_high = observation_bounds(self.visible_param_name)
         observation_space = spaces.Box(self._obs_low, self._obs_high, dtype=np.float32)
         return observation_space, spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
-
-
-def _check_override_limits(override: Mapping[str, Any]) -> None:
-    """Raise a ``ValueError`` if a reset override leaves the physical limits."""
-    for name, value in override.items():
-        array = np.asarray(value)
-        _check_limits(
-            name, f"options['hidden_params'][{name!r}]", float(array.min()), float(array.max())
-        )
 
 
 class HPUAVEnv(_UAVSetup, Env):
@@ -408,7 +346,7 @@ class HPUAVEnv(_UAVSetup, Env):
         :return: the observation and ``{"hidden_params": {hidden_name: value}}``.
         """
         super().reset(seed=seed)
-        params = self.param_prior.draw(self.np_random, options, check=_check_override_limits)
+        params = self.param_prior.draw(self.np_random, options, check=check_override_limits)
         state, target = self._sample_starts(self.np_random, 1)
         self.hidden_params = {self.hidden_param_name: params[self.hidden_param_name]}
         self.visible_params = {self.visible_param_name: params[self.visible_param_name]}
@@ -569,7 +507,7 @@ class HPUAVVectorEnv(_UAVSetup, NextStepAutoreset, VectorEnv):
         super().reset(seed=seed)
         n = self.num_envs
         params = self.param_prior.draw_batch(
-            self.np_random, n, options, check=_check_override_limits
+            self.np_random, n, options, check=check_override_limits
         )
         self._params = {name: np.empty(n) for name in PARAM_NAMES}
         self._set_params(slice(None), params)

@@ -16,9 +16,12 @@ from gymnasium.vector.utils import batch_space
 
 from gym_hp_envs.checks import check_positive_int, check_render_mode, warn_no_render_mode
 from gym_hp_envs.hidden_params import HiddenParamPrior, NextStepAutoreset
+from gym_hp_envs.observation_metadata import OBSERVATION_NAMES_KEY, OBSERVATION_UNITS_KEY
 
 __all__ = [
     "DEFAULT_HIDDEN_PARAM_VALUES",
+    "OBSERVATION_NAMES",
+    "OBSERVATION_UNITS",
     "START_DISTRIBUTIONS",
     "HPMountainCarEnv",
     "HPMountainCarVectorEnv",
@@ -26,6 +29,15 @@ __all__ = [
 
 #: The default prior: the gravity scale is drawn uniformly from this set at every reset.
 DEFAULT_HIDDEN_PARAM_VALUES: dict[str, tuple[float, ...]] = {"gravity_scale": (0.75, 1.0, 1.25)}
+
+#: The names and units of the observation entries (``metadata["observation_names"]`` and
+#: ``metadata["observation_units"]``, as the docstring's Observation Space table).
+OBSERVATION_NAMES: tuple[str, ...] = ("position", "velocity")
+OBSERVATION_UNITS: tuple[str, ...] = ("m", "m/step")
+_OBSERVATION_METADATA = {
+    OBSERVATION_NAMES_KEY: OBSERVATION_NAMES,
+    OBSERVATION_UNITS_KEY: OBSERVATION_UNITS,
+}
 
 #: Starting-position bounds ``[low, high)`` of each ``start_distribution`` (velocity is 0).
 START_DISTRIBUTIONS: dict[str, tuple[float, float]] = {
@@ -126,10 +138,15 @@ class HPMountainCarEnv(_MountainCarSetup, MountainCarEnv):
 
     The observation is a `float32` `ndarray` with shape `(2,)`:
 
-    | Num | Observation                          | Min   | Max  | Unit         |
-    |-----|--------------------------------------|-------|------|--------------|
-    | 0   | position of the car along the x-axis | -1.2  | 0.6  | position (m) |
-    | 1   | velocity of the car                  | -0.07 | 0.07 | velocity (v) |
+    | Num | Observation                             | Min   | Max  | Unit   |
+    |-----|-----------------------------------------|-------|------|--------|
+    | 0   | position (of the car along the x-axis)  | -1.2  | 0.6  | m      |
+    | 1   | velocity (of the car)                   | -0.07 | 0.07 | m/step |
+
+    The units are Gymnasium's nominal ones: the velocity is the change of position per step.
+    The names (without the remarks in brackets) and the units are the env's
+    `metadata["observation_names"]` and `metadata["observation_units"]` (read them with
+    `gym_hp_envs.observation_names(env)` and `observation_units(env)`).
 
     ## Rewards
 
@@ -203,6 +220,9 @@ class HPMountainCarEnv(_MountainCarSetup, MountainCarEnv):
 
     * v0: Initial version.
     """
+
+    #: Gymnasium's, with the names and units of the observation entries.
+    metadata = {**MountainCarEnv.metadata, **_OBSERVATION_METADATA}  # noqa: RUF012
 
     def __init__(
         self,
@@ -299,7 +319,7 @@ class HPMountainCarVectorEnv(_MountainCarSetup, NextStepAutoreset, VectorEnv):
     reset and at every step; ``reset(options={"hidden_params": {"gravity_scale": g}})`` with
     ``g`` a scalar or an array of shape ``(num_envs,)`` fixes the values for the episodes that
     this reset starts. The state is ``state``, a float64 array of shape ``(2, num_envs)``
-    (positions, velocities).
+    (positions, velocities). ``metadata`` names the observation entries as the single env's.
 
     :param num_envs: the number of sub-environments.
     :param max_episode_steps: episodes are truncated after this many steps.
@@ -315,6 +335,7 @@ class HPMountainCarVectorEnv(_MountainCarSetup, NextStepAutoreset, VectorEnv):
         "render_modes": ["rgb_array"],
         "render_fps": 30,
         "autoreset_mode": AutoresetMode.NEXT_STEP,
+        **_OBSERVATION_METADATA,
     }
 
     def __init__(

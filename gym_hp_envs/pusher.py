@@ -17,10 +17,13 @@ from gymnasium.error import ResetNeeded
 from gym_hp_envs.checks import check_positive_int, check_render_mode, warn_no_render_mode
 from gym_hp_envs.headless import has_display
 from gym_hp_envs.hidden_params import HiddenParamPrior
+from gym_hp_envs.observation_metadata import OBSERVATION_NAMES_KEY, OBSERVATION_UNITS_KEY
 
 __all__ = [
     "DEFAULT_CAMERA_CONFIG",
     "DEFAULT_HIDDEN_PARAM_VALUES",
+    "OBSERVATION_NAMES",
+    "OBSERVATION_UNITS",
     "XML_PATH",
     "HPPusherEnv",
 ]
@@ -51,6 +54,25 @@ DEFAULT_CAMERA_CONFIG: Final[dict[str, Any]] = {
 }
 
 _OBS_DIM: Final = 12
+#: The names and units of the observation entries (``metadata["observation_names"]`` and
+#: ``metadata["observation_units"]``, as the docstring's Observation Space table).
+OBSERVATION_NAMES: Final[tuple[str, ...]] = (
+    "cos shoulder angle",
+    "cos elbow angle",
+    "sin shoulder angle",
+    "sin elbow angle",
+    "shoulder angular velocity",
+    "elbow angular velocity",
+    "ball x",
+    "ball y",
+    "ball velocity x",
+    "ball velocity y",
+    "target x",
+    "target y",
+)
+OBSERVATION_UNITS: Final[tuple[str, ...]] = (
+    ("",) * 4 + ("rad/s",) * 2 + ("m", "m", "m/s", "m/s", "m", "m")
+)
 #: Starting elbow angle range ``(-x, x)`` (rad); the shoulder starts anywhere in ``[-pi, pi)``.
 _START_ELBOW: Final = 2.0
 #: The ball starts beside the outer link: at this fraction of its length from the elbow ...
@@ -138,23 +160,27 @@ class HPPusherEnv(MujocoEnv, utils.EzPickle):
 
     The observation is a `float32` `ndarray` with shape `(12,)`:
 
-    | Num | Observation                                   | Min  | Max | Unit                     |
-    |-----|-----------------------------------------------|------|-----|--------------------------|
-    | 0   | cosine of the shoulder angle                  | -1   | 1   | unitless                 |
-    | 1   | cosine of the elbow angle (relative)          | -1   | 1   | unitless                 |
-    | 2   | sine of the shoulder angle                    | -1   | 1   | unitless                 |
-    | 3   | sine of the elbow angle (relative)            | -1   | 1   | unitless                 |
-    | 4   | angular velocity of the shoulder              | -Inf | Inf | angular velocity (rad/s) |
-    | 5   | angular velocity of the elbow                 | -Inf | Inf | angular velocity (rad/s) |
-    | 6   | x-coordinate of the ball                      | -Inf | Inf | position (m)             |
-    | 7   | y-coordinate of the ball                      | -Inf | Inf | position (m)             |
-    | 8   | x-velocity of the ball                        | -Inf | Inf | velocity (m/s)           |
-    | 9   | y-velocity of the ball                        | -Inf | Inf | velocity (m/s)           |
-    | 10  | x-coordinate of the target                    | -Inf | Inf | position (m)             |
-    | 11  | y-coordinate of the target                    | -Inf | Inf | position (m)             |
+    | Num | Observation                                        | Min  | Max | Unit  |
+    |-----|----------------------------------------------------|------|-----|-------|
+    | 0   | cos shoulder angle                                 | -1   | 1   | -     |
+    | 1   | cos elbow angle (relative to the inner link)       | -1   | 1   | -     |
+    | 2   | sin shoulder angle                                 | -1   | 1   | -     |
+    | 3   | sin elbow angle (relative to the inner link)       | -1   | 1   | -     |
+    | 4   | shoulder angular velocity                          | -Inf | Inf | rad/s |
+    | 5   | elbow angular velocity                             | -Inf | Inf | rad/s |
+    | 6   | ball x                                             | -Inf | Inf | m     |
+    | 7   | ball y                                             | -Inf | Inf | m     |
+    | 8   | ball velocity x                                    | -Inf | Inf | m/s   |
+    | 9   | ball velocity y                                    | -Inf | Inf | m/s   |
+    | 10  | target x                                           | -Inf | Inf | m     |
+    | 11  | target y                                           | -Inf | Inf | m     |
 
     Coordinates are in the table's frame, with the shoulder at the origin. The elbow angle is
     that of the outer link relative to the inner one; both joints wrap freely.
+
+    The names (without the remarks in brackets) and the units (`""` for a `-`) are the env's
+    `metadata["observation_names"]` and `metadata["observation_units"]` (read them with
+    `gym_hp_envs.observation_names(env)` and `observation_units(env)`).
 
     ## Rewards
 
@@ -257,6 +283,8 @@ class HPPusherEnv(MujocoEnv, utils.EzPickle):
 
     metadata: dict[str, Any] = {  # noqa: RUF012  (Gymnasium's convention)
         "render_modes": ["human", "rgb_array", "depth_array", "rgbd_tuple"],
+        OBSERVATION_NAMES_KEY: OBSERVATION_NAMES,
+        OBSERVATION_UNITS_KEY: OBSERVATION_UNITS,
     }
 
     def __init__(
@@ -309,6 +337,7 @@ class HPPusherEnv(MujocoEnv, utils.EzPickle):
             **kwargs,
         )
         self.metadata = {
+            **type(self).metadata,
             "render_modes": list(type(self).metadata["render_modes"]),
             "render_fps": int(np.round(1.0 / self.dt)),
         }

@@ -15,11 +15,14 @@ from gymnasium.vector.utils import batch_space
 
 from gym_hp_envs.checks import check_positive_int, check_render_mode, warn_no_render_mode
 from gym_hp_envs.hidden_params import HiddenParamPrior, NextStepAutoreset
+from gym_hp_envs.observation_metadata import OBSERVATION_NAMES_KEY, OBSERVATION_UNITS_KEY
 from gym_hp_envs.pusher import (
     _FULLPHYSICS,
     _MJ_MAXVAL,
     _OBS_DIM,
     DEFAULT_HIDDEN_PARAM_VALUES,
+    OBSERVATION_NAMES,
+    OBSERVATION_UNITS,
     HPPusherEnv,
     _observations,
 )
@@ -49,7 +52,8 @@ class HPPusherVectorEnv(NextStepAutoreset, VectorEnv):
     ``min(os.cpu_count(), num_envs)`` threads; when that is 1 (one CPU or one sub-env) it runs
     in the calling thread, with no thread pool.
 
-    ``render()`` returns one frame per sub-env (a tuple, like Gymnasium's vector envs).
+    ``render()`` returns one frame per sub-env (a tuple, like Gymnasium's vector envs), and
+    ``metadata`` names the observation entries as the single env's.
 
     :param num_envs: the number of sub-environments.
     :param max_episode_steps: episodes are truncated after this many steps.
@@ -64,6 +68,8 @@ class HPPusherVectorEnv(NextStepAutoreset, VectorEnv):
         "render_modes": ["rgb_array"],
         "render_fps": 50,
         "autoreset_mode": AutoresetMode.NEXT_STEP,
+        OBSERVATION_NAMES_KEY: OBSERVATION_NAMES,
+        OBSERVATION_UNITS_KEY: OBSERVATION_UNITS,
     }
     #: Sub-envs per batch that ``sb3_hiddenparam.collect_trajectories`` builds by default:
     #: building a sub-env (an ``MjModel`` copy and an ``MjData``) costs more than a larger

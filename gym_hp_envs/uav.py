@@ -13,6 +13,7 @@ from gymnasium.vector.utils import batch_space
 
 from gym_hp_envs.checks import check_positive_int, check_render_mode, warn_no_render_mode
 from gym_hp_envs.hidden_params import HiddenParamPrior, NextStepAutoreset
+from gym_hp_envs.observation_metadata import OBSERVATION_NAMES_KEY, OBSERVATION_UNITS_KEY
 from gym_hp_envs.uav_dynamics import (
     DT,
     N_CONSTS,
@@ -21,6 +22,7 @@ from gym_hp_envs.uav_dynamics import (
     STATE_NAMES,
     UAV_BATTERY,
     observation_bounds,
+    observation_labels,
     observations,
     sample_starts,
     simulate,
@@ -100,6 +102,13 @@ class _UAVSetup(UAVRenderingMixin):
         ) = build_priors(
             hidden, hidden_param_values, hidden_param_range, self._default_param_ranges
         )
+        # per instance: observation 13 is the visible parameter, which `hidden` picks
+        names, units = observation_labels(self.visible_param_name)
+        self.metadata = {
+            **type(self).metadata,
+            OBSERVATION_NAMES_KEY: names,
+            OBSERVATION_UNITS_KEY: units,
+        }
         self.render_mode = render_mode
         self._params = {}
         self._init_rendering(n)
@@ -180,11 +189,14 @@ class HPUAVEnv(_UAVSetup, Env):
     | 9   | roll rate (body x)                      | -Inf  | Inf  | rad/s       |
     | 10  | pitch rate (body y)                     | -Inf  | Inf  | rad/s       |
     | 11  | yaw rate (body z)                       | -Inf  | Inf  | rad/s       |
-    | 12  | battery state of charge                 | 0     | 1    | fraction    |
+    | 12  | battery (state of charge)               | 0     | 1    | -           |
     | 13  | ambient temperature (visible parameter) | -40   | 60   | degC        |
 
     With `hidden="ambient_temperature"`, observation 13 is the payload mass, in kg, with the
-    bounds 0 and 2.
+    bounds 0 and 2. The names (without the remarks in brackets) and the units (`""` for a `-`)
+    are the env's `metadata["observation_names"]` and `metadata["observation_units"]`, set per
+    instance (observation 13's depend on `hidden`; read them with
+    `gym_hp_envs.observation_names(env)` and `observation_units(env)`).
 
     The position bounds are those of the flight area (leaving it ends the episode, and the last
     observation is clipped to them); roll and pitch never reach their bounds (beyond 1 rad is a
@@ -398,7 +410,8 @@ class HPUAVVectorEnv(_UAVSetup, NextStepAutoreset, VectorEnv):
     one), so a sub-env and the single env give bit-identical trajectories.
 
     ``render()`` returns one picture per sub-env (as :class:`HPUAVEnv`'s), a tuple, like
-    Gymnasium's ``CartPoleVectorEnv``.
+    Gymnasium's ``CartPoleVectorEnv``. ``metadata`` names the observation entries as the
+    single env's (per instance: observation 13 is the visible parameter).
 
     :param num_envs: the number of sub-environments.
     :param max_episode_steps: episodes are truncated after this many steps.

@@ -20,13 +20,17 @@ from gym_hp_envs.battery import BatteryModel, BatteryParams
 __all__ = [
     "DT",
     "N_CONSTS",
+    "PARAM_LABELS",
     "PHYSICAL_LIMITS",
     "STATE_DIM",
+    "STATE_LABELS",
     "STATE_NAMES",
+    "STATE_UNITS",
     "UAV_BATTERY",
     "air_density",
     "moments_of_inertia",
     "observation_bounds",
+    "observation_labels",
     "observations",
     "sample_starts",
     "simulate",
@@ -119,6 +123,25 @@ STATE_NAMES: tuple[str, ...] = (
     "yaw_rate",
     "battery",
 )
+#: Short, readable names of the 13 state variables and their units (``""``: unitless), as in
+#: the envs' Observation Space tables; the envs' ``metadata["observation_names"]`` and
+#: ``metadata["observation_units"]`` (see :func:`observation_labels`).
+STATE_LABELS: tuple[str, ...] = (
+    "position x",
+    "position y",
+    "position z",
+    "roll",
+    "pitch",
+    "yaw",
+    "velocity x",
+    "velocity y",
+    "velocity z",
+    "roll rate",
+    "pitch rate",
+    "yaw rate",
+    "battery",
+)
+STATE_UNITS: tuple[str, ...] = ("m",) * 3 + ("rad",) * 3 + ("m/s",) * 3 + ("rad/s",) * 3 + ("",)
 # start state: uniform in [low, high] per row (position rows filled from the target draw)
 _START_LOW = np.array(
     [0, 0, START_ALTITUDE[0], -0.05, -0.05, -math.pi, -0.5, -0.5, -0.5, -0.05, -0.05, -0.05,
@@ -371,6 +394,23 @@ PHYSICAL_LIMITS: dict[str, tuple[float, float]] = {
     "payload_mass": (0.0, 2.0),
     "ambient_temperature": (-40.0, 60.0),
 }
+
+
+#: The name and unit of each parameter as observation 13, when it is the visible one.
+PARAM_LABELS: dict[str, tuple[str, str]] = {
+    "payload_mass": ("payload mass", "kg"),
+    "ambient_temperature": ("ambient temperature", "degC"),
+}
+
+
+def observation_labels(visible: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The names and units of the 14 observation entries: 13 state variables and ``visible``.
+
+    :param visible: the visible parameter, ``"payload_mass"`` or ``"ambient_temperature"``.
+    :return: ``(names, units)``, 14 strings each.
+    """
+    name, unit = PARAM_LABELS[visible]
+    return (*STATE_LABELS, name), (*STATE_UNITS, unit)
 
 
 def observation_bounds(visible: str) -> tuple[np.ndarray, np.ndarray]:

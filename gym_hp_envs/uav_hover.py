@@ -185,13 +185,21 @@ class HPUAVHoverEnv(_HoverTask, HPUAVEnv):
     | 0   | position x (from the set point)         | -100  | 100  | m           |
     | 1   | position y (from the set point)         | -100  | 100  | m           |
     | 2   | position z (altitude; set point 10 m)   | 0     | 100  | m           |
-    | 3-5 | roll, pitch, yaw                        | -π    | π    | rad         |
-    | 6-8 | velocity x, y, z                        | -Inf  | Inf  | m/s         |
-    | 9-11| body rates (roll, pitch, yaw)           | -Inf  | Inf  | rad/s       |
-    | 12  | battery state of charge                 | 0     | 1    | fraction    |
+    | 3   | roll                                    | -π    | π    | rad         |
+    | 4   | pitch                                   | -π/2  | π/2  | rad         |
+    | 5   | yaw                                     | -π    | π    | rad         |
+    | 6   | velocity x                              | -Inf  | Inf  | m/s         |
+    | 7   | velocity y                              | -Inf  | Inf  | m/s         |
+    | 8   | velocity z                              | -Inf  | Inf  | m/s         |
+    | 9   | roll rate (body x)                      | -Inf  | Inf  | rad/s       |
+    | 10  | pitch rate (body y)                     | -Inf  | Inf  | rad/s       |
+    | 11  | yaw rate (body z)                       | -Inf  | Inf  | rad/s       |
+    | 12  | battery (state of charge)               | 0     | 1    | -           |
     | 13  | ambient temperature (visible parameter) | -40   | 60   | degC        |
 
-    With `hidden="ambient_temperature"`, observation 13 is the payload mass (kg, 0 to 2).
+    With `hidden="ambient_temperature"`, observation 13 is the payload mass (kg, 0 to 2). As
+    in HP-UAV-v0, the names (without the remarks in brackets) and the units (`""` for a `-`)
+    are the env's `metadata["observation_names"]` and `metadata["observation_units"]`.
 
     ## Rewards
 

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from gym_hp_envs.hidden_params import HiddenParamPrior
-from gym_hp_envs.uav_dynamics import PHYSICAL_LIMITS
+from gym_hp_envs.uav_dynamics import PARAM_LABELS, PHYSICAL_LIMITS
 
 __all__ = [
     "DEFAULT_HIDDEN_PARAM_RANGES",
@@ -40,7 +40,7 @@ def _check_limits(name: str, field: str, low: float, high: float) -> None:
     """Raise a ``ValueError`` if ``[low, high]`` leaves the physical limits of ``name``."""
     lo, hi = PHYSICAL_LIMITS[name]
     if low < lo or high > hi:
-        unit = "kg" if name == "payload_mass" else "degC"
+        unit = PARAM_LABELS[name][1]
         raise ValueError(
             f"{field} must lie within the model's limits [{lo}, {hi}] {unit} for {name!r}, "
             f"got values in [{low}, {high}]"

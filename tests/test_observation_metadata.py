@@ -1,5 +1,9 @@
 """Named observation entries: the ``metadata`` contract, its readers, and every env's names."""
 
+import inspect
+import pickle
+import re
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -7,6 +11,7 @@ from gymnasium import spaces
 from gymnasium.vector import SyncVectorEnv
 from gymnasium.wrappers import FlattenObservation, TimeLimit
 
+import gym_hp_envs
 from gym_hp_envs import observation_names, observation_units
 from gym_hp_envs.observation_metadata import default_observation_names
 
@@ -145,3 +150,75 @@ def test_what_has_no_1d_box_observation_is_refused():
     env.metadata = None
     with pytest.raises(TypeError, match="metadata must be a dict, got NoneType"):
         observation_names(env)
+
+
+# ---------------------------------------------------------------- the envs of gym_hp_envs
+#: Each env id with its default kwargs and those that change the observation.
+ENV_CASES = [(env_id, {}) for env_id in gym_hp_envs.ENV_IDS] + [
+    ("HP-UAV-v0", {"hidden": "ambient_temperature"}),
+    ("HP-UAVHover-v0", {"hidden": "ambient_temperature"}),
+]
+CASE_IDS = [
+    f"{env_id}{'-' + '-'.join(kwargs.values()) if kwargs else ''}" for env_id, kwargs in ENV_CASES
+]
+
+
+def docstring_table(cls) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The names and units of the Observation Space table of an env class's docstring: the
+    Observation column without a closing remark in brackets, the Unit column (``-``: ``""``)."""
+    section = inspect.getdoc(cls).split("## Observation Space", 1)[1].split("\n## ", 1)[0]
+    rows = [
+        [cell.strip() for cell in line.strip().strip("|").split("|")]
+        for line in section.splitlines()
+        if line.strip().startswith("|")
+    ]
+    header, rows = rows[0], [row for row in rows[1:] if not set(row[0]) <= set("-")]
+    number, name, unit = (header.index(column) for column in ("Num", "Observation", "Unit"))
+    assert [int(row[number]) for row in rows] == list(range(len(rows)))
+    names = tuple(re.sub(r"\s*\([^()]*\)$", "", row[name]) for row in rows)
+    return names, tuple("" if row[unit] == "-" else row[unit] for row in rows)
+
+
+@pytest.mark.parametrize(("env_id", "kwargs"), ENV_CASES, ids=CASE_IDS)
+def test_every_env_names_its_observation_entries(env_id, kwargs):
+    env = gym.make(env_id, **kwargs)
+    names, units = observation_names(env), observation_units(env)
+    (size,) = env.observation_space.shape
+    assert len(names) == len(units) == size
+    assert all(isinstance(name, str) and name for name in names)
+    assert len(set(names)) == size, names
+    assert all(isinstance(unit, str) for unit in units)
+    assert not any(re.fullmatch(r"x\d+", name) for name in names)  # declared, not defaults
+    assert env.unwrapped.metadata["observation_names"] == names  # the one place they live
+    # the vector envs, native and Gymnasium's, give the same
+    for mode in ("vector_entry_point", "sync"):
+        vector = gym.make_vec(env_id, num_envs=2, vectorization_mode=mode, **kwargs)
+        assert observation_names(vector) == names, mode
+        assert observation_units(vector) == units, mode
+        vector.close()
+    # pickled envs keep them
+    copy = pickle.loads(pickle.dumps(env.unwrapped))
+    assert observation_names(copy) == names and observation_units(copy) == units
+    env.close()
+
+
+@pytest.mark.parametrize(("env_id", "kwargs"), ENV_CASES, ids=CASE_IDS)
+def test_the_docstring_table_gives_the_names_and_units(env_id, kwargs):
+    env = gym.make(env_id, **kwargs)
+    names, units = docstring_table(type(env.unwrapped))
+    if kwargs.get("hidden") == "ambient_temperature":  # told in a sentence under the table
+        names, units = (*names[:-1], "payload mass"), (*units[:-1], "kg")
+    assert (observation_names(env), observation_units(env)) == (names, units)
+    env.close()
+
+
+def test_the_uav_names_its_visible_parameter_per_instance():
+    payload = gym.make("HP-UAV-v0").unwrapped
+    temperature = gym.make("HP-UAV-v0", hidden="ambient_temperature").unwrapped
+    assert observation_names(payload)[-1] == "ambient temperature"
+    assert observation_units(payload)[-1] == "degC"
+    assert observation_names(temperature)[-1] == "payload mass"
+    assert observation_units(temperature)[-1] == "kg"
+    assert observation_names(payload)[:-1] == observation_names(temperature)[:-1]
+    assert "observation_names" not in type(payload).metadata  # the class's dict is untouched
+    assert observation_names(payload)[8] == "velocity z" and observation_units(payload)[8] == "m/s"

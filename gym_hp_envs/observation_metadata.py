@@ -12,8 +12,9 @@ whose observation depends on its kwargs sets an instance attribute in ``__init__
 ``self.metadata = {**type(self).metadata, "observation_names": ...}``.
 
 :func:`observation_names` and :func:`observation_units` read them from an env, a wrapped env
-(Gymnasium wrappers pass their env's ``metadata`` on) or a vector env (Gymnasium's
-``SyncVectorEnv`` and ``AsyncVectorEnv`` copy their sub-env's), check them against the
+(Gymnasium wrappers pass their env's ``metadata`` on; one that changes the observation must
+declare its own), a vector env (Gymnasium's ``SyncVectorEnv`` and ``AsyncVectorEnv`` copy
+their sub-env's) or an SB3 ``VecEnv`` (its first sub-env's), check them against the
 observation space and fall back to ``("x0", ..., "x{n-1}")`` and ``""`` where an env declares
 none.
 """
@@ -58,32 +59,38 @@ def _describe(env: Any) -> str:
     return type(getattr(env, "unwrapped", env)).__name__
 
 
-def _size_and_metadata(env: Any) -> tuple[int, Mapping[str, Any]]:
-    """The number of entries of one observation of ``env``, and its ``metadata``.
+def _size_and_metadata(env: Any) -> tuple[int, Mapping[str, Any], str]:
+    """The number of entries of one observation of ``env``, its ``metadata``, and its name in
+    messages (an SB3 ``VecEnv``'s are those of its first sub-env).
 
-    :raises TypeError: if ``env`` is not a Gymnasium env or vector env, its (single-env)
-        observation space is not a 1-D ``Box``, or its ``metadata`` is not a dict.
+    :raises TypeError: if ``env`` is not a Gymnasium env or vector env or an SB3 ``VecEnv``,
+        its (single-env) observation space is not a 1-D ``Box``, or its ``metadata`` is not a
+        dict.
     """
     if isinstance(env, VectorEnv):
-        space = env.single_observation_space
+        space, metadata, owner = env.single_observation_space, env.metadata, _describe(env)
     elif isinstance(env, gym.Env):
-        space = env.observation_space
+        space, metadata, owner = env.observation_space, env.metadata, _describe(env)
+    elif callable(getattr(env, "get_attr", None)) and hasattr(env, "num_envs"):  # SB3 VecEnv
+        space, metadata, spec = (
+            env.get_attr(name, [0])[0] for name in ("observation_space", "metadata", "spec")
+        )
+        owner = str(spec.id) if getattr(spec, "id", None) else f"{type(env).__name__}'s sub-env"
     else:
         raise TypeError(
-            f"env must be a Gymnasium Env or VectorEnv (wrapped or not), got {type(env).__name__}"
+            "env must be a Gymnasium Env or VectorEnv (wrapped or not) or an SB3 VecEnv, got "
+            f"{type(env).__name__}"
         )
     if not isinstance(space, spaces.Box) or len(space.shape) != 1:
         raise TypeError(
-            f"{_describe(env)}: named observation entries need a 1-D Box observation space, "
-            f"got {space}"
+            f"{owner}: named observation entries need a 1-D Box observation space, got {space}"
         )
-    metadata = env.metadata
     if not isinstance(metadata, Mapping):
-        raise TypeError(f"{_describe(env)}: metadata must be a dict, got {type(metadata).__name__}")
-    return int(space.shape[0]), metadata
+        raise TypeError(f"{owner}: metadata must be a dict, got {type(metadata).__name__}")
+    return int(space.shape[0]), metadata, owner
 
 
-def _declared(env: Any, key: str, n: int, metadata: Mapping[str, Any]) -> tuple[str, ...] | None:
+def _declared(key: str, n: int, metadata: Mapping[str, Any], owner: str) -> tuple[str, ...] | None:
     """``metadata[key]`` checked: a sequence of ``n`` strings (``None`` if absent).
 
     :raises ValueError: on a value that is not a list or tuple of ``n`` strings.
@@ -91,7 +98,7 @@ def _declared(env: Any, key: str, n: int, metadata: Mapping[str, Any]) -> tuple[
     value = metadata.get(key)
     if value is None:
         return None
-    field = f"{_describe(env)}: metadata[{key!r}]"
+    field = f"{owner}: metadata[{key!r}]"
     if not isinstance(value, (tuple, list)):
         raise ValueError(f"{field} must be a tuple of strings, got {type(value).__name__}")
     if len(value) != n:
@@ -105,26 +112,27 @@ def _declared(env: Any, key: str, n: int, metadata: Mapping[str, Any]) -> tuple[
     return tuple(value)
 
 
-def observation_names(env: gym.Env | VectorEnv) -> tuple[str, ...]:
+def observation_names(env: gym.Env | VectorEnv | Any) -> tuple[str, ...]:
     """The names of the entries of ``env``'s observations.
 
     Reads ``env.metadata["observation_names"]`` (see the module's docstring: a wrapper passes
     its env's on, a vector env holds its sub-envs'), checked against the observation space
-    (a vector env's ``single_observation_space``).
+    (a vector env's ``single_observation_space``). For an SB3 ``VecEnv``, those of its first
+    sub-env (``get_attr``): they name the env's observation, which VecEnv wrappers such as
+    ``VecFrameStack`` may change.
 
-    :param env: a Gymnasium env or vector env, wrapped or not, with a 1-D ``Box`` observation
-        space.
+    :param env: a Gymnasium env or vector env, wrapped or not, or an SB3 ``VecEnv``, with a
+        1-D ``Box`` observation space.
     :return: one name per observation entry; ``("x0", ..., "x{n-1}")`` if ``env`` declares none.
     :raises ValueError: if the declared names are not ``n`` different non-empty strings (the
         message names the env, the expected length and the actual one).
-    :raises TypeError: if ``env`` is not a Gymnasium env or its observation space not a 1-D
-        ``Box``.
+    :raises TypeError: if ``env`` is none of these or its observation space not a 1-D ``Box``.
     """
-    n, metadata = _size_and_metadata(env)
-    names = _declared(env, OBSERVATION_NAMES_KEY, n, metadata)
+    n, metadata, owner = _size_and_metadata(env)
+    names = _declared(OBSERVATION_NAMES_KEY, n, metadata, owner)
     if names is None:
         return default_observation_names(n)
-    field = f"{_describe(env)}: metadata[{OBSERVATION_NAMES_KEY!r}]"
+    field = f"{owner}: metadata[{OBSERVATION_NAMES_KEY!r}]"
     empty = [i for i, name in enumerate(names) if not name.strip()]
     if empty:
         i = empty[0]
@@ -135,18 +143,17 @@ def observation_names(env: gym.Env | VectorEnv) -> tuple[str, ...]:
     return names
 
 
-def observation_units(env: gym.Env | VectorEnv) -> tuple[str, ...]:
+def observation_units(env: gym.Env | VectorEnv | Any) -> tuple[str, ...]:
     """The units of the entries of ``env``'s observations (``""``: unitless or unknown).
 
-    Reads ``env.metadata["observation_units"]``, checked as :func:`observation_names` checks
-    the names (the same number of strings; they may repeat and be empty).
+    Reads ``env.metadata["observation_units"]`` as :func:`observation_names` reads the names,
+    checked as they are (the same number of strings; units may repeat and be empty).
 
-    :param env: a Gymnasium env or vector env, wrapped or not, with a 1-D ``Box`` observation
-        space.
+    :param env: as for :func:`observation_names`.
     :return: one unit per observation entry; all ``""`` if ``env`` declares none.
     :raises ValueError: if the declared units are not ``n`` strings.
     :raises TypeError: as :func:`observation_names`.
     """
-    n, metadata = _size_and_metadata(env)
-    units = _declared(env, OBSERVATION_UNITS_KEY, n, metadata)
+    n, metadata, owner = _size_and_metadata(env)
+    units = _declared(OBSERVATION_UNITS_KEY, n, metadata, owner)
     return ("",) * n if units is None else units

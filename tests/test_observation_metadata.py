@@ -10,6 +10,8 @@ import pytest
 from gymnasium import spaces
 from gymnasium.vector import SyncVectorEnv
 from gymnasium.wrappers import FlattenObservation, TimeLimit
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import gym_hp_envs
 from gym_hp_envs import observation_names, observation_units
@@ -222,3 +224,18 @@ def test_the_uav_names_its_visible_parameter_per_instance():
     assert observation_names(payload)[:-1] == observation_names(temperature)[:-1]
     assert "observation_names" not in type(payload).metadata  # the class's dict is untouched
     assert observation_names(payload)[8] == "velocity z" and observation_units(payload)[8] == "m/s"
+
+
+def test_an_sb3_vec_env_gives_its_first_sub_envs_names():
+    venv = DummyVecEnv([NamedEnv, NamedEnv])
+    assert observation_names(venv) == ("angle", "angular velocity", "battery")
+    assert observation_units(VecNormalize(venv)) == ("rad", "rad/s", "")
+    # named by the sub-env's id
+    venv = make_vec_env("HP-UAV-v0", n_envs=1, env_kwargs={"hidden": "ambient_temperature"})
+    assert observation_names(venv) == observation_names(
+        gym.make("HP-UAV-v0", hidden="ambient_temperature")
+    )
+    venv.close()
+    venv = DummyVecEnv([lambda: with_metadata(observation_names=("a", "a", "b"))])
+    with pytest.raises(ValueError, match=r"^DummyVecEnv's sub-env: .* got 'a' more than once"):
+        observation_names(venv)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import warnings
+from collections.abc import Sequence
 from typing import Any, NamedTuple, cast
 
 import numpy as np
@@ -103,6 +104,7 @@ def dataset_from_buffer(
     min_length: int,
     complete_episodes: bool,
     metadata: dict[str, Any] | None,
+    observation_names: Sequence[str] | None = None,
 ) -> TrajectoryDataset:
     """The body of :meth:`TrajectoryDataset.from_buffer` (see there)."""
     if horizon is not None:
@@ -186,7 +188,27 @@ def dataset_from_buffer(
     if not obs:
         what = "complete episode (from a reset to its end)" if complete_episodes else "episode"
         raise ValueError(f"the {kind} holds no {what} piece with at least {min_length} transitions")
-    return _assemble(cls, obs, act, horizon, obs_space, buffer.action_space, facts, metadata)
+    if observation_names is None and isinstance(source, BaseAlgorithm):
+        observation_names = _env_observation_names(source, obs_space.shape[0])
+    return _assemble(
+        cls, obs, act, horizon, obs_space, buffer.action_space, facts, metadata, observation_names
+    )
+
+
+def _env_observation_names(model: BaseAlgorithm, size: int) -> tuple[str, ...] | None:
+    """The names that the algorithm's env declares for its observation entries (those of its
+    first sub-env, before VecEnv wrappers), if there are ``size`` of them; else ``None``."""
+    env = model.get_env()
+    if env is None:
+        return None
+    # imported here: gym_hp_envs registers its envs on import, which a buffer needs not do
+    from gym_hp_envs.observation_metadata import observation_names
+
+    try:
+        names = observation_names(env)
+    except (TypeError, ValueError, AttributeError):
+        return None  # no 1-D Box observation, or names that do not fit it: the defaults
+    return names if len(names) == size else None
 
 
 # ---------------------------------------------------------------------- normalisation
@@ -488,6 +510,7 @@ def _assemble(
     action_space: spaces.Space,
     facts: dict[str, Any],
     metadata: dict[str, Any] | None,
+    observation_names: Sequence[str] | None,
 ) -> TrajectoryDataset:
     """Pad the pieces to one horizon (the last observation repeated, valid padding actions)."""
     lengths = np.array([len(a) for a in pieces_act], dtype=np.int64)
@@ -510,6 +533,7 @@ def _assemble(
         observation_space=observation_space,
         action_space=action_space,
         metadata={**facts, **(metadata or {})},
+        observation_names=observation_names,
     )
 
 

@@ -120,6 +120,15 @@ def _prior_of(envs: gym.vector.VectorEnv) -> dict | None:
     return prior.to_dict() if hasattr(prior, "to_dict") else None
 
 
+def _observation_names_of(envs: gym.vector.VectorEnv) -> tuple[str, ...]:
+    """The names that the env declares for its observation entries (``x0``, ... if none)."""
+    # imported here, not with the module: gym_hp_envs registers its envs on import, which
+    # importing sb3_hiddenparam should not do
+    from gym_hp_envs.observation_metadata import observation_names
+
+    return observation_names(envs)
+
+
 def _jsonable(value: Any) -> Any:
     try:
         return json.loads(json.dumps(value))
@@ -197,7 +206,9 @@ def collect_trajectories(
     :param use_rollout: for open-loop policies (``"random"``, ``"sticky"``), use the vector env's
         batched ``rollout_open_loop(actions)`` when it has one (same trajectories as ``step``)
     :param progress_bar: show a tqdm progress bar
-    :return: the dataset, with ``metadata`` recording env id, kwargs, prior, policy and seed
+    :return: the dataset, with ``metadata`` recording env id, kwargs, prior, policy and seed,
+        and the ``observation_names`` that the env declares (``gym_hp_envs.observation_names``:
+        its ``metadata["observation_names"]``; ``x0``, ``x1``, ... for an env without them)
     """
     if not isinstance(env_id, str) or not env_id:
         raise TypeError(f"env_id must be a registered Gymnasium env id, got {env_id!r}")
@@ -236,6 +247,7 @@ def collect_trajectories(
             raise TypeError(
                 f"{env_id} must have a 1-D Box observation space, got {single_obs_space}"
             )
+        names = _observation_names_of(envs)  # before collecting: bad names raise ValueError
         act = make_policy(policy, single_act_space, hold_probability=hold_probability)
         obs_dim = single_obs_space.shape[0]
         discrete = isinstance(single_act_space, spaces.Discrete)
@@ -320,4 +332,5 @@ def collect_trajectories(
         observation_space=single_obs_space,
         action_space=single_act_space,
         metadata=metadata,
+        observation_names=names,
     )

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
@@ -46,6 +46,11 @@ class TrajectoryDataset:
     :param action_space: the action space (default: ``Discrete(max + 1)`` for integer actions,
         an unbounded Box otherwise)
     :param metadata: JSON-serialisable facts about the data (env id, prior, seed, policy, ...)
+    :param observation_names: one short name per observation entry, all different (e.g.
+        ``("position", "velocity")``; ``collect_trajectories`` takes those the env declares
+        in ``metadata["observation_names"]``, see ``gym_hp_envs.observation_names``); default
+        ``("x0", ..., f"x{obs_dim - 1}")``. Saved and loaded with the dataset, kept by indexing
+        and :meth:`split`
     """
 
     def __init__(
@@ -58,6 +63,7 @@ class TrajectoryDataset:
         observation_space: spaces.Box | None = None,
         action_space: spaces.Space | None = None,
         metadata: dict[str, Any] | None = None,
+        observation_names: Sequence[str] | None = None,
     ) -> None:
         observations = np.asarray(observations)
         if observations.dtype.kind not in "fiu":
@@ -175,6 +181,10 @@ class TrajectoryDataset:
                 f"{error}"
             ) from error
         self.metadata: dict[str, Any] = metadata
+        #: One name per observation entry (``x0``, ``x1``, ... unless given).
+        self.observation_names: tuple[str, ...] = check_observation_names(
+            observation_names, obs_dim
+        )
 
     # ------------------------------------------------------------------ basic facts
     def __len__(self) -> int:
@@ -230,6 +240,7 @@ class TrajectoryDataset:
             observation_space=self.observation_space,
             action_space=self.action_space,
             metadata=self.metadata,
+            observation_names=self.observation_names,
         )
 
     def split(self, fraction: float, seed: int = 0) -> tuple[TrajectoryDataset, TrajectoryDataset]:
@@ -270,13 +281,15 @@ class TrajectoryDataset:
             "observation_space": space_to_dict(self.observation_space),
             "action_space": space_to_dict(self.action_space),
             "metadata": self.metadata,
+            "observation_names": list(self.observation_names),
         }
         save_archive(path, _ARCHIVE_KIND, arrays, meta)
 
     @classmethod
     def load(cls, path: PathLike) -> TrajectoryDataset:
         """
-        Load a dataset written by :meth:`save` (validated like a new one).
+        Load a dataset written by :meth:`save` (validated like a new one). A file saved before
+        datasets had ``observation_names`` gets the default names.
 
         :param path: the file
         :return: the dataset
@@ -293,6 +306,7 @@ class TrajectoryDataset:
                 observation_space=cast(spaces.Box, space_from_dict(meta["observation_space"])),
                 action_space=space_from_dict(meta["action_space"]),
                 metadata=meta.get("metadata", {}),
+                observation_names=meta.get("observation_names"),
             )
         except KeyError as error:
             raise ValueError(
@@ -317,6 +331,7 @@ class TrajectoryDataset:
         min_length: int = 1,
         complete_episodes: bool = False,
         metadata: dict[str, Any] | None = None,
+        observation_names: Sequence[str] | None = None,
     ) -> TrajectoryDataset:
         """
         Turn an SB3 buffer, or the buffer of an SB3 algorithm, into trajectories of raw
@@ -381,6 +396,10 @@ class TrajectoryDataset:
             ``episode_starts``); it is an error if there is none
         :param metadata: extra metadata (the dataset's also says ``source`` and, for an
             algorithm, ``algorithm``)
+        :param observation_names: one name per entry of the dataset's observations (default:
+            for an algorithm, the names that its env's first sub-env declares, when they have
+            the dataset's size, as ``gym_hp_envs.observation_names`` reads them; else ``x0``,
+            ``x1``, ...)
         :return: the dataset (no hidden-parameter labels: the buffer has none)
         """
         from sb3_hiddenparam.buffers import dataset_from_buffer
@@ -398,6 +417,7 @@ class TrajectoryDataset:
             min_length=min_length,
             complete_episodes=complete_episodes,
             metadata=metadata,
+            observation_names=observation_names,
         )
 
     @classmethod
@@ -416,6 +436,41 @@ class TrajectoryDataset:
                     f"{type(buffer).__name__}"
                 )
         return cls.from_buffer(buffer, **options)
+
+
+def check_observation_names(names: Sequence[str] | None, obs_dim: int) -> tuple[str, ...]:
+    """
+    Check the names of a dataset's observation entries.
+
+    :param names: one name per entry, or ``None`` for the default ``x0``, ``x1``, ...
+    :param obs_dim: the number of entries
+    :return: the names, as a tuple
+    :raises TypeError: if ``names`` is not a sequence (a string is not one)
+    :raises ValueError: if there are not ``obs_dim`` of them, or they are not different,
+        non-empty strings
+    """
+    if names is None:
+        return tuple(f"x{i}" for i in range(obs_dim))
+    if isinstance(names, (str, bytes, Mapping)) or not isinstance(names, (Sequence, np.ndarray)):
+        raise TypeError(
+            f"observation_names must be a sequence of strings, one per observation entry, got "
+            f"{type(names).__name__}"
+        )
+    names = tuple(names)
+    if len(names) != obs_dim:
+        raise ValueError(
+            f"observation_names must have one name per observation entry: expected {obs_dim} "
+            f"(obs_dim), got {len(names)}"
+        )
+    for i, name in enumerate(names):
+        if not isinstance(name, str) or not name.strip():
+            raise ValueError(
+                f"observation_names must be non-empty strings, got {name!r} at index {i}"
+            )
+    repeated = sorted({name for name in names if names.count(name) > 1})
+    if repeated:
+        raise ValueError(f"observation_names must be different, got {repeated[0]!r} more than once")
+    return tuple(str(name) for name in names)
 
 
 #: The entries of a dataset's ``metadata`` that a fitted model keeps (``data_metadata_``).

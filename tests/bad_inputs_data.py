@@ -179,6 +179,27 @@ case(
     ValueError,
     "metadata must be JSON-serialisable with finite numbers",
 )
+for value, error, message in (
+    (("position",), ValueError, r"one name per observation entry: expected 2 \(obs_dim\), got 1"),
+    (("a", "b", "c"), ValueError, r"expected 2 \(obs_dim\), got 3"),
+    (("a", "a"), ValueError, "observation_names must be different, got 'a' more than once"),
+    (("a", ""), ValueError, "observation_names must be non-empty strings, got '' at index 1"),
+    (("a", 1), ValueError, "observation_names must be non-empty strings, got 1 at index 1"),
+    ("ab", TypeError, "observation_names must be a sequence of strings, .* got str"),
+    (2, TypeError, "observation_names must be a sequence of strings, .* got int"),
+):
+    case(
+        f"dataset.observation_names={value!r}",
+        lambda e, v=value: build(observation_names=v),
+        error,
+        message,
+    )
+case(
+    "from_replay_buffer.observation_names",
+    lambda e: TrajectoryDataset.from_replay_buffer(small_buffer(), observation_names=["a"]),
+    ValueError,
+    r"observation_names must have one name per observation entry: expected 2",
+)
 for value in (0.0, 1.0, -0.1, 1.5):
     message = rf"fraction must be a finite number in \(0.0, 1.0\), got {value}"
     case(f"dataset.split.fraction={value}", lambda e, v=value: e.data.split(v), ValueError, message)

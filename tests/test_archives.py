@@ -47,6 +47,7 @@ def kinds(hp_data, ti_model, embedder, wm_kwargs) -> dict[str, Kind]:
     def check_dataset(data):
         np.testing.assert_array_equal(data.observations, hp_data.observations)
         assert data.metadata == hp_data.metadata
+        assert data.observation_names == hp_data.observation_names == ("position", "velocity")
 
     def check_memory(model):
         np.testing.assert_array_equal(model.memory(hp_data), memory)

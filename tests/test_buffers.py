@@ -121,6 +121,10 @@ def test_replay_buffer(capacity, optimized):
     assert_same_trajectories(data, dataset_from_pieces([p for p in pieces if p], *ENV_SPACES))
     assert data.metadata == {"source": "replay_buffer", "algo": "test"}
     assert data.hidden_params.shape == (len(data), 0)
+    # a bare buffer does not know the env's names: the defaults, unless given
+    assert data.observation_names == ("x0", "x1")
+    named = TrajectoryDataset.from_buffer(buffer, observation_names=("position", "velocity"))
+    assert named.observation_names == ("position", "velocity")
     # the 0.1 name is an alias
     assert_same_trajectories(TrajectoryDataset.from_replay_buffer(buffer), data)
 

@@ -15,7 +15,7 @@ from buffer_helpers import (
 from conftest import TINY_EMBEDDER, TINY_WORLD_MODEL
 from stable_baselines3 import DQN, PPO, SAC
 from stable_baselines3.common.env_util import make_vec_env
-from stable_baselines3.common.vec_env import VecNormalize
+from stable_baselines3.common.vec_env import VecFrameStack, VecNormalize
 
 from sb3_hiddenparam import (
     LatentBisimEmbedder,
@@ -58,6 +58,19 @@ def test_dqn_replay_buffer_holds_the_stepped_trajectories():
     assert data.metadata == {"algorithm": "DQN", "source": "replay_buffer"}
     assert_same_trajectories(data, stepped(recorder))
     assert data.lengths.sum() == 40
+    # an algorithm's env names the observation entries; given names win
+    assert data.observation_names == ("position", "velocity")
+    named = TrajectoryDataset.from_buffer(model, observation_names=("p", "v"))
+    assert named.observation_names == ("p", "v")
+
+
+def test_names_that_do_not_fit_the_buffer_are_left_out():
+    """Under VecFrameStack the buffer holds two stacked observations: the env's two names do
+    not name its four entries, so the dataset has the default names."""
+    venv = VecFrameStack(make_vec_env(ENV_ID, n_envs=N_ENVS, seed=0), n_stack=2)
+    model = DQN("MlpPolicy", venv, learning_starts=1000, buffer_size=200, seed=0, device="cpu")
+    model.learn(10)
+    assert TrajectoryDataset.from_buffer(model).observation_names == ("x0", "x1", "x2", "x3")
 
 
 def test_sac_replay_buffer_gives_the_env_actions():
@@ -71,6 +84,7 @@ def test_sac_replay_buffer_gives_the_env_actions():
     data = TrajectoryDataset.from_buffer(model)
     # terminal observations went through VecNormalize and back: equal within float32
     assert_same_trajectories(data, stepped(recorder), atol=ATOL)
+    assert data.observation_names == ("x0", "x1", "x2")  # Pendulum names none
     with pytest.raises(TypeError, match="vec_normalize must not be given with an SB3 algorithm"):
         TrajectoryDataset.from_buffer(model, vec_normalize=venv)
 
@@ -108,6 +122,7 @@ def test_ppo_under_vec_normalize_gives_the_raw_observations():
     assert vec is not None and np.abs(vec.obs_rms.mean[0]) > 0.1  # not the identity
     data = TrajectoryDataset.from_buffer(model)
     assert_same_trajectories(data, stepped(recorder, last=16, rollout=True), atol=ATOL)
+    assert data.observation_names == ("position", "velocity")
     bare = TrajectoryDataset.from_buffer(model.rollout_buffer, vec_normalize=vec)
     assert_same_trajectories(bare, data)
     with pytest.raises(ValueError, match="a RolloutBuffer holds the observations the policy saw"):
@@ -143,6 +158,8 @@ def test_the_wrapper_features_are_stripped(fitted, layout):
     model.learn(30)
     raw = stepped(recorder)
     assert_same_trajectories(TrajectoryDataset.from_buffer(model), raw)
+    # the names of the env under the wrapper, which the stripped observations are
+    assert TrajectoryDataset.from_buffer(model).observation_names == ("position", "velocity")
     space, actions = recorder.observation_space, recorder.action_space
     direct = world_model(space, actions).fit(model)
     by_hand = world_model(space, actions)
@@ -177,6 +194,7 @@ def test_the_wrapper_inside_vec_normalize(fitted, layout):
     model.learn(64)
     data = TrajectoryDataset.from_buffer(model)
     assert_same_trajectories(data, stepped(recorder, last=16, rollout=True), atol=ATOL)
+    assert data.observation_names == ("position", "velocity")
 
 
 def test_fit_on_an_algorithm_equals_fit_on_its_dataset():

@@ -9,6 +9,7 @@ from gymnasium.envs.classic_control.cartpole import CartPoleEnv
 from gymnasium.envs.registration import register, registry
 
 import gym_hp_envs  # noqa: F401  (registers HP-MountainCar-v0)
+from gym_hp_envs import observation_names
 from gym_hp_envs.mountain_car import HPMountainCarVectorEnv
 from sb3_hiddenparam import TrajectoryDataset, collect_trajectories
 from sb3_hiddenparam.collect import DEFAULT_HOLD_PROBABILITY, DEFAULT_POLICY
@@ -273,6 +274,39 @@ def test_non_hp_env():
     assert data.hidden_params.shape == (6, 0)
     assert data.action_space == spaces.Discrete(2) and data.obs_dim == 4
     assert data.metadata["hidden_param_prior"] is None
+
+
+class BadlyNamedCartPole(CartPoleEnv):
+    """CartPole that names two of its four observation entries."""
+
+    metadata = {**CartPoleEnv.metadata, "observation_names": ("x", "v")}  # noqa: RUF012
+
+
+BADLY_NAMED_ID = "TestBadlyNamed-CartPole-v1"
+if BADLY_NAMED_ID not in registry:
+    register(BADLY_NAMED_ID, BadlyNamedCartPole, max_episode_steps=500)
+
+
+@pytest.mark.parametrize(
+    "env_id, env_kwargs, names",
+    [
+        (ENV_ID, {}, ("position", "velocity")),
+        (SYNC_HP_ID, {}, ("position", "velocity")),  # a SyncVectorEnv: its sub-envs' names
+        ("CartPole-v1", {}, ("x0", "x1", "x2", "x3")),  # none declared
+        ("HP-UAV-v0", {"hidden": "ambient_temperature"}, None),
+    ],
+)
+def test_observation_names_come_from_the_env(env_id, env_kwargs, names):
+    data = collect(env_id, n=3, horizon=2, env_kwargs=env_kwargs)
+    if names is None:  # the UAV's visible parameter is the payload here
+        names = observation_names(gym.make(env_id, **env_kwargs))
+        assert names[-1] == "payload mass"
+    assert data.observation_names == names
+
+
+def test_badly_named_observations_are_refused_before_collecting():
+    with pytest.raises(ValueError, match=r"TestBadlyNamed-CartPole-v1: .* expected 4 .* got 2"):
+        collect(BADLY_NAMED_ID, n=3, horizon=2)
 
 
 def test_box_action_env():

@@ -127,6 +127,16 @@ def test_digest_identifies_the_trajectories():
     assert data[:3].digest() != data.digest()
 
 
+def test_observation_names_default_given_and_kept():
+    assert build().observation_names == ("x0", "x1")
+    data = build(observation_names=["position", "velocity"])  # any sequence: kept as a tuple
+    assert data.observation_names == ("position", "velocity")
+    assert build(observation_names=np.array(["a", "b"])).observation_names == ("a", "b")
+    assert data[1:3].observation_names == data[0].observation_names == data.observation_names
+    assert all(part.observation_names == data.observation_names for part in data.split(0.5))
+    assert build(observation_names=("b", "a")).digest() == data.digest()  # not trajectories
+
+
 def test_metadata_is_kept_as_json():
     data = build(metadata={"seed": 3, "prior": {"g": [0.5, 1.0]}, "scale": np.float64(0.5)})
     assert data.metadata == {"seed": 3, "prior": {"g": [0.5, 1.0]}, "scale": 0.5}
@@ -140,6 +150,7 @@ def box_dataset() -> TrajectoryDataset:
         action_space=BOX2,
         hidden_params=pd.DataFrame({"a": [1.0, 2.0, 3.0, 4.0], "b": [0.1, 0.2, 0.3, 0.4]}),
         metadata={"env_id": "Synthetic", "nested": {"x": [1, 2]}, "none": None},
+        observation_names=("angle", "angular velocity"),
     )
 
 
@@ -156,6 +167,7 @@ def assert_same_dataset(a: TrajectoryDataset, b: TrajectoryDataset) -> None:
     assert a.observation_space == b.observation_space
     assert a.action_space == b.action_space
     assert a.metadata == b.metadata
+    assert a.observation_names == b.observation_names
 
 
 def test_save_load_round_trip(dataset, tmp_path):
@@ -169,7 +181,9 @@ def test_save_load_round_trip(dataset, tmp_path):
 
 def test_collected_metadata_round_trips(hp_data, tmp_path):
     hp_data.save(tmp_path / "data.safetensors")
-    meta = TrajectoryDataset.load(tmp_path / "data.safetensors").metadata
+    loaded = TrajectoryDataset.load(tmp_path / "data.safetensors")
+    assert loaded.observation_names == hp_data.observation_names == ("position", "velocity")
+    meta = loaded.metadata
     assert meta["env_id"] == ENV_ID
     assert meta["hidden_param_prior"] == {
         "gravity_scale": {"kind": "discrete", "values": [0.75, 1.0, 1.25]}
@@ -193,6 +207,9 @@ GOOD_META = {
         {"hidden_param_columns": 5},
         {"hidden_param_columns": ["missing"]},
         {"metadata": [1]},
+        {"observation_names": ["position"]},
+        {"observation_names": ["a", "a"]},
+        {"observation_names": "ab"},
     ],
 )
 def test_consistent_but_malformed_archive_gives_value_error(tmp_path, changes):
@@ -205,6 +222,18 @@ def test_consistent_but_malformed_archive_gives_value_error(tmp_path, changes):
     save_archive(tmp_path / "x.safetensors", "TrajectoryDataset", arrays, {**GOOD_META, **changes})
     with pytest.raises(ValueError):
         TrajectoryDataset.load(tmp_path / "x.safetensors")
+
+
+def test_an_archive_without_observation_names_loads_the_default_names(tmp_path):
+    """Files saved before datasets had names (no "observation_names" in their metadata)."""
+    assert "observation_names" not in GOOD_META
+    arrays = {
+        "observations": np.zeros((2, 3, 2), np.float32),
+        "actions": np.zeros((2, 2), np.int64),
+        "lengths": np.array([2, 2]),
+    }
+    save_archive(tmp_path / "old.safetensors", "TrajectoryDataset", arrays, GOOD_META)
+    assert TrajectoryDataset.load(tmp_path / "old.safetensors").observation_names == ("x0", "x1")
 
 
 def test_invalid_arrays_in_archive_are_validated(tmp_path):

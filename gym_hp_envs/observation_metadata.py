@@ -53,10 +53,8 @@ def default_observation_names(n: int) -> tuple[str, ...]:
 
 def _describe(env: Any) -> str:
     """The env in messages: its id if it was made with ``gymnasium.make``, else its class."""
-    spec = getattr(env, "spec", None)
-    if getattr(spec, "id", None):
-        return str(spec.id)
-    return type(getattr(env, "unwrapped", env)).__name__
+    env_id = getattr(getattr(env, "spec", None), "id", None)
+    return str(env_id) if env_id else type(getattr(env, "unwrapped", env)).__name__
 
 
 def _size_and_metadata(env: Any) -> tuple[int, Mapping[str, Any], str]:
@@ -75,7 +73,8 @@ def _size_and_metadata(env: Any) -> tuple[int, Mapping[str, Any], str]:
         space, metadata, spec = (
             env.get_attr(name, [0])[0] for name in ("observation_space", "metadata", "spec")
         )
-        owner = str(spec.id) if getattr(spec, "id", None) else f"{type(env).__name__}'s sub-env"
+        env_id = getattr(spec, "id", None)
+        owner = str(env_id) if env_id else f"{type(env).__name__}'s sub-env"
     else:
         raise TypeError(
             "env must be a Gymnasium Env or VectorEnv (wrapped or not) or an SB3 VecEnv, got "

@@ -195,7 +195,7 @@ class HPUAVEnv(_UAVSetup, Env):
     With `hidden="ambient_temperature"`, observation 13 is the payload mass, in kg, with the
     bounds 0 and 2. The names (without the remarks in brackets) and the units (`""` for a `-`)
     are the env's `metadata["observation_names"]` and `metadata["observation_units"]`, set per
-    instance (observation 13's depend on `hidden`; read them with
+    instance (those of observation 13 depend on `hidden`; read them with
     `gym_hp_envs.observation_names(env)` and `observation_units(env)`).
 
     The position bounds are those of the flight area (leaving it ends the episode, and the last

@@ -51,8 +51,21 @@ import numpy as np
 import gym_hp_envs  # noqa: F401  (registers the HP-* ids)
 
 ARMS = ("blind", "oracle", "frame_stack", "recurrent_ppo", "ours", "baseline_memory")
+#: the diagnosis arms (not run by default): ``ours`` and ``baseline_memory`` with the features
+#: left out of VecNormalize (the Dict layout, ``norm_obs_keys=["observation"]``, SB3's
+#: MultiInputPolicy with its CombinedExtractor, which flattens and concatenates the two keys)
+DIAGNOSIS_ARMS = ("ours_unnormalised", "baseline_memory_unnormalised")
 #: arms that use the pre-trained world models
-PRETRAINED = {"ours": "time_invariant_world_model", "baseline_memory": "baseline_world_model"}
+PRETRAINED = {
+    "ours": "time_invariant_world_model",
+    "ours_unnormalised": "time_invariant_world_model",
+    "baseline_memory": "baseline_world_model",
+    "baseline_memory_unnormalised": "baseline_world_model",
+}
+
+
+#: VecNormalize's norm_obs_keys of the Dict-layout arms (the others: all of a Box)
+NORM_OBS_KEYS = {arm: ["observation"] for arm in DIAGNOSIS_ARMS}
 
 
 @dataclass
@@ -95,6 +108,8 @@ class Args:
     quick: bool = False
     #: train nothing: summarise the episodes.csv and learning_curves.csv in --out
     summarize_only: bool = False
+    #: train nothing: pool the CSVs of these earlier runs' folders into --out, and summarise
+    summarize_from: tuple[str, ...] = ()
 
 
 def parse_args(argv: Sequence[str] | None = None) -> Args:
@@ -106,14 +121,17 @@ def parse_args(argv: Sequence[str] | None = None) -> Args:
         if isinstance(default, bool):
             parser.add_argument(flag, action="store_true")
         elif isinstance(default, tuple):
-            parser.add_argument(flag, type=type(default[0]), nargs="+", default=default)
+            kind = type(default[0]) if default else str
+            parser.add_argument(flag, type=kind, nargs="+", default=default)
         else:
             parser.add_argument(flag, type=type(default), default=default)
     ns = vars(parser.parse_args(argv))
     args = Args(**{k: tuple(v) if isinstance(v, list) else v for k, v in ns.items()})
-    unknown = set(args.arms) - set(ARMS)
+    unknown = set(args.arms) - set(ARMS) - set(DIAGNOSIS_ARMS)
     if unknown:
-        parser.error(f"--arms: unknown {sorted(unknown)}; choose from {list(ARMS)}")
+        parser.error(
+            f"--arms: unknown {sorted(unknown)}; choose from {list(ARMS + DIAGNOSIS_ARMS)}"
+        )
     if args.quick:
         args = dataclasses.replace(
             args,
@@ -201,12 +219,13 @@ def make_venv(args: Args, arm: str, n_envs: int, seed: int, options: dict | None
         models = args.pretrained / "models"
         world_model = TimeInvariantWorldModel.load(models / f"{PRETRAINED[arm]}.safetensors")
         world_model.progress_bar = False
-        if arm == "ours":
+        layout = "dict" if arm in NORM_OBS_KEYS else "flat"
+        if arm.startswith("ours"):
             embedder = LatentBisimEmbedder.load(models / "embedder.safetensors", world_model)
             return HiddenParamVecEnv(
-                venv, world_model, embedder, features="embedding", observation_layout="flat"
+                venv, world_model, embedder, features="embedding", observation_layout=layout
             )
-        return HiddenParamVecEnv(venv, world_model, features="memory", observation_layout="flat")
+        return HiddenParamVecEnv(venv, world_model, features="memory", observation_layout=layout)
     return venv
 
 
@@ -225,6 +244,7 @@ def train(
         norm_reward=True,
         clip_obs=10.0,
         gamma=args.gamma,
+        norm_obs_keys=NORM_OBS_KEYS.get(arm),
     )
     curve: list[dict[str, float]] = []
     episodes: list[dict[str, Any]] = []
@@ -274,7 +294,8 @@ def train(
         model = RecurrentPPO("MlpLstmPolicy", venv, policy_kwargs=policy_kwargs, **settings)
     else:
         policy_kwargs = {"log_std_init": args.log_std_init}
-        model = PPO("MlpPolicy", venv, policy_kwargs=policy_kwargs, **settings)
+        policy = "MultiInputPolicy" if arm in NORM_OBS_KEYS else "MlpPolicy"
+        model = PPO(policy, venv, policy_kwargs=policy_kwargs, **settings)
     model.learn(total_timesteps=args.total_timesteps, callback=Curve())
     if budgets:
         evaluate_all(model, args.total_timesteps)
@@ -295,6 +316,7 @@ def evaluate(args: Args, arm: str, model: Any, trained_venv: Any, value: float) 
         norm_obs=True,
         norm_reward=False,
         clip_obs=10.0,
+        norm_obs_keys=NORM_OBS_KEYS.get(arm),
     )
     venv.obs_rms = trained_venv.obs_rms
     obs = venv.reset()
@@ -313,7 +335,10 @@ def evaluate(args: Args, arm: str, model: Any, trained_venv: Any, value: float) 
             raw = venv.get_original_obs()
             # the newest frame is last in VecFrameStack's window; the env's observation is
             # first in every other arm's
-            position = raw[:, -14:-11] if arm == "frame_stack" else raw[:, :3]
+            if arm in NORM_OBS_KEYS:
+                position = raw["observation"][:, :3]
+            else:
+                position = raw[:, -14:-11] if arm == "frame_stack" else raw[:, :3]
             for i in np.flatnonzero(live & ~dones):
                 x, y, z = (float(v) for v in position[i])
                 distances[i].append(float(np.sqrt(x * x + y * y + (z - 10.0) ** 2)))
@@ -415,7 +440,7 @@ def summarize(args: Args, episodes: Any, facts: dict[str, float]) -> Any:
     """Per arm and split: mean ± sd over seeds, IQM with its interval, the gap closed."""
     import pandas as pd
 
-    arms = [arm for arm in ARMS if arm in set(episodes.arm)]
+    arms = [arm for arm in ARMS + DIAGNOSIS_ARMS if arm in set(episodes.arm)]
     rows = []
     rng = np.random.default_rng(0)
     for env_steps, split in itertools.product(
@@ -460,7 +485,7 @@ def print_table(summary: Any, args: Args) -> None:
         "the second half; pre-training: world-model data (transitions) and seconds"
     )
     head = (
-        f"{'steps':>7} {'split':6} {'arm':16} {'return':>14} {'IQM [95% CI]':>24}"
+        f"{'steps':>7} {'split':6} {'arm':28} {'return':>14} {'IQM [95% CI]':>24}"
         f" {'gap closed [95% CI]':>22} {'d m':>6} {'pre-training':>16}"
     )
     print(head)
@@ -472,7 +497,7 @@ def print_table(summary: Any, args: Args) -> None:
         )
         pre = f"{row.pretrain_transitions} / {row.pretrain_s:.0f} s" if row.pretrain_s else "-"
         print(
-            f"{row.env_steps:7d} {row.split:6} {row.arm:16} "
+            f"{row.env_steps:7d} {row.split:6} {row.arm:28} "
             f"{row.return_mean:6.1f} ± {row.return_sd:5.1f} "
             f"{row.iqm:7.1f} [{row.iqm_low:6.1f}, {row.iqm_high:6.1f}] {closed:>22}"
             f" {row.steady_distance:6.3f} {pre:>16}"
@@ -527,7 +552,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     facts = pretrain(args)
-    if args.summarize_only:
+    if args.summarize_from:
+        import pandas as pd
+
+        for name in ("episodes.csv", "learning_curves.csv", "runs.csv"):
+            parts = [Path(d) / name for d in args.summarize_from if (Path(d) / name).is_file()]
+            if parts:
+                pooled = pd.concat([pd.read_csv(part) for part in parts], ignore_index=True)
+                write_csv(args.out / name, pooled.to_dict("records"))
+    if args.summarize_only or args.summarize_from:
         report(args, facts)
         return 0
     # the longest runs first, so that parallel workers finish together

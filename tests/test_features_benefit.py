@@ -98,3 +98,17 @@ def test_quick_mode_runs_every_arm_and_writes_its_report(tmp_path):
     assert set(episodes.value) == {0.0, 0.5, 0.0625, 0.6}
     runs = pd.read_csv(out / "runs.csv")
     assert len(runs) == 12 and (runs.train_s > 0).all()
+    # pooling the run's folder into another gives the same summary
+    pooled = tmp_path / "pooled"
+    again = subprocess.run(
+        [sys.executable, str(SCRIPT), "--quick", "--summarize-from", str(out), "--out", str(pooled)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=ROOT,
+    )
+    assert again.returncode == 0, again.stderr
+    pd.testing.assert_frame_equal(
+        pd.read_csv(pooled / "summary.csv").drop(columns=["pretrain_s"]),
+        summary.drop(columns=["pretrain_s"]),
+    )

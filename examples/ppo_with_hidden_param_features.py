@@ -97,7 +97,8 @@ def main(args: Args) -> None:
     hidden_param_env = HiddenParamVecEnv(
         make_vec_env(args.env_id, n_envs=args.n_envs, seed=args.seed), world_model, embedder
     )
-    venv = VecNormalize(hidden_param_env)
+    # only the env's observation is normalised: the features keep their scale (docs/sb3.md)
+    venv = VecNormalize(hidden_param_env, norm_obs_keys=["observation"])
     print(f"observation space: {venv.observation_space}")
 
     # 3. Train PPO on the Dict observations, the features through a small MLP.

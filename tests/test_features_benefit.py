@@ -100,8 +100,9 @@ def test_quick_mode_runs_every_arm_and_writes_its_report(tmp_path):
     assert len(runs) == 12 and (runs.train_s > 0).all()
     # pooling the run's folder into another gives the same summary
     pooled = tmp_path / "pooled"
+    command = [sys.executable, str(SCRIPT), "--quick", "--summarize-from", str(out)]
     again = subprocess.run(
-        [sys.executable, str(SCRIPT), "--quick", "--summarize-from", str(out), "--out", str(pooled)],
+        [*command, "--out", str(pooled)],
         capture_output=True,
         text=True,
         timeout=600,

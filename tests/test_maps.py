@@ -12,7 +12,7 @@ import pytest
 from matplotlib import image
 from sklearn.manifold import trustworthiness
 from sklearn.model_selection import LeaveOneOut, cross_val_predict
-from sklearn.neighbors import KNeighborsRegressor
+from sklearn.neighbors import KNeighborsClassifier, KNeighborsRegressor
 from threadpoolctl import threadpool_info
 
 from sb3_hiddenparam import LatentBisimEmbedder, TimeInvariantWorldModel
@@ -69,12 +69,14 @@ def test_frames_are_tidy():
     np.testing.assert_array_equal(panel["trajectory"], np.arange(N))
     np.testing.assert_array_equal(panel["value"], values)
     assert np.isfinite(coords[["x", "y"]].to_numpy()).all()
-    # per panel: the silhouette on the map and on the features, the trustworthiness
-    assert len(scores) == 2 * len(STEPS) * 3
+    # per panel: silhouette and kNN accuracy on the map and on the features, trustworthiness
+    assert len(scores) == 2 * len(STEPS) * 5
     assert set(scores["method"]) == {"tsne"}
     assert set(zip(scores["space"], scores["score_name"], strict=True)) == {
         ("map", "silhouette"),
+        ("map", "knn_accuracy"),
         ("features", "silhouette"),
+        ("features", "knn_accuracy"),
         ("map", "trustworthiness"),
     }
 
@@ -88,7 +90,9 @@ def test_separated_clusters_against_shuffled_labels():
     assert (map_scores(scores, "silhouette") > 0.9).all()
     assert (map_scores(scores, "silhouette", "features") > 0.9).all()
     assert (map_scores(scores, "trustworthiness") > 0.9).all()
+    assert (map_scores(scores, "knn_accuracy") == 1.0).all()
     assert (map_scores(mixed, "silhouette").abs() < 0.15).all()
+    assert (map_scores(mixed, "knn_accuracy") < 0.6).all()  # chance: 1/3
 
 
 def test_regression_error_low_for_informative_features():
@@ -128,6 +132,22 @@ def test_feature_space_scores_are_leave_one_out_and_use_the_probe_metric():
     mapped = coords[["x", "y"]].to_numpy()
     trust = trustworthiness(features[:, 1], mapped, n_neighbors=5, metric="manhattan")
     assert map_scores(scores, "trustworthiness").iloc[0] == pytest.approx(trust)
+
+
+def test_knn_accuracy_is_leave_one_out():
+    rng = np.random.default_rng(4)
+    values = discrete_values()
+    features = rng.normal(size=(N, 2, 3)) + 0.5 * (values[:, None, None] - 1) * 8
+    _, scores = feature_maps(
+        {"a": features}, values, kind="classification", steps=(1,), standardize="none"
+    )
+    codes = np.searchsorted(CLASSES, values)
+    expected = cross_val_predict(
+        KNeighborsClassifier(n_neighbors=5), features[:, 1], codes, cv=LeaveOneOut()
+    )
+    accuracy = map_scores(scores, "knn_accuracy", "features").iloc[0]
+    assert accuracy == pytest.approx(np.mean(expected == codes))
+    assert 0.4 < accuracy < 1.0  # neither trivial nor chance
 
 
 def test_global_standardisation_ignores_the_scale():
@@ -218,8 +238,12 @@ def test_plot_writes_a_three_by_three_grid(tmp_path, kind):
     panels = [ax for ax in fig.axes if ax.get_title().startswith("step ")]
     assert len(panels) == 9
     assert [ax.get_ylabel() for ax in panels[::3]] == list(FEATURE_SETS)
-    word = "silhouette" if kind == "classification" else "kNN error"
-    assert all(word in ax.get_title() and "trustworthiness" in ax.get_title() for ax in panels)
+    words = (
+        ("silhouette", "kNN accuracy", "trust.")
+        if kind == "classification"
+        else ("kNN error", "trustworthiness")
+    )
+    assert all(word in ax.get_title() for ax in panels for word in words)
     assert all(not ax.get_xticks().size and not ax.get_yticks().size for ax in panels)
     assert len(fig.axes) == 9 + (kind == "regression")  # the colour bar
     assert image.imread(path).ndim == 3
@@ -302,7 +326,8 @@ def test_maps_for_models_smoke(baseline_model, ti_model, embedder, tmp_path):
     assert list(dict.fromkeys(coords["features"])) == list(FEATURE_SETS)
     assert len(coords) == 3 * 3 * 20
     assert set(coords["value"]) <= set(CLASSES)  # HP-MountainCar-v0's gravity scale
-    assert set(scores["score_name"]) == {"silhouette", "trustworthiness"}
+    assert set(scores["score_name"]) == {"silhouette", "knn_accuracy", "trustworthiness"}
+    assert coords.attrs["parameter"] == "gravity_scale"
     assert scores["score"].between(-1, 1).all()
     fig = plot_feature_maps(coords, scores, tmp_path / "maps.png")
     assert sum(ax.get_title().startswith("step ") for ax in fig.axes) == 9

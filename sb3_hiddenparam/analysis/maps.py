@@ -24,7 +24,11 @@ says whether the map's neighbourhoods are those of the features.
   so that a map that separates more (or less) than its features do shows up:
 
   - discrete values (``kind="classification"``): the silhouette score of the value labels
-    (scikit-learn; 1: tight separated clusters, 0: no structure, < 0: mixed);
+    (scikit-learn; 1: tight separated clusters, 0: no structure, < 0: mixed), and the
+    leave-one-out kNN accuracy (the majority value of the ``n_neighbors`` nearest other
+    points, ties to the smallest value, as scikit-learn's classifier): a map can hold each
+    value on its own strands, which the silhouette, a measure of compact clusters, scores
+    low and the kNN accuracy high;
   - continuous values (``kind="regression"``): the leave-one-out kNN-regression error of the
     value (mean absolute error of the mean of the ``n_neighbors`` nearest other points,
     divided by the value range: the prior's for a ``parameter_task`` dict, else the observed
@@ -111,7 +115,8 @@ def feature_maps(
         :func:`~sb3_hiddenparam.analysis.probe.feature_sets`; equal N, the trajectories in the
         same order
     :param values: the hidden-parameter value of each trajectory (N,)
-    :param kind: ``"classification"`` (discrete values: silhouette score) or ``"regression"``
+    :param kind: ``"classification"`` (discrete values: silhouette score, kNN accuracy) or
+        ``"regression"``
         (continuous: kNN-regression error divided by the observed value range), or a
         :func:`~sb3_hiddenparam.analysis.probe.parameter_task` dict (a regression one divides
         by the prior's range)
@@ -122,7 +127,7 @@ def feature_maps(
         ``"dimension"`` (z-score each dimension) or ``"none"``, per panel
     :param metrics: feature set name -> distance of the map and of the feature-space scores
         (default :data:`KNN_METRICS`, ``"euclidean"`` for other names)
-    :param n_neighbors: k of the kNN regression and of the trustworthiness (clipped below N/2)
+    :param n_neighbors: k of the kNN scores and of the trustworthiness (clipped below N/2)
     :param perplexity: of t-SNE, clipped to at most (N - 1) / 3
     :param umap_neighbors: ``n_neighbors`` of UMAP, clipped to at most N - 1
     :param method_kwargs: further keyword arguments of ``TSNE`` or ``umap.UMAP`` (they
@@ -131,7 +136,8 @@ def feature_maps(
         columns ``features``, ``step``, ``trajectory``, ``x``, ``y``, ``value``; ``scores``
         one row per (features, step, space, score_name), columns ``features``, ``step``,
         ``method``, ``space`` (``"map"`` or ``"features"``), ``score_name``
-        (``"silhouette"`` or ``"knn_nmae"``, and ``"trustworthiness"``), ``score``
+        (``"silhouette"`` and ``"knn_accuracy"``, or ``"knn_nmae"``; and, on the map,
+        ``"trustworthiness"``), ``score``
     """
     arrays = _check_features(features)
     n, length = next(iter(arrays.values())).shape[:2]
@@ -169,11 +175,12 @@ def feature_maps(
             )
             panel = {"features": name, "step": step, "method": method}
             for space, points, metric in (("map", mapped, "euclidean"), ("features", x, None)):
-                metric = metric or metrics[name]
-                score_name, score = _value_score(points, values, task, k, metric)
-                score_rows.append(
-                    {**panel, "space": space, "score_name": score_name, "score": score}
-                )
+                for score_name, score in _value_scores(
+                    points, values, task, k, metric or metrics[name]
+                ):
+                    score_rows.append(
+                        {**panel, "space": space, "score_name": score_name, "score": score}
+                    )
             trust = trustworthiness(x, mapped, n_neighbors=k, metric=metrics[name])
             score_rows.append(
                 {**panel, "space": "map", "score_name": "trustworthiness", "score": float(trust)}
@@ -347,18 +354,25 @@ def _umap(
         return np.asarray(umap.UMAP(**kwargs).fit_transform(x), dtype=np.float64)
 
 
-def _value_score(
+def _value_scores(
     points: np.ndarray, values: np.ndarray, task: Mapping[str, Any], k: int, metric: str
-) -> tuple[str, float]:
-    """Silhouette of the value labels, or the leave-one-out kNN-regression error of the value."""
-    if task["kind"] == "classification":
-        labels = np.round(values, 6).astype(str)
-        return "silhouette", float(silhouette_score(points, labels, metric=metric))
+) -> list[tuple[str, float]]:
+    """
+    The silhouette of the value labels and the leave-one-out kNN accuracy, or the
+    leave-one-out kNN-regression error of the value divided by the range.
+    """
     distances = pairwise_distances(points, metric=metric)
-    np.fill_diagonal(distances, np.inf)
+    np.fill_diagonal(distances, np.inf)  # leave one out: a point is not its own neighbour
     nearest = np.argsort(distances, axis=1, kind="stable")[:, :k]
-    error = np.abs(values[nearest].mean(axis=1) - values).mean()
-    return "knn_nmae", float(error / task["range"])
+    if task["kind"] == "regression":
+        error = np.abs(values[nearest].mean(axis=1) - values).mean()
+        return [("knn_nmae", float(error / task["range"]))]
+    classes, codes = np.unique(np.round(values, 6), return_inverse=True)
+    votes = np.zeros((len(values), len(classes)))
+    np.add.at(votes, (np.arange(len(values))[:, None], codes[nearest]), 1)
+    accuracy = np.mean(votes.argmax(axis=1) == codes)  # ties: the smallest value
+    silhouette = silhouette_score(points, codes, metric=metric)
+    return [("silhouette", float(silhouette)), ("knn_accuracy", float(accuracy))]
 
 
 def plot_feature_maps(
@@ -366,7 +380,7 @@ def plot_feature_maps(
     scores: pd.DataFrame,
     path: str | os.PathLike[str] | None = None,
     *,
-    value_label: str = "value",
+    value_label: str | None = None,
     title: str | None = None,
     dpi: int = 120,
 ) -> Figure:
@@ -380,7 +394,8 @@ def plot_feature_maps(
         values are discrete: ``"silhouette"``)
     :param path: where to save the figure (format from the suffix, e.g. ``.png``), atomically:
         a temporary file in the same folder, then a rename (``None``: not saved)
-    :param value_label: the name of the value (legend or colour-bar title)
+    :param value_label: the name of the value, the legend's or colour bar's title (default:
+        ``coords.attrs["parameter"]``, which :func:`maps_for_models` sets, else ``"value"``)
     :param title: figure title (default: the method)
     :param dpi: resolution of the saved figure
     :return: the figure (a ``matplotlib.figure.Figure``, not registered with pyplot)
@@ -400,6 +415,7 @@ def plot_feature_maps(
                 f"{list(columns)}; missing {missing}" + (" (it is empty)" if frame.empty else "")
             )
     dpi = check_int(dpi, "dpi", low=1)
+    value_label = value_label or str(coords.attrs.get("parameter") or "value")
     present = list(dict.fromkeys(coords["features"]))
     rows = [f for f in FEATURE_SETS if f in present] + [f for f in present if f not in FEATURE_SETS]
     steps = sorted(set(coords["step"]))
@@ -472,10 +488,16 @@ def _palette(n: int) -> list[Any]:
 
 
 def _panel_title(step: int, main: str, lookup: Mapping[tuple, float], features: str) -> str:
-    score = lookup.get((features, step, "map", main), float("nan"))
-    trust = lookup.get((features, step, "map", "trustworthiness"), float("nan"))
-    text = f"silhouette {score:.2f}" if main == "silhouette" else f"kNN error {score:.3f}"
-    return f"step {step} · {text}\ntrustworthiness {trust:.2f}"
+    def get(name: str) -> float:
+        return lookup.get((features, step, "map", name), float("nan"))
+
+    trust = get("trustworthiness")
+    if main == "silhouette":
+        return (
+            f"step {step} · silhouette {get('silhouette'):.2f}\n"
+            f"kNN accuracy {get('knn_accuracy'):.2f} · trust. {trust:.3f}"
+        )
+    return f"step {step} · kNN error {get('knn_nmae'):.3f}\ntrustworthiness {trust:.3f}"
 
 
 def maps_for_models(
@@ -516,7 +538,8 @@ def maps_for_models(
         ``evaluate_hidden_param_estimation``)
     :param hold_probability: for the ``"sticky"`` policy (default: the training data's)
     :param map_options: further keyword arguments of :func:`feature_maps`
-    :return: ``(coords, scores)`` of :func:`feature_maps`
+    :return: ``(coords, scores)`` of :func:`feature_maps`; ``coords.attrs["parameter"]`` names
+        the parameter
     """
     _check_models(baseline, time_invariant, embedder)
     n_trajectories = check_int(n_trajectories, "n_trajectories", low=MIN_TRAJECTORIES)
@@ -549,6 +572,8 @@ def maps_for_models(
     task = parameter_task(data.metadata.get("hidden_param_prior"), name)
     features = feature_sets(data, baseline, time_invariant, embedder)
     values = data.hidden_params[name].to_numpy()
-    return feature_maps(
+    coords, scores = feature_maps(
         features, values, kind=task, steps=steps, method=method, seed=seed, **map_options
     )
+    coords.attrs["parameter"] = name  # the default legend title of plot_feature_maps
+    return coords, scores

@@ -501,3 +501,60 @@ def test_example_quick_run(tmp_path):
     assert "PPO.load round trip: same actions: True" in result.stdout
     assert (tmp_path / "ppo.zip").is_file()
     assert (tmp_path / "hidden_param_vec_env.safetensors").is_file()
+
+
+# ---------------------------------------------------------------------------- the NumPy step
+@pytest.mark.parametrize("models", ["mountain_car", "pusher"])
+@pytest.mark.parametrize("features", ["embedding", "time_invariant_memory", "memory"])
+def test_numpy_step_equals_the_torch_step(ti_model, embedder, pusher_models, models, features):
+    """Discrete (mountain car) and Box (pusher) actions: the NumPy step and features agree
+    with memory_step_tensor and transform_tensor to float32 rounding."""
+    import torch as th
+
+    from sb3_hiddenparam.sb3.numpy_step import NumpyMemoryStep
+
+    model, emb = (ti_model, embedder) if models == "mountain_car" else pusher_models
+    emb = emb if features == "embedding" else None
+    step = NumpyMemoryStep.build(model, emb, features)
+    assert step is not None
+    rng = np.random.default_rng(0)
+    n, obs_dim = 7, model.obs_dim
+    obs = rng.normal(size=(n, obs_dim)).astype(np.float32)
+    next_obs = (obs + 0.1 * rng.normal(size=(n, obs_dim))).astype(np.float32)
+    if models == "mountain_car":
+        act = rng.integers(0, 3, n)
+    else:
+        act = rng.uniform(-1, 1, (n, 2)).astype(np.float32)
+    memory = rng.normal(scale=0.5, size=(n, model.hidden_size)).astype(np.float32)
+    expected = model.memory_step(memory, obs, act, next_obs)
+    got = step.step(memory, obs, act, next_obs)
+    assert got.dtype == np.float32
+    np.testing.assert_allclose(got, expected, atol=2e-6)
+    with th.inference_mode():
+        tensor = th.as_tensor(expected)
+        if features == "embedding":
+            want = emb.transform_tensor(tensor).numpy()
+        elif features == "time_invariant_memory":
+            want = expected[:, : model.invariant_size]
+        else:
+            want = expected
+    np.testing.assert_allclose(step.features_of(expected), want, atol=2e-6)
+
+
+def test_the_torch_step_still_runs_where_numpy_does_not(ti_model, embedder, monkeypatch):
+    """With no NumPy step (a model on a GPU, or a layer it does not know), the wrapper keeps
+    the memories as tensors and gives the same features."""
+    from sb3_hiddenparam.sb3 import numpy_step
+
+    actions = _actions(n_envs=3)
+    fast = HiddenParamVecEnv(_venv(steps=(5, 8, 3)), ti_model, embedder, hold_after=3)
+    assert fast._numpy_step is not None and isinstance(fast.memory, np.ndarray)
+    monkeypatch.setattr(numpy_step.NumpyMemoryStep, "build", classmethod(lambda *a: None))
+    slow = HiddenParamVecEnv(_venv(steps=(5, 8, 3)), ti_model, embedder, hold_after=3)
+    assert slow._numpy_step is None
+    for (_, f_fast, d_fast, _), (_, f_slow, d_slow, _) in zip(
+        _run(fast, actions), _run(slow, actions), strict=True
+    ):
+        np.testing.assert_array_equal(d_fast, d_slow)
+        np.testing.assert_allclose(f_fast, f_slow, atol=ATOL)
+    np.testing.assert_allclose(fast.memory, slow.memory, atol=ATOL)

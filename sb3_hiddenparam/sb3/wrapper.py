@@ -19,6 +19,7 @@ from sb3_hiddenparam.common import check_choice, check_is_fitted, space_to_dict
 from sb3_hiddenparam.embedding import LatentBisimEmbedder, world_model_digest
 from sb3_hiddenparam.io import load_archive, save_archive
 from sb3_hiddenparam.sb3.layout import FEATURES_KEY, LAYOUTS, OBSERVATION_KEY, FeaturesLayout
+from sb3_hiddenparam.sb3.numpy_step import NumpyMemoryStep
 from sb3_hiddenparam.type_aliases import PathLike
 from sb3_hiddenparam.version import __version__
 from sb3_hiddenparam.world_model import TimeInvariantWorldModel
@@ -146,7 +147,10 @@ class HiddenParamVecEnv(VecEnvWrapper):
         )
         super().__init__(venv, observation_space=self.features_layout.observation_space(env_space))
         self._discrete = isinstance(world_model.action_space, spaces.Discrete)
-        # the memories stay a tensor on the world model's device between steps
+        #: the NumPy step on the CPU (``None``: the torch step, e.g. on a GPU)
+        self._numpy_step = NumpyMemoryStep.build(world_model, embedder, self.features)
+        # the memories stay between steps: a NumPy array on the CPU, else a tensor on the
+        # world model's device
         self._memory = self._initial_memory()
         #: transitions seen in every sub-env's current episode (num_envs,)
         self.episode_steps = np.zeros(self.num_envs, dtype=np.int64)
@@ -165,20 +169,29 @@ class HiddenParamVecEnv(VecEnvWrapper):
     @property
     def memory(self) -> np.ndarray:
         """The current memory of every sub-env, float32 (num_envs, hidden_size) (a copy)."""
+        if isinstance(self._memory, np.ndarray):
+            return self._memory.copy()
         return self._memory.cpu().numpy().copy()
 
     # ------------------------------------------------------------------ features
-    def _initial_memory(self) -> th.Tensor:
-        """The memories before any transition, a tensor on the world model's device."""
+    def _initial_memory(self) -> th.Tensor | np.ndarray:
+        """The memories before any transition: a NumPy array for the NumPy step, else a
+        tensor on the world model's device."""
         memory = self.world_model.initial_memory(self.num_envs)
+        if self._numpy_step is not None:
+            return memory
         return th.as_tensor(memory, device=self.world_model.device)
 
     @th.inference_mode()
-    def _features_of(self, memory: th.Tensor) -> np.ndarray:
+    def _features_of(self, memory: th.Tensor | np.ndarray) -> np.ndarray:
         """
         The features (n, features_dim) of memories (n, hidden_size), a new float32 array: the
-        embedding (``embedder.transform_tensor``, on the tensor), or memory units.
+        embedding (``embedder.transform_tensor``, on the tensor, or the NumPy step's), or
+        memory units.
         """
+        if isinstance(memory, np.ndarray):
+            assert self._numpy_step is not None
+            return self._numpy_step.features_of(memory)
         if self.features == "embedding":
             assert self.embedder is not None
             out = self.embedder.transform_tensor(memory)
@@ -202,7 +215,7 @@ class HiddenParamVecEnv(VecEnvWrapper):
         self._features = np.repeat(self._initial_features[None], self.num_envs, axis=0)
         self._last_obs = obs.copy()
         self._actions = None
-        return self.features_layout.join(obs, self._features)
+        return self.features_layout.join(obs, self._features.copy())
 
     def step_async(self, actions: np.ndarray) -> None:
         """
@@ -251,8 +264,11 @@ class HiddenParamVecEnv(VecEnvWrapper):
         _check_finite(next_obs)
         with th.inference_mode():  # no autograd bookkeeping: the memories are never trained
             memory, features = self._advance(next_obs)
-            if ended.size:
-                memory[th.as_tensor(ended, device=memory.device)] = 0.0  # a new episode began
+            if ended.size:  # a new episode began
+                if isinstance(memory, np.ndarray):
+                    memory[ended] = 0.0
+                else:
+                    memory[th.as_tensor(ended, device=memory.device)] = 0.0
         self.episode_steps += 1
         for i, final in terminal.items():
             infos[i]["terminal_observation"] = self.features_layout.join(final, features[i].copy())
@@ -265,7 +281,7 @@ class HiddenParamVecEnv(VecEnvWrapper):
         self._actions = None
         return self.features_layout.join(obs, features), rewards, dones, infos
 
-    def _advance(self, next_obs: np.ndarray) -> tuple[th.Tensor, np.ndarray]:
+    def _advance(self, next_obs: np.ndarray) -> tuple[th.Tensor | np.ndarray, np.ndarray]:
         """
         One batched GRU step (on tensors: memory_step's checked NumPy path gives the same
         result; the inputs here are the venv's own arrays) for the sub-envs whose memory is not
@@ -273,15 +289,32 @@ class HiddenParamVecEnv(VecEnvWrapper):
         when every memory is held (past the training horizon, most of a long episode) the
         world model does not run at all. Call under ``torch.inference_mode()``.
 
-        :return: the memories (a new tensor) and the features (a new array) of every sub-env
+        :return: the memories (a new array or tensor, or the same when every memory is held)
+            and the features (a new array) of every sub-env
         """
         assert self._last_obs is not None and self._actions is not None
         active = np.arange(self.num_envs)
         if self.hold_limit is not None:
             active = np.flatnonzero(self.episode_steps < self.hold_limit)
-        memory, features = self._memory.clone(), self._features.copy()
         if active.size == 0:
+            # the memory is never handed out (``memory`` copies); the features are, in the
+            # Dict layout's observations, so they are a new array at every step
+            return self._memory, self._features.copy()
+        if isinstance(self._memory, np.ndarray):
+            assert self._numpy_step is not None
+            every = active.size == self.num_envs
+            memory = self._memory.copy()
+            stepped = self._numpy_step.step(
+                self._memory if every else self._memory[active],
+                self._last_obs if every else self._last_obs[active],
+                self._actions if every else self._actions[active],
+                next_obs if every else next_obs[active],
+            )
+            memory[active] = stepped
+            features = self._features.copy()
+            features[active] = self._numpy_step.features_of(stepped)
             return memory, features
+        memory, features = self._memory.clone(), self._features.copy()
         rows = None if active.size == self.num_envs else th.as_tensor(active)
 
         def take(array: np.ndarray) -> th.Tensor:

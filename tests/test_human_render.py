@@ -51,22 +51,27 @@ def test_check_env_with_every_render_mode_on_a_display(env_id):
     environ["PYTHONPATH"] = os.pathsep.join(
         p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p
     )
+    command = [
+        XVFB_RUN,
+        "-a",
+        "-s",
+        "-screen 0 1280x1024x24",
+        sys.executable,
+        "-c",
+        CHECK,
+        env_id,
+        *EXPECTED_WARNINGS,
+    ]
     result = subprocess.run(
-        [
-            XVFB_RUN,
-            "-a",
-            "-s",
-            "-screen 0 1280x1024x24",
-            sys.executable,
-            "-c",
-            CHECK,
-            env_id,
-            *EXPECTED_WARNINGS,
-        ],
-        capture_output=True,
-        text=True,
-        timeout=180,
-        env=environ,
+        command, capture_output=True, text=True, timeout=180, env=environ, check=False
     )
+    if result.returncode != 0:
+        # one retry: `xvfb-run -a` can race a virtual display that another test's run is
+        # still shutting down (seen once in a full run, never alone); a real failure repeats
+        first = result.stdout + result.stderr
+        result = subprocess.run(
+            command, capture_output=True, text=True, timeout=180, env=environ, check=False
+        )
+        assert result.returncode == 0, first + "\n--- retry ---\n" + result.stdout + result.stderr
     assert result.returncode == 0, result.stdout + result.stderr
     assert f"OK {env_id}" in result.stdout

@@ -34,10 +34,11 @@ class HiddenParamVecEnv(VecEnvWrapper):
     Adds features of the hidden parameters to the observations of a ``VecEnv``, computed while
     the agent acts: the wrapper keeps one world-model memory ``h_t`` per sub-env (the
     summary of the transitions of its current episode so far), advances all of them with one
-    batched GRU step per vector step
-    (:meth:`~sb3_hiddenparam.TimeInvariantWorldModel.memory_step_tensor`: ``memory_step`` on
-    tensors, the memories staying on the world model's device), and zeroes a sub-env's
-    memory when its episode starts (at :meth:`reset` and at each auto-reset). After ``t``
+    batched GRU step per vector step (on the CPU in NumPy,
+    :class:`~sb3_hiddenparam.sb3.numpy_step.NumpyMemoryStep`; on another device with
+    :meth:`~sb3_hiddenparam.TimeInvariantWorldModel.memory_step_tensor`, the memories staying
+    there; the memories already held past the training horizon are not stepped), and zeroes a
+    sub-env's memory when its episode starts (at :meth:`reset` and at each auto-reset). After ``t``
     transitions of an episode the features are those of ``world_model.memory(data)[:, t]``
     for the same transitions: the first observation of an episode carries the features of
     the empty memory.

@@ -43,13 +43,13 @@ def _layers(module: th.nn.Module) -> list[tuple[np.ndarray, np.ndarray] | str] |
 
 def _forward(layers: list[tuple[np.ndarray, np.ndarray] | str], x: np.ndarray) -> np.ndarray:
     for layer in layers:
-        if layer == "relu":
-            x = np.maximum(x, 0.0)
-        elif layer == "tanh":
-            x = np.tanh(x)
-        else:
+        if isinstance(layer, tuple):
             weight, bias = layer
             x = x @ weight + bias
+        elif layer == "relu":
+            x = np.maximum(x, 0.0)
+        else:  # "tanh"
+            x = np.tanh(x)
     return x
 
 

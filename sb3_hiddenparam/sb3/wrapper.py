@@ -315,24 +315,24 @@ class HiddenParamVecEnv(VecEnvWrapper):
             features = self._features.copy()
             features[active] = self._numpy_step.features_of(stepped)
             return memory, features
-        memory, features = self._memory.clone(), self._features.copy()
+        memory_tensor, features = self._memory.clone(), self._features.copy()
         rows = None if active.size == self.num_envs else th.as_tensor(active)
 
         def take(array: np.ndarray) -> th.Tensor:
             return th.as_tensor(array if rows is None else array[active])
 
-        stepped = self.world_model.memory_step_tensor(
-            self._memory if rows is None else self._memory[rows.to(memory.device)],
+        stepped_tensor = self.world_model.memory_step_tensor(
+            self._memory if rows is None else self._memory[rows.to(memory_tensor.device)],
             take(self._last_obs),
             take(self._actions),
             take(next_obs),
         )
         if rows is None:
-            memory = stepped
+            memory_tensor = stepped_tensor
         else:
-            memory[rows.to(memory.device)] = stepped
-        features[active] = self._features_of(stepped)
-        return memory, features
+            memory_tensor[rows.to(memory_tensor.device)] = stepped_tensor
+        features[active] = self._features_of(stepped_tensor)
+        return memory_tensor, features
 
     # ------------------------------------------------------------------ files
     def save(self, path: PathLike) -> None:

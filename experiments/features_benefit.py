@@ -504,6 +504,37 @@ def print_table(summary: Any, args: Args) -> None:
         )
 
 
+def markdown_table(summary: Any, env_steps: int) -> str:
+    """The table of ``docs/sb3.md``: per arm at ``env_steps``, the return (mean ± sd over
+    seeds), the IQM and the gap closed with their intervals, per split."""
+
+    def cell(row: Any, column: str) -> str:
+        if column == "gap_closed" and row.arm in ("blind", "oracle"):
+            return "0" if row.arm == "blind" else "1"
+        value, low, high = (getattr(row, f"{column}{end}") for end in ("", "_low", "_high"))
+        return (
+            f"{value:.2f} [{low:.2f}, {high:.2f}]"
+            if column == "gap_closed"
+            else (f"{value:.1f} [{low:.1f}, {high:.1f}]")
+        )
+
+    lines = [
+        "| arm | seeds | training: return | IQM [95 % CI] | gap closed [95 % CI] "
+        "| interpolated: return | gap closed | extrapolated: return | gap closed |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    at = summary[summary.env_steps == env_steps].set_index(["split", "arm"], drop=False)
+    for arm in dict.fromkeys(at.arm):
+        train, interp, extrap = (at.loc[(split, arm)] for split in ("train", "interp", "extrap"))
+        lines.append(
+            f"| {arm} | {train.n_seeds} | {train.return_mean:.1f} ± {train.return_sd:.1f} "
+            f"| {cell(train, 'iqm')} | {cell(train, 'gap_closed')} "
+            f"| {interp.return_mean:.1f} ± {interp.return_sd:.1f} | {cell(interp, 'gap_closed')} "
+            f"| {extrap.return_mean:.1f} ± {extrap.return_sd:.1f} | {cell(extrap, 'gap_closed')} |"
+        )
+    return "\n".join(lines)
+
+
 def plot_curves(curves: Any, path: Path) -> None:
     """Training return (SB3's Monitor, stochastic actions) against env steps: the mean over
     seeds and a 95 % bootstrap band per arm (seaborn)."""
@@ -536,6 +567,9 @@ def report(args: Args, facts: dict[str, float]) -> Any:
     summary = summarize(args, episodes, facts)
     write_csv(args.out / "summary.csv", summary.to_dict("records"))
     print_table(summary, args)
+    if {"blind", "oracle"} <= set(summary.arm):
+        final = int(summary.env_steps.max())
+        print(f"\nAt {final} env steps, as a Markdown table:\n" + markdown_table(summary, final))
     curves_path = args.out / "learning_curves.csv"
     if curves_path.is_file():
         curves = pd.read_csv(curves_path)

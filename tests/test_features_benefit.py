@@ -74,6 +74,8 @@ def test_quick_mode_runs_every_arm_and_writes_its_report(tmp_path):
     )
     assert done.returncode == 0, done.stderr
     assert "gap closed" in done.stdout and "IQM" in done.stdout
+    assert "| ours_unnormalised |" not in done.stdout  # a default run has the six arms
+    assert "as a Markdown table" in done.stdout and "| recurrent_ppo | 2 |" in done.stdout
     for name in ("episodes.csv", "summary.csv", "runs.csv", "learning_curves.csv"):
         assert (out / name).is_file(), name
     assert (out / "learning_curves.png").stat().st_size > 10_000

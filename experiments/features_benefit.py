@@ -36,6 +36,7 @@ import argparse
 import concurrent.futures
 import csv
 import dataclasses
+import functools
 import itertools
 import multiprocessing
 import re
@@ -153,14 +154,6 @@ def parse_args(argv: Sequence[str] | None = None) -> Args:
     return args
 
 
-def env_kwargs(args: Args) -> dict[str, Any]:
-    return {
-        "hidden": args.hidden,
-        "hidden_param_values": {args.hidden: list(args.train_values)},
-        "reward_length": args.reward_length,
-    }
-
-
 def pretrain(args: Args) -> dict[str, float]:
     """The pre-training facts of the world models: transitions and seconds (from the
     pipeline's report). In ``--quick`` mode, runs a tiny pipeline first."""
@@ -193,9 +186,24 @@ def pretrain(args: Args) -> dict[str, float]:
     }
 
 
+@functools.cache
+def load_models(models: Path, name: str) -> tuple[Any, Any]:
+    """The world model ``name`` of a report folder's ``models/`` and, for the time-invariant
+    one, its embedder: loaded once per process (the training env and every evaluation env
+    of a run share them; the wrapper keeps its memories itself)."""
+    from sb3_hiddenparam import LatentBisimEmbedder, TimeInvariantWorldModel
+
+    world_model = TimeInvariantWorldModel.load(models / f"{name}.safetensors")
+    world_model.progress_bar = False
+    embedder = None
+    if name == "time_invariant_world_model":
+        embedder = LatentBisimEmbedder.load(models / "embedder.safetensors", world_model)
+    return world_model, embedder
+
+
 def make_venv(args: Args, arm: str, n_envs: int, seed: int, options: dict | None = None) -> Any:
     """The arm's VecEnv, before VecNormalize: ``make_vec_env`` with the arm's wrappers."""
-    from oracle_gap import AppendHiddenParam
+    from oracle_gap import AppendHiddenParam, env_kwargs
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import VecFrameStack
 
@@ -213,15 +221,11 @@ def make_venv(args: Args, arm: str, n_envs: int, seed: int, options: dict | None
     if arm == "frame_stack":
         return VecFrameStack(venv, n_stack=args.frame_stack)
     if arm in PRETRAINED:
-        from sb3_hiddenparam import LatentBisimEmbedder, TimeInvariantWorldModel
         from sb3_hiddenparam.sb3 import HiddenParamVecEnv
 
-        models = args.pretrained / "models"
-        world_model = TimeInvariantWorldModel.load(models / f"{PRETRAINED[arm]}.safetensors")
-        world_model.progress_bar = False
         layout = "dict" if arm in NORM_OBS_KEYS else "flat"
+        world_model, embedder = load_models(args.pretrained / "models", PRETRAINED[arm])
         if arm.startswith("ours"):
-            embedder = LatentBisimEmbedder.load(models / "embedder.safetensors", world_model)
             return HiddenParamVecEnv(
                 venv, world_model, embedder, features="embedding", observation_layout=layout
             )

@@ -73,5 +73,4 @@ def test_check_env_with_every_render_mode_on_a_display(env_id):
             command, capture_output=True, text=True, timeout=180, env=environ, check=False
         )
         assert result.returncode == 0, first + "\n--- retry ---\n" + result.stdout + result.stderr
-    assert result.returncode == 0, result.stdout + result.stderr
     assert f"OK {env_id}" in result.stdout

@@ -72,6 +72,13 @@ def build_parser() -> argparse.ArgumentParser:
         "new run starts); without it, what an unfinished run left in --out is removed",
     )
     run.add_argument("--no-progress", action="store_true", help="hide progress bars")
+    explain = commands.add_parser(
+        "explain",
+        help="from a finished run's saved models: state effects, imagined trajectories and maps "
+        "into its report folder (fits only what is missing: the stateless models)",
+    )
+    explain.add_argument("run_dir", help="the report folder of a finished hp-analyze run")
+    explain.add_argument("--no-progress", action="store_true", help="hide progress bars")
     return parser
 
 
@@ -79,6 +86,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``hp-analyze`` and ``python -m sb3_hiddenparam``."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.command == "explain":
+        return _explain(parser, args)
     try:
         env_kwargs = _parse_env_kwargs(args.env_kwargs)
         overrides = _parse_pairs(args.set, "--set")
@@ -124,6 +133,29 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(
         f"\nReport written to {result.out_dir}/ in {elapsed:.0f} s "
         "(report.md, results.csv, figure, models/)"
+    )
+    return 0
+
+
+def _explain(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    """``hp-analyze explain RUN_DIR``."""
+    import gym_hp_envs  # noqa: F401  (registers the HP-* env ids)
+    from sb3_hiddenparam.explain import explain_run
+
+    if not Path(args.run_dir).is_dir():
+        parser.error(f"run_dir must be the folder of a finished run, got {args.run_dir!r}")
+    start = time.perf_counter()
+    try:
+        result = explain_run(args.run_dir, progress_bar=not args.no_progress)
+    except (ValueError, TypeError) as error:
+        print(f"hp-analyze: error: {error}", file=sys.stderr)
+        return 2
+    overall = result.state_effects[result.state_effects["group"] == "all"]
+    print(f"State effects of {result.state_effects.attrs.get('parameter')} (stateless / GRU):")
+    print(overall.drop(columns="group").to_string(index=False, float_format="%.2f"))
+    print(
+        f"\nReport written to {args.run_dir}/ in {time.perf_counter() - start:.0f} s "
+        "(report.md, report.html, state_effects.*, maps.*)"
     )
     return 0
 

@@ -43,6 +43,10 @@ class PipelineConfig:
     :param n_labelled: labelled trajectories per evaluation seed (the paper: 30)
     :param n_test: test trajectories per evaluation seed (the paper: 100)
     :param n_neighbors: k of the kNN probe
+    :param n_stateless_seeds: stateless (MLP) world models, one per seed, for the state-effect
+        table (0: no understanding stage: no state effects, imagined trajectories or maps)
+    :param n_effect_trajectories: held-out trajectories of the state-effect table
+    :param map_method: ``"tsne"`` or ``"umap"`` (the optional ``maps`` extra), for the maps
     :param seed: seed of everything
     """
 
@@ -67,6 +71,9 @@ class PipelineConfig:
     n_labelled: int = 30
     n_test: int = 100
     n_neighbors: int = 5
+    n_stateless_seeds: int = 3
+    n_effect_trajectories: int = 500
+    map_method: str = "tsne"
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -94,6 +101,7 @@ class PipelineConfig:
         for size, low in _INT_FIELDS.items():
             check_int(getattr(self, size), name(size), low=low)
         check_choice(self.policy, name("policy"), ("random", "sticky"))
+        check_choice(self.map_method, name("map_method"), ("tsne", "umap"))
         check_float(
             self.hold_probability, name("hold_probability"), low=0.0, high=1.0, high_open=True
         )
@@ -140,6 +148,17 @@ class PipelineConfig:
         data["decoder_sizes"] = [int(size) for size in self.decoder_sizes]
         return data
 
+    def collection_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments of ``collect_trajectories`` for the training data."""
+        return {
+            "n_trajectories": self.n_train,
+            "horizon": self.horizon,
+            "policy": self.policy,
+            "seed": self.seed,
+            "env_kwargs": self.env_kwargs,
+            "hold_probability": self.hold_probability,
+        }
+
     def evaluation_kwargs(self) -> dict[str, Any]:
         """Keyword arguments of ``evaluate_hidden_param_estimation`` for these settings."""
         return {
@@ -170,6 +189,8 @@ _INT_FIELDS = {
     "n_labelled": 1,
     "n_test": 1,
     "n_neighbors": 1,
+    "n_stateless_seeds": 0,
+    "n_effect_trajectories": 2,
     "seed": 0,
 }
 #: Old field name -> new one (read by :meth:`PipelineConfig.from_dict`).
@@ -204,6 +225,8 @@ QUICK_OVERRIDES: dict[str, Any] = {
     "n_eval_seeds": 2,
     "n_labelled": 10,
     "n_test": 20,
+    "n_stateless_seeds": 2,
+    "n_effect_trajectories": 40,
 }
 
 

@@ -342,14 +342,7 @@ def _training_data(
         stages["collect"] = "reused"
         return TrajectoryDataset.load(folder.data)
     data = collect_trajectories(
-        config.env_id,
-        config.n_train,
-        config.horizon,
-        policy=config.policy,
-        seed=config.seed,
-        env_kwargs=config.env_kwargs,
-        hold_probability=config.hold_probability,
-        progress_bar=progress_bar,
+        config.env_id, **config.collection_kwargs(), progress_bar=progress_bar
     )
     # fail before training (and before writing anything) if the env has no single hidden
     # parameter with a prior

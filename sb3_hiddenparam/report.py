@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import base64
+import html
 import json
 import platform
-from collections.abc import Mapping
+import re
+from collections.abc import Mapping, Sequence
 from importlib import metadata as importlib_metadata
 from pathlib import Path
 from typing import Any
@@ -119,6 +122,8 @@ def write_report(
     meta: Mapping[str, Any],
     history: pd.DataFrame,
     figure_name: str,
+    *,
+    extra: Sequence[str] = (),
 ) -> None:
     """
     Write ``report.md``: the numbers, the settings, the seed, timings and package versions.
@@ -129,6 +134,7 @@ def write_report(
         and optionally ``stages`` (what each stage did, from ``PipelineResult.stages``)
     :param history: world-model training history (with a ``model`` column)
     :param figure_name: the figure's file name in the same folder
+    :param extra: Markdown lines after the results (the understanding stage's sections)
     """
     config = meta["config"]
     task = meta["task"]
@@ -163,15 +169,17 @@ def write_report(
     if task["kind"] == "classification":
         lines.append(f"- chance: {1 / len(task['classes']):.3f}")
     last_epochs = history.groupby("model").tail(1).set_index("model")
+    lines += ["", *extra]
+    timings = dict(meta["timings_s"])
+    timings.update({f"explain: {k}": v for k, v in meta.get("explain_timings_s", {}).items()})
     lines += [
-        "",
         "## Training",
         "",
         last_epochs.drop(columns=["epoch"]).to_markdown(floatfmt=".4f", missingval="—"),
         "",
         "## Timings (seconds)",
         "",
-        pd.Series(meta["timings_s"]).round(2).to_frame("seconds").to_markdown(),
+        pd.Series(timings).round(2).to_frame("seconds").to_markdown(),
         "",
         *_resumed_lines(meta.get("stages", {})),
         "## Settings",
@@ -200,3 +208,47 @@ def _resumed_lines(stages: dict[str, str]) -> list[str]:
         f"Resumed run ({', '.join(taken)}); the timings count only this run's part.",
         "",
     ]
+
+
+_HTML_STYLE = """
+body { font-family: system-ui, sans-serif; max-width: 70rem; margin: 2rem auto; padding: 0 1rem;
+       line-height: 1.45; color: #222; }
+table { border-collapse: collapse; margin: 1rem 0; font-size: 0.9rem; }
+th, td { border: 1px solid #ccc; padding: 0.25rem 0.5rem; text-align: right; }
+th:first-child, td:first-child { text-align: left; }
+img { max-width: 100%; }
+pre { background: #f5f5f5; padding: 0.75rem; overflow-x: auto; }
+"""
+
+
+def write_html_report(markdown_path: Path, html_path: Path) -> None:
+    """
+    Write ``report.html`` from ``report.md``: one self-contained file (the figures embedded as
+    base64 PNGs, no external style or script), rendered with markdown-it-py.
+
+    :param markdown_path: the Markdown report (its images are files in the same folder)
+    :param html_path: destination
+    :raises ValueError: if the report links an image that is not there
+    """
+    from markdown_it import MarkdownIt
+
+    text = Path(markdown_path).read_text()
+    body = MarkdownIt("commonmark", {"html": False}).enable("table").render(text)
+    folder = Path(markdown_path).parent
+
+    def embed(match: re.Match[str]) -> str:
+        name = html.unescape(match.group(1))
+        image = folder / name
+        if not image.is_file() or image.parent != folder:
+            raise ValueError(f"{markdown_path} links the image {name!r}, which is not in {folder}")
+        data = base64.b64encode(image.read_bytes()).decode("ascii")
+        return f'src="data:image/png;base64,{data}"'
+
+    body = re.sub(r'src="([^"]+\.png)"', embed, body)
+    title = text.splitlines()[0].lstrip("# ").strip() if text else "report"
+    page = (
+        '<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n'
+        f"<title>{html.escape(title)}</title>\n<style>{_HTML_STYLE}</style>\n</head>\n"
+        f"<body>\n{body}</body>\n</html>\n"
+    )
+    atomic_write_text(html_path, page)

@@ -34,6 +34,95 @@ from sb3_hiddenparam.type_aliases import PathLike
 _MEMORY_INPUTS = ("transition", "state_action")
 
 
+def check_trajectory_data(
+    data: TrajectoryDataset, observation_space: spaces.Box, action_space: spaces.Space
+) -> None:
+    """
+    Check that ``data`` fits a world model built for these spaces.
+
+    :param data: the trajectories
+    :param observation_space: the model's observation space
+    :param action_space: the model's action space
+    :raises TypeError: if ``data`` is not a :class:`TrajectoryDataset`
+    :raises ValueError: if its observation size, action space or actions do not fit
+    """
+    if not isinstance(data, TrajectoryDataset):
+        raise TypeError(f"data must be a TrajectoryDataset, got {type(data).__name__}")
+    obs_dim = int(observation_space.shape[0])
+    if data.obs_dim != obs_dim:
+        raise ValueError(
+            f"data has obs_dim {data.obs_dim}, but the model was built for "
+            f"observation_space {observation_space} (obs_dim {obs_dim})"
+        )
+    if type(data.action_space) is not type(action_space) or (
+        data.action_space.shape != action_space.shape
+    ):
+        raise ValueError(f"data has action_space {data.action_space}, the model {action_space}")
+    if isinstance(action_space, spaces.Discrete):
+        low, high = action_space.start, action_space.start + action_space.n
+        if data.actions.min() < low or data.actions.max() >= high:
+            raise ValueError(
+                f"data has actions in [{data.actions.min()}, {data.actions.max()}], outside "
+                f"[{low}, {high}) of the model's {action_space}"
+            )
+
+
+def fit_transition_normalisation(data: TrajectoryDataset) -> dict[str, np.ndarray]:
+    """
+    The normalisation of a world model: mean and standard deviation of the observations and
+    of the state changes over the valid transitions (a constant entry gets std 1).
+
+    :param data: the training trajectories
+    :return: ``NORMALISATION`` attribute name -> float32 array (obs_dim,)
+    """
+    mask = data.transition_mask
+    obs = data.observations[:, :-1][mask].astype(np.float64)
+    delta = (data.observations[:, 1:] - data.observations[:, :-1])[mask].astype(np.float64)
+
+    def std(x: np.ndarray) -> np.ndarray:
+        s = x.std(axis=0)
+        return np.where(s > 1e-8, s, 1.0)
+
+    return {
+        "obs_mean_": obs.mean(axis=0).astype(np.float32),
+        "obs_std_": std(obs).astype(np.float32),
+        "delta_mean_": delta.mean(axis=0).astype(np.float32),
+        "delta_std_": std(delta).astype(np.float32),
+    }
+
+
+def transition_tensors(
+    data: TrajectoryDataset,
+    normalisation: dict[str, np.ndarray],
+    action_encoder: th.nn.Module,
+    device: th.device,
+) -> dict[str, th.Tensor]:
+    """
+    The normalised sequences a world model trains on and reads.
+
+    :param data: the trajectories
+    :param normalisation: :func:`fit_transition_normalisation`'s statistics
+    :param action_encoder: the model's action encoding
+    :param device: where to put the tensors
+    :return: ``obs`` (N, T, obs_dim) (the first T observations), ``act`` (N, T, act_dim),
+        ``delta`` (N, T, obs_dim) normalised state changes, ``lengths`` (N,)
+    """
+    obs = th.as_tensor(data.observations, device=device)
+    delta = obs[:, 1:] - obs[:, :-1]
+
+    def stat(name: str) -> th.Tensor:
+        return th.as_tensor(normalisation[name], device=device)
+
+    with th.no_grad():
+        act = action_encoder(th.as_tensor(data.actions, device=device))
+    return {
+        "obs": (obs[:, :-1] - stat("obs_mean_")) / stat("obs_std_"),
+        "act": act,
+        "delta": (delta - stat("delta_mean_")) / stat("delta_std_"),
+        "lengths": th.as_tensor(data.lengths, device=device),
+    }
+
+
 class TimeInvariantWorldModel(BaseEstimator, OnlineMemoryMixin):
     """
     GRU world model with an MLP encoder and decoder and a skip connection around the GRU
@@ -164,7 +253,8 @@ class TimeInvariantWorldModel(BaseEstimator, OnlineMemoryMixin):
         self.delta_mean_: np.ndarray | None = None
         self.delta_std_: np.ndarray | None = None
         self.history_: pd.DataFrame | None = None
-        #: what the training data's metadata said about its collection (``data.DATA_FACTS``)
+        #: what the training data's metadata said about its collection (``data.DATA_FACTS``),
+        #: and its ``digest`` (:meth:`TrajectoryDataset.digest`)
         self.data_metadata_: dict[str, Any] | None = None
         #: the longest training trajectory (transitions): where the online memory is held
         #: (``memory_step(..., steps=...)``)
@@ -195,60 +285,23 @@ class TimeInvariantWorldModel(BaseEstimator, OnlineMemoryMixin):
 
     # ------------------------------------------------------------------ tensors
     def _check_data(self, data: TrajectoryDataset) -> None:
-        if not isinstance(data, TrajectoryDataset):
-            raise TypeError(f"data must be a TrajectoryDataset, got {type(data).__name__}")
-        if data.obs_dim != self.obs_dim:
-            raise ValueError(
-                f"data has obs_dim {data.obs_dim}, but the model was built for "
-                f"observation_space {self.observation_space} (obs_dim {self.obs_dim})"
-            )
-        if type(data.action_space) is not type(self.action_space) or (
-            data.action_space.shape != self.action_space.shape
-        ):
-            raise ValueError(
-                f"data has action_space {data.action_space}, the model {self.action_space}"
-            )
-        if isinstance(self.action_space, spaces.Discrete):
-            low, high = self.action_space.start, self.action_space.start + self.action_space.n
-            if data.actions.min() < low or data.actions.max() >= high:
-                raise ValueError(
-                    f"data has actions in [{data.actions.min()}, {data.actions.max()}], outside "
-                    f"[{low}, {high}) of the model's {self.action_space}"
-                )
+        check_trajectory_data(data, self.observation_space, self.action_space)
 
     def _tensors(self, data: TrajectoryDataset) -> dict[str, th.Tensor]:
         """Normalised sequences of ``data`` on the model's device."""
-        assert self.obs_mean_ is not None and self.obs_std_ is not None
-        assert self.delta_mean_ is not None and self.delta_std_ is not None
-        dev = self.device
-        obs = th.as_tensor(data.observations, device=dev)
-        delta = obs[:, 1:] - obs[:, :-1]
-        obs_mean = th.as_tensor(self.obs_mean_, device=dev)
-        obs_std = th.as_tensor(self.obs_std_, device=dev)
-        d_mean = th.as_tensor(self.delta_mean_, device=dev)
-        d_std = th.as_tensor(self.delta_std_, device=dev)
-        with th.no_grad():
-            act = self.network.action_encoder(th.as_tensor(data.actions, device=dev))
-        return {
-            "obs": (obs[:, :-1] - obs_mean) / obs_std,
-            "act": act,
-            "delta": (delta - d_mean) / d_std,
-            "lengths": th.as_tensor(data.lengths, device=dev),
-        }
+        return transition_tensors(
+            data, self._normalisation(), self.network.action_encoder, self.device
+        )
+
+    def _normalisation(self) -> dict[str, np.ndarray]:
+        """The fitted normalisation statistics by attribute name (``NORMALISATION``)."""
+        stats = {name: getattr(self, name) for name in NORMALISATION}
+        assert all(value is not None for value in stats.values())
+        return stats
 
     def _fit_normalisation(self, data: TrajectoryDataset) -> None:
-        mask = data.transition_mask
-        obs = data.observations[:, :-1][mask].astype(np.float64)
-        delta = (data.observations[:, 1:] - data.observations[:, :-1])[mask].astype(np.float64)
-
-        def std(x: np.ndarray) -> np.ndarray:
-            s = x.std(axis=0)
-            return np.where(s > 1e-8, s, 1.0)
-
-        self.obs_mean_ = obs.mean(axis=0).astype(np.float32)
-        self.obs_std_ = std(obs).astype(np.float32)
-        self.delta_mean_ = delta.mean(axis=0).astype(np.float32)
-        self.delta_std_ = std(delta).astype(np.float32)
+        for name, value in fit_transition_normalisation(data).items():
+            setattr(self, name, value)
 
     def _losses(
         self, batch: dict[str, th.Tensor], generator: th.Generator | None
@@ -389,7 +442,7 @@ class TimeInvariantWorldModel(BaseEstimator, OnlineMemoryMixin):
         bar.close()
         self.network.eval()
         self.history_ = pd.DataFrame(state.history)
-        self.data_metadata_ = collection_facts(data.metadata)
+        self.data_metadata_ = {**collection_facts(data.metadata), "digest": digest or data.digest()}
         self.train_horizon_ = int(train.lengths.max())
 
     def _train_epoch(

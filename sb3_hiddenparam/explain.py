@@ -1,0 +1,312 @@
+"""
+The understanding stage of a run: state effects, imagined trajectories and maps, from a run's
+fitted models, written into its report folder (``hp-analyze explain RUN_DIR``; ``hp-analyze
+run`` ends with it).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from sb3_hiddenparam.analysis.maps import maps_for_models, plot_feature_maps
+from sb3_hiddenparam.analysis.state_effects import (
+    check_same_training_data,
+    convergence,
+    held_out_trajectories,
+    plot_state_effects,
+    state_effects,
+    summarize_state_effects,
+)
+from sb3_hiddenparam.collect import collect_trajectories
+from sb3_hiddenparam.config import PipelineConfig
+from sb3_hiddenparam.data import TrajectoryDataset
+from sb3_hiddenparam.embedding import LatentBisimEmbedder
+from sb3_hiddenparam.io import atomic_write_text
+from sb3_hiddenparam.mlp_world_model import MLPWorldModel
+from sb3_hiddenparam.type_aliases import PathLike
+from sb3_hiddenparam.world_model import TimeInvariantWorldModel
+
+#: File name of the stateless model of seed ``s`` in a run's ``models/`` folder.
+STATELESS_MODEL = "mlp_world_model_seed{seed}.safetensors"
+#: The files the understanding stage writes into the report folder.
+EXPLAIN_FILES = (
+    "state_effects.csv",
+    "state_effects_per_seed.csv",
+    "state_effects.png",
+    "maps.png",
+    "maps_scores.csv",
+)
+
+
+@dataclass
+class ExplainResult:
+    """
+    What :func:`explain_models` produced.
+
+    :param state_effects: :func:`summarize_state_effects`' table
+    :param state_effects_per_seed: one :func:`state_effects` table per stateless seed
+    :param convergence: relative validation-loss drop over the last 20 % of the epochs, per model
+    :param map_scores: the maps' scores
+    :param timings: seconds per part
+    :param sections: Markdown lines for the report
+    """
+
+    state_effects: pd.DataFrame
+    state_effects_per_seed: pd.DataFrame
+    convergence: dict[str, float]
+    map_scores: pd.DataFrame
+    timings: dict[str, float] = field(default_factory=dict)
+    sections: list[str] = field(default_factory=list)
+
+
+def load_run(run_dir: PathLike) -> tuple[dict[str, Any], PipelineConfig]:
+    """
+    A finished run's ``config.json`` and settings.
+
+    :param run_dir: the report folder of ``hp-analyze run``
+    :return: ``(meta, config)``
+    :raises ValueError: if the folder holds no finished run
+    """
+    run = Path(run_dir)
+    path = run / "config.json"
+    models = [run / "models" / f"{name}.safetensors" for name in _RUN_MODELS]
+    missing = [str(p) for p in [path, *models] if not p.is_file()]
+    if missing:
+        raise ValueError(
+            f"{run} does not hold a finished run of hp-analyze run: missing {', '.join(missing)}"
+        )
+    meta = json.loads(path.read_text())
+    if not isinstance(meta, dict) or "config" not in meta:
+        raise ValueError(f"{path} is not the config.json of a finished run (no 'config')")
+    return meta, PipelineConfig.from_dict(meta["config"])
+
+
+_RUN_MODELS = ("baseline_world_model", "time_invariant_world_model", "embedder")
+
+
+def stateless_models(
+    run_dir: PathLike,
+    config: PipelineConfig,
+    world_model: TimeInvariantWorldModel,
+    *,
+    data: TrajectoryDataset | None = None,
+    progress_bar: bool = False,
+    fit: Callable[[Sequence[MLPWorldModel], TrajectoryDataset], Any] | None = None,
+) -> list[MLPWorldModel]:
+    """
+    The run's stateless models, one per seed ``0 .. n_stateless_seeds - 1``: loaded from
+    ``models/`` where saved, else fitted with the world model's budget on its training data
+    (``data``, or collected again with the run's settings: collection is seeded, so it is the
+    same data) and saved.
+
+    :param run_dir: the report folder
+    :param config: the run's settings
+    :param world_model: the stateful model they are compared with
+    :param data: the training data (default: collected again)
+    :param progress_bar: show progress bars
+    :param fit: fits several models at once (default: one after another)
+    :return: the models
+    :raises ValueError: if a saved model or the data is not the world model's
+    """
+    folder = Path(run_dir) / "models"
+    paths = [folder / STATELESS_MODEL.format(seed=s) for s in range(config.n_stateless_seeds)]
+    models: list[MLPWorldModel | None] = [
+        MLPWorldModel.load(p) if p.is_file() else None for p in paths
+    ]
+    for model in models:
+        if model is not None:
+            check_same_training_data(world_model, model)
+    todo = [i for i, model in enumerate(models) if model is None]
+    if todo:
+        if data is None:
+            data = collect_trajectories(
+                config.env_id, **config.collection_kwargs(), progress_bar=progress_bar
+            )
+        new = [MLPWorldModel.matching(world_model, seed=i, progress_bar=progress_bar) for i in todo]
+        if fit is None:
+            for model in new:
+                model.fit(data)
+        else:
+            fit(new, data)
+        for i, model in zip(todo, new, strict=True):
+            check_same_training_data(world_model, model)
+            model.save(paths[i])
+            models[i] = model
+    return [m for m in models if m is not None]
+
+
+def explain_models(
+    out_dir: PathLike,
+    config: PipelineConfig,
+    baseline: TimeInvariantWorldModel,
+    time_invariant: TimeInvariantWorldModel,
+    embedder: LatentBisimEmbedder,
+    stateless: Sequence[MLPWorldModel],
+    *,
+    progress_bar: bool = False,
+) -> ExplainResult:
+    """
+    The understanding stage for fitted models: the state-effect table and figure (baseline
+    GRU against each stateless model, on ``n_effect_trajectories`` held-out trajectories)
+    and the maps of the three feature sets; files (:data:`EXPLAIN_FILES`) into ``out_dir``.
+
+    :param out_dir: the report folder
+    :param config: the run's settings
+    :param baseline: the baseline world model (the stateful model of the state effects)
+    :param time_invariant: the time-invariant world model
+    :param embedder: the embedder
+    :param stateless: fitted stateless models (at least one)
+    :param progress_bar: show progress bars
+    :return: tables, timings and the report's Markdown lines
+    """
+    if not stateless:
+        raise ValueError("stateless must hold at least one fitted MLPWorldModel")
+    out = Path(out_dir)
+    timings: dict[str, float] = {}
+    start = time.perf_counter()
+    test = held_out_trajectories(
+        config.env_id,
+        baseline,
+        n_trajectories=config.n_effect_trajectories,
+        seed=config.seed,
+        env_kwargs=config.env_kwargs,
+    )
+    tables = [state_effects(baseline, model, test).assign(seed=model.seed) for model in stateless]
+    per_seed = pd.concat(tables, ignore_index=True)
+    per_seed.attrs.update(tables[0].attrs)
+    summary = summarize_state_effects(per_seed)
+    parameter = str(per_seed.attrs["parameter"])
+    atomic_write_text(out / "state_effects.csv", summary.to_csv(index=False))
+    atomic_write_text(out / "state_effects_per_seed.csv", per_seed.to_csv(index=False))
+    plot_state_effects(
+        summary, out / "state_effects.png", title=f"{config.env_id}: state effects of {parameter}"
+    )
+    conv = {"Baseline (GRU)": convergence(baseline)}
+    conv.update({f"MLP seed {m.seed}": convergence(m) for m in stateless})
+    timings["state_effects"] = time.perf_counter() - start
+
+    start = time.perf_counter()
+    coords, scores = maps_for_models(
+        config.env_id,
+        baseline,
+        time_invariant,
+        embedder,
+        seed=config.seed,
+        method=config.map_method,
+        env_kwargs=config.env_kwargs,
+    )
+    plot_feature_maps(coords, scores, out / "maps.png", title=f"{config.env_id}: {parameter}")
+    atomic_write_text(out / "maps_scores.csv", scores.to_csv(index=False))
+    timings["maps"] = time.perf_counter() - start
+    sections = _state_effect_lines(summary, conv, config, len(stateless))
+    sections += _map_lines(scores, config)
+    return ExplainResult(summary, per_seed, conv, scores, timings, sections)
+
+
+def explain_run(run_dir: PathLike, *, progress_bar: bool = True) -> ExplainResult:
+    """
+    ``hp-analyze explain RUN_DIR``: the understanding stage from a finished run's saved models,
+    fitting only what is missing (the stateless models, saved into ``models/``), then
+    ``report.md`` and ``report.html`` written again with its sections.
+
+    :param run_dir: the report folder of a finished ``hp-analyze run``
+    :param progress_bar: show progress bars
+    :return: the stage's result
+    """
+    from sb3_hiddenparam.report import write_html_report, write_report
+
+    run = Path(run_dir)
+    meta, config = load_run(run)
+    if config.n_stateless_seeds < 1:
+        config.n_stateless_seeds = 3  # a run without the stage: explain with the default
+    models = run / "models"
+    baseline = TimeInvariantWorldModel.load(models / "baseline_world_model.safetensors")
+    time_invariant = TimeInvariantWorldModel.load(models / "time_invariant_world_model.safetensors")
+    embedder = LatentBisimEmbedder.load(models / "embedder.safetensors", time_invariant)
+    start = time.perf_counter()
+    stateless = stateless_models(run, config, baseline, progress_bar=progress_bar)
+    fit_s = time.perf_counter() - start
+    result = explain_models(
+        run, config, baseline, time_invariant, embedder, stateless, progress_bar=progress_bar
+    )
+    result.timings = {"fit_stateless": fit_s, **result.timings}
+    meta.setdefault("timings_s", {})
+    meta["explain_timings_s"] = result.timings
+    atomic_write_text(run / "config.json", json.dumps(meta, indent=2))
+    summary = pd.read_csv(run / "results.csv")
+    history = pd.read_csv(run / "training_history.csv")
+    figure = "accuracy.png" if meta["task"]["kind"] == "classification" else "error.png"
+    write_report(run / "report.md", summary, meta, history, figure, extra=result.sections)
+    write_html_report(run / "report.md", run / "report.html")
+    return result
+
+
+def _state_effect_lines(
+    summary: pd.DataFrame, conv: dict[str, float], config: PipelineConfig, n_seeds: int
+) -> list[str]:
+    parameter = summary.attrs.get("parameter", "the parameter")
+    groups = list(dict.fromkeys(summary["group"]))
+    wide = summary.pivot(index="variable", columns="group", values="ratio")
+    wide = wide.loc[list(dict.fromkeys(summary["variable"])), groups]
+    overall = summary[summary["group"] == "all"].set_index("variable")
+    cells = pd.DataFrame(index=wide.index)
+    for group in groups:
+        part = summary[summary["group"] == group].set_index("variable")
+        cells[group if group == "all" else f"{parameter} {group}"] = [
+            "constant"
+            if pd.isna(part.loc[v, "ratio"])
+            else (
+                f"{part.loc[v, 'ratio']:.2f} [{part.loc[v, 'ratio_low']:.2f}, "
+                f"{part.loc[v, 'ratio_high']:.2f}]"
+                if group == "all" and n_seeds > 1
+                else f"{part.loc[v, 'ratio']:.2f}"
+            )
+            for v in wide.index
+        ]
+    ranked = overall["ratio"].dropna().sort_values(ascending=False)
+    top = ", ".join(f"{v} {r:.2f}" for v, r in ranked.head(3).items())
+    conv_text = ", ".join(f"{k} {v:.1%}" for k, v in conv.items())
+    return [
+        "## State effects",
+        "",
+        f"Which state variables **{parameter}** acts on: per variable, the mean one-step "
+        "prediction error of a stateless world model (an MLP with the same decoder and training "
+        "budget, which cannot know the parameter) divided by the stateful baseline GRU's, on "
+        f"{config.n_effect_trajectories} held-out trajectories (> 1: knowing the parameter "
+        f"helps predict it). Geometric mean over {n_seeds} stateless seeds [95 % t-interval]; "
+        "split by value in the other columns. A variable that never changes has nothing to "
+        "predict (*constant*).",
+        "",
+        f"Largest: {top}.",
+        "",
+        "![state effects](state_effects.png)",
+        "",
+        cells.to_markdown(),
+        "",
+        f"Validation loss drop over the last 20 % of the epochs (flat is 0): {conv_text}.",
+        "",
+    ]
+
+
+def _map_lines(scores: pd.DataFrame, config: PipelineConfig) -> list[str]:
+    main = scores[(scores["space"] == "map")]
+    pivot = main.pivot_table(index="features", columns=["score_name", "step"], values="score")
+    return [
+        "## Maps",
+        "",
+        f"{'t-SNE' if config.map_method == 'tsne' else 'UMAP'} maps of the three feature sets "
+        "at steps 5, 10 and 15 of fresh trajectories; each panel's score is measured on the "
+        "map (see the docs' Maps section).",
+        "",
+        "![maps](maps.png)",
+        "",
+        pivot.round(3).to_markdown(),
+        "",
+    ]

@@ -16,6 +16,7 @@ from gymnasium.vector.utils import batch_space
 
 from gym_hp_envs.checks import check_positive_int, check_render_mode, warn_no_render_mode
 from gym_hp_envs.hidden_params import HiddenParamPrior, NextStepAutoreset
+from gym_hp_envs.initial_state import initial_state_option
 from gym_hp_envs.observation_metadata import OBSERVATION_NAMES_KEY, OBSERVATION_UNITS_KEY
 
 __all__ = [
@@ -164,6 +165,15 @@ class HPMountainCarEnv(_MountainCarSetup, MountainCarEnv):
     `cos(3 * position)` is close to 0 and gravity, hence its scale, has almost no effect on the
     motion. As in Gymnasium, `reset(options={"low": ..., "high": ...})` overrides the bounds.
 
+    `reset(options={"initial_state": obs})` starts from a given state instead: `obs` is an
+    observation of this env (shape `(2,)`, within the observation space), and the state is set
+    to it exactly (the returned observation equals `obs`), velocity included. The
+    observation is the whole state, so nothing else is taken. It combines with
+    `"hidden_params"`; the gravity scale and the start are still drawn from `np_random` (then
+    replaced), so the random stream does not depend on the option. A vector env takes an
+    array of shape `(num_envs, 2)` (or `(2,)` for every sub-env) for the episodes this reset
+    starts; its autoresets draw starts as usual.
+
     ## Episode End
 
     1. Termination: the position is at least 0.5 (the goal) and the velocity at least
@@ -278,9 +288,11 @@ class HPMountainCarEnv(_MountainCarSetup, MountainCarEnv):
 
         :param seed: the seed of ``np_random``, as in ``gymnasium.Env.reset``.
         :param options: ``{"hidden_params": {"gravity_scale": g}}`` fixes the gravity scale for
-            this episode; ``"low"``/``"high"`` override the starting-position bounds.
+            this episode; ``"low"``/``"high"`` override the starting-position bounds;
+            ``{"initial_state": obs}`` starts from the observation ``obs`` (shape ``(2,)``).
         :return: the observation and ``{"hidden_params": {...}}``.
         """
+        initial = initial_state_option(options, self.observation_space)
         # Seed through gymnasium.Env.reset, skipping MountainCarEnv.reset: that one draws the
         # start from np_random with Gymnasium's bounds before we could draw the gravity scale
         # (the contract draws the parameters first), and renders a state we then replace.
@@ -290,6 +302,8 @@ class HPMountainCarEnv(_MountainCarSetup, MountainCarEnv):
         self.hidden_params = params
         self._neg_gravity = -self.gravity * params["gravity_scale"]
         self.state = np.array([self.np_random.uniform(low=low, high=high), 0.0])
+        if initial is not None:
+            self.state = initial
 
         if self.render_mode == "human":
             self.render()
@@ -469,9 +483,12 @@ class HPMountainCarVectorEnv(_MountainCarSetup, NextStepAutoreset, VectorEnv):
         :param seed: the seed of ``np_random``.
         :param options: ``{"hidden_params": {"gravity_scale": g}}`` with ``g`` a scalar or an
             array of shape ``(num_envs,)`` fixes the values for these episodes; ``"low"``/
-            ``"high"`` override the starting-position bounds (also for later autoresets).
+            ``"high"`` override the starting-position bounds (also for later autoresets);
+            ``{"initial_state": obs}``, shape ``(num_envs, 2)`` or ``(2,)``, starts these
+            episodes from the observations ``obs``.
         :return: the observations, shape ``(num_envs, 2)``, and ``{"hidden_params": {...}}``.
         """
+        initial = initial_state_option(options, self.single_observation_space, self.num_envs)
         super().reset(seed=seed)
         low, high = _start_bounds(options, self._start_low, self._start_high)
         params = self.param_prior.draw_batch(self.np_random, self.num_envs, options)
@@ -480,6 +497,8 @@ class HPMountainCarVectorEnv(_MountainCarSetup, NextStepAutoreset, VectorEnv):
         self._reset_low, self._reset_high = low, high
         state = np.zeros((2, self.num_envs), dtype=np.float64)
         state[0] = self.np_random.uniform(low, high, size=self.num_envs)
+        if initial is not None:
+            state = np.ascontiguousarray(initial.T)
         self.state = state
         self._begin_episodes()
         return self._observation(), self._info()

@@ -17,6 +17,7 @@ from gymnasium.error import ResetNeeded
 from gym_hp_envs.checks import check_positive_int, check_render_mode, warn_no_render_mode
 from gym_hp_envs.headless import has_display
 from gym_hp_envs.hidden_params import HiddenParamPrior
+from gym_hp_envs.initial_state import initial_state_option
 from gym_hp_envs.observation_metadata import OBSERVATION_NAMES_KEY, OBSERVATION_UNITS_KEY
 
 __all__ = [
@@ -86,6 +87,30 @@ _TARGET_RADIUS: Final = (0.05, 0.2)
 _TARGET_BALL_DISTANCE: Final = 0.05
 _MJ_MAXVAL: Final = float(mujoco.mjMAXVAL)  # MuJoCo's "bad value" threshold (mju_isBad)
 _FULLPHYSICS: Final = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
+#: How far cos^2 + sin^2 of an angle of ``options["initial_state"]`` may be from 1.
+_UNIT_TOLERANCE: Final = 1e-3
+
+
+def check_initial_observations(rows: np.ndarray) -> None:
+    """Check that the cosines and sines of start observations ``(k, 12)`` make angles."""
+    norm = rows[:, 0:2] ** 2 + rows[:, 2:4] ** 2
+    bad = np.abs(norm - 1.0) > _UNIT_TOLERANCE
+    if bad.any():
+        row, joint = (int(i) for i in np.argwhere(bad)[0])
+        raise ValueError(
+            f"options['initial_state'] must hold the cosine and sine of each joint angle "
+            f"(entries {joint} and {joint + 2}, cos^2 + sin^2 = 1), got "
+            f"{rows[row, joint]!r} and {rows[row, joint + 2]!r} (row {row})"
+        )
+
+
+def state_from_observation(obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The ``(qpos, qvel, target)`` whose observation is ``obs`` (12,): the inverse of
+    ``_observations`` (the angles by ``arctan2``, exact to float32 precision)."""
+    angles = np.arctan2(obs[2:4], obs[0:2])
+    qpos = np.array([angles[0], angles[1], obs[6], obs[7]], dtype=np.float64)
+    qvel = np.array([obs[4], obs[5], obs[8], obs[9]], dtype=np.float64)
+    return qpos, qvel, np.array(obs[10:12], dtype=np.float64)
 
 
 def _observations(qpos: np.ndarray, qvel: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -202,6 +227,16 @@ class HPPusherEnv(MujocoEnv, utils.EzPickle):
     `[0.005, 0.03]` m (starts closer than 0.005 m to the inner link are drawn again, so the ball
     never starts inside or touching a link). The target is uniform in the disc of radius 0.2 m
     around the shoulder, at least 0.05 m from the shoulder and from the ball.
+
+    `reset(options={"initial_state": obs})` starts from a given state instead: `obs` is an
+    observation of this env (shape `(12,)`, each cos/sin pair with cos^2 + sin^2 = 1 within
+    1e-3), and the returned observation equals it within float32 precision. The observation
+    fixes the whole physics state: the joint angles (`arctan2` of the sines and cosines), the
+    angular velocities, the ball's position and velocity (`set_state`) and the target
+    (entries 10-11). It combines with `"hidden_params"`; the torque strength and the start
+    are still drawn from `np_random` (then replaced). The ball is not checked against the
+    links: a start that overlaps them is the caller's (it is resolved by the contacts at the
+    first step). The vector env takes an array `(num_envs, 12)` (or `(12,)` for all).
 
     The physics checks (how often random actions move the ball, the joint and ball speeds per
     strength) are in `docs/environments.md`.
@@ -354,6 +389,7 @@ class HPPusherEnv(MujocoEnv, utils.EzPickle):
         #: The target's (x, y) position in this episode.
         self.target = np.zeros(2)
         self._reset_options: dict[str, Any] | None = None
+        self._initial_state: np.ndarray | None = None  # options["initial_state"], for reset_model
         self._last_obs: np.ndarray | None = None  # None until the first reset
         self._last_reward_terms = (0.0, 0.0)
         self._physics_error = False
@@ -463,10 +499,14 @@ class HPPusherEnv(MujocoEnv, utils.EzPickle):
 
         :param seed: the seed of ``np_random``, as in ``gymnasium.Env.reset``.
         :param options: ``{"hidden_params": {"torque_strength": s}}`` fixes the torque strength
-            for this episode; other keys are ignored.
+            for this episode; ``{"initial_state": obs}`` starts from the observation ``obs``
+            (shape ``(12,)``, see Starting State); other keys are ignored.
         :return: the observation and ``{"hidden_params": {...}}``.
         """
         self.param_prior.parse_options(options)  # bad options raise before anything changes
+        self._initial_state = initial_state_option(
+            options, self.observation_space, check=check_initial_observations
+        )
         self._reset_options = options  # for reset_model, which draws after the seeding
         return super().reset(seed=seed, options=options)
 
@@ -487,8 +527,12 @@ class HPPusherEnv(MujocoEnv, utils.EzPickle):
         self.hidden_params = params
         self.model.actuator_gear[:, 0] = self._base_gear * params["torque_strength"]
         qpos, self.target = self._sample_start()
+        qvel = np.zeros(self.model.nv)
+        if self._initial_state is not None:
+            qpos, qvel, self.target = state_from_observation(self._initial_state)
+            self._initial_state = None
         self.data.mocap_pos[0] = (self.target[0], self.target[1], self._target_z)
-        self.set_state(qpos, np.zeros(self.model.nv))
+        self.set_state(qpos, qvel)
         obs = self._get_obs()
         self._set_episode_state(obs, self.data.qpos)
         return obs

@@ -15,6 +15,7 @@ from gymnasium.vector.utils import batch_space
 
 from gym_hp_envs.checks import check_positive_int, check_render_mode, warn_no_render_mode
 from gym_hp_envs.hidden_params import HiddenParamPrior, NextStepAutoreset
+from gym_hp_envs.initial_state import initial_state_option
 from gym_hp_envs.observation_metadata import OBSERVATION_NAMES_KEY, OBSERVATION_UNITS_KEY
 from gym_hp_envs.pusher import (
     _FULLPHYSICS,
@@ -25,6 +26,7 @@ from gym_hp_envs.pusher import (
     OBSERVATION_UNITS,
     HPPusherEnv,
     _observations,
+    check_initial_observations,
 )
 
 __all__ = ["HPPusherVectorEnv"]
@@ -149,10 +151,15 @@ class HPPusherVectorEnv(NextStepAutoreset, VectorEnv):
             info["physics_error"] = physics_error
         return info
 
-    def _reset_sub_env(self, i: int, seed: int | None) -> None:
-        """Reset sub-env ``i`` with its current hidden parameters."""
+    def _reset_sub_env(
+        self, i: int, seed: int | None, initial_state: np.ndarray | None = None
+    ) -> None:
+        """Reset sub-env ``i`` with its current hidden parameters (and a start observation)."""
         params = {name: float(v[i]) for name, v in self.hidden_params.items()}
-        self.envs[i].reset(seed=seed, options={"hidden_params": params})
+        options: dict[str, Any] = {"hidden_params": params}
+        if initial_state is not None:
+            options["initial_state"] = initial_state
+        self.envs[i].reset(seed=seed, options=options)
 
     def _observations(self) -> np.ndarray:
         """The sub-envs' current observations, float32 ``(num_envs, 12)``."""
@@ -173,14 +180,20 @@ class HPPusherVectorEnv(NextStepAutoreset, VectorEnv):
 
         :param seed: the seed of ``np_random``.
         :param options: ``{"hidden_params": {"torque_strength": s}}`` with ``s`` a scalar or an
-            array of shape ``(num_envs,)`` fixes the values for these episodes.
+            array of shape ``(num_envs,)`` fixes the values for these episodes;
+            ``{"initial_state": obs}``, shape ``(num_envs, 12)`` or ``(12,)``, starts them from
+            the observations ``obs`` (as the single env's option).
         :return: the observations, shape ``(num_envs, 12)``, and ``{"hidden_params": {...}}``.
         """
+        initial = initial_state_option(
+            options, self.single_observation_space, self.num_envs, check_initial_observations
+        )
         super().reset(seed=seed)
         self.hidden_params = self.param_prior.draw_batch(self.np_random, self.num_envs, options)
         self.sub_env_seeds = self.np_random.integers(2**32, size=self.num_envs, dtype=np.int64)
         for i in range(self.num_envs):
-            self._reset_sub_env(i, int(self.sub_env_seeds[i]))
+            row = None if initial is None else initial[i]
+            self._reset_sub_env(i, int(self.sub_env_seeds[i]), row)
         self._begin_episodes()
         self._is_reset = True
         return self._observations(), self._info()

@@ -12,7 +12,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from gym_hp_envs.checks import check_positive_int, check_render_mode, warn_no_render_mode
-from gym_hp_envs.hidden_params import HiddenParamPrior, NextStepAutoreset
+from gym_hp_envs.hidden_params import HiddenParamPrior, NextStepAutoreset, hidden_params_option
+from gym_hp_envs.initial_state import initial_state_option
 from gym_hp_envs.observation_metadata import OBSERVATION_NAMES_KEY, OBSERVATION_UNITS_KEY
 from gym_hp_envs.uav_dynamics import (
     DT,
@@ -78,6 +79,33 @@ class _UAVSetup(UAVRenderingMixin):
         self, state: np.ndarray, actions: np.ndarray, reward: np.ndarray, terminated: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         return reward, terminated
+
+    def _visible_from_initial(
+        self, initial: np.ndarray, drawn: np.ndarray, options: Mapping[str, Any]
+    ) -> np.ndarray:
+        """The visible parameter of episodes started from ``options["initial_state"]``.
+
+        :param initial: the validated start observations, float64 ``(k, 14)``.
+        :param drawn: the visible values that the reset drew (or that
+            ``options["hidden_params"]`` fixed), ``(k,)``.
+        :param options: the reset's options.
+        :return: observation 13 of ``initial``, or the value of ``options["hidden_params"]``
+            where that names the visible parameter too (they must agree to float32 precision).
+        :raises ValueError: if they disagree.
+        """
+        observed = initial[:, STATE_DIM]
+        fixed = hidden_params_option(options, "{}") or {}
+        if self.visible_param_name not in fixed:
+            return observed
+        agree = np.isclose(drawn, observed, rtol=1e-6, atol=1e-6)
+        if not agree.all():
+            i = int(np.argmin(agree))
+            raise ValueError(
+                f"options['hidden_params'][{self.visible_param_name!r}] = {drawn[i]!r} "
+                f"disagrees with options['initial_state'][{STATE_DIM}] = {observed[i]!r}, the "
+                f"visible {self.visible_param_name}; give one of them, or equal values"
+            )
+        return drawn
 
     def _configure(
         self,
@@ -217,6 +245,16 @@ class HPUAVEnv(_UAVSetup, Env):
     [-π, π], velocities in [-0.5, 0.5] m/s, body rates in [-0.05, 0.05] rad/s and a state of
     charge in [0.6, 1.0], all uniform.
 
+    `reset(options={"initial_state": obs})` starts from a given state instead: `obs` is an
+    observation of this env (shape `(14,)`, within the observation space), and the returned
+    observation equals it exactly. Entries 0-12 are the vehicle's state (positions in the
+    mission frame); entry 13 sets the visible parameter (`options["hidden_params"]` may name
+    it too, with the same value). The observation does not fix the target's world
+    coordinates (the attribute `target`, used only to draw the mission): they are drawn as
+    without the option. It combines with `"hidden_params"`; the parameters and the start are
+    still drawn from `np_random` (then replaced). The vector env takes an array
+    `(num_envs, 14)` (or `(14,)` for all sub-envs).
+
     ## Episode End
 
     1. Termination, crash (-100): touching the ground (z <= 0) faster than 2 m/s, or a roll or
@@ -354,12 +392,21 @@ class HPUAVEnv(_UAVSetup, Env):
 
         :param seed: the seed of ``np_random``, as in ``gymnasium.Env.reset``.
         :param options: ``{"hidden_params": {name: value}}`` fixes the payload mass and/or the
-            ambient temperature (either name, hidden or visible) for this episode.
+            ambient temperature (either name, hidden or visible) for this episode;
+            ``{"initial_state": obs}`` starts from the observation ``obs`` (shape ``(14,)``,
+            see Starting State).
         :return: the observation and ``{"hidden_params": {hidden_name: value}}``.
         """
+        initial = initial_state_option(options, self.observation_space)
         super().reset(seed=seed)
         params = self.param_prior.draw(self.np_random, options, check=check_override_limits)
         state, target = self._sample_starts(self.np_random, 1)
+        if initial is not None:
+            assert options is not None
+            visible = np.array([params[self.visible_param_name]])
+            visible = self._visible_from_initial(initial[None], visible, options)
+            params[self.visible_param_name] = float(visible[0])
+            state = initial[:STATE_DIM].reshape(STATE_DIM, 1).copy()
         self.hidden_params = {self.hidden_param_name: params[self.hidden_param_name]}
         self.visible_params = {self.visible_param_name: params[self.visible_param_name]}
         self._params = {name: np.array([params[name]]) for name in PARAM_NAMES}
@@ -514,20 +561,29 @@ class HPUAVVectorEnv(_UAVSetup, NextStepAutoreset, VectorEnv):
         :param seed: the seed of ``np_random``.
         :param options: ``{"hidden_params": {name: v}}``, ``v`` a scalar or an array of shape
             ``(num_envs,)``, fixes the payload mass and/or the ambient temperature for these
-            episodes (later autoresets draw from the priors again).
+            episodes (later autoresets draw from the priors again); ``{"initial_state": obs}``,
+            shape ``(num_envs, 14)`` or ``(14,)``, starts them from the observations ``obs``
+            (as the single env's option).
         :return: the observations, shape ``(num_envs, 14)``, and ``{"hidden_params": {...}}``.
         """
-        super().reset(seed=seed)
         n = self.num_envs
+        initial = initial_state_option(options, self.single_observation_space, n)
+        super().reset(seed=seed)
         params = self.param_prior.draw_batch(
             self.np_random, n, options, check=check_override_limits
         )
+        if initial is not None:
+            assert options is not None
+            visible = self.visible_param_name
+            params[visible] = self._visible_from_initial(initial, params[visible], options)
         self._params = {name: np.empty(n) for name in PARAM_NAMES}
         self._set_params(slice(None), params)
         # views: autoresets update them in place
         self.hidden_params = {self.hidden_param_name: self._params[self.hidden_param_name]}
         self.visible_params = {self.visible_param_name: self._params[self.visible_param_name]}
         self.state, self.target = self._sample_starts(self.np_random, n)
+        if initial is not None:
+            self.state = np.ascontiguousarray(initial[:, :STATE_DIM].T)
         self._begin_episodes()
         self._record_trails(self.state, restart=slice(None))
         return self._observation(False), self._info()

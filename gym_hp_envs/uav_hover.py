@@ -220,6 +220,11 @@ class HPUAVHoverEnv(_HoverTask, HPUAVEnv):
     [-0.05, 0.05] rad/s and a state of charge in [0.8, 1.0]. The set point is above the launch
     point, so the attribute `target` (its world coordinates) is `(0, 0)`.
 
+    As in HP-UAV-v0, `reset(options={"initial_state": obs})` starts from a given observation
+    (shape `(14,)`: the 13 state variables and the visible parameter, entry 13), and the
+    returned observation equals it; the set point stays at `(0, 0, 10)` m (the observation is
+    relative to it, so nothing else is taken). It combines with `"hidden_params"`.
+
     ## Episode End
 
     1. Termination: a crash (touching the ground faster than 2 m/s, or a roll or pitch beyond

@@ -414,3 +414,77 @@ def test_pickle_continues_identically(env_id):
         np.testing.assert_array_equal(
             out_a[4]["hidden_params"][name], out_b[4]["hidden_params"][name]
         )
+
+
+# ---------------------------------------------------------------- the initial_state reset option
+def recorded_start(env_id, seed=11, steps=8):
+    """An observation from inside a seeded episode, its hidden values and following actions."""
+    env = gym.make(env_id)
+    obs, info = env.reset(seed=seed)
+    for action in actions(env.action_space, 3, seed=seed):
+        obs, *_ = env.step(action)
+    env.close()
+    return obs, dict(info["hidden_params"]), actions(env.action_space, steps, seed=seed + 1)
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_initial_state_option_starts_there_and_repeats(env_id):
+    start, hidden, steps = recorded_start(env_id)
+    options = {"initial_state": start, "hidden_params": hidden}
+    runs = []
+    for seed in (0, 1):  # the seed draws what the option replaces: no effect on the rollout
+        env = gym.make(env_id)
+        observations, infos = rollout(env, seed, steps, options=options)
+        np.testing.assert_allclose(observations[0], start, rtol=1e-6, atol=1e-6)
+        assert infos[0]["hidden_params"] == hidden
+        runs.append(observations.tobytes())
+        env.close()
+    assert runs[0] == runs[1]
+    # a vector env: per sub-env starts, and one start broadcast to every sub-env
+    envs = vector_class(env_id)(num_envs=2)
+    obs, _ = envs.reset(seed=0, options={"initial_state": np.stack([start, start])})
+    np.testing.assert_allclose(obs, np.stack([start, start]), rtol=1e-6, atol=1e-6)
+    obs, _ = envs.reset(seed=0, options=options)
+    np.testing.assert_allclose(obs, np.stack([start, start]), rtol=1e-6, atol=1e-6)
+    for _ in range(len(steps)):
+        first, *_ = envs.step(np.stack([steps[0], steps[0]]))
+        np.testing.assert_array_equal(first[0], first[1])
+    envs.close()
+
+
+def bad_initial_state_cases():
+    cases = []
+    for env_id in ENV_IDS:
+        obs_dim = gym.make(env_id).observation_space.shape[0]
+        for value, match in [
+            (np.zeros(obs_dim + 1), rf"options\['initial_state'\].*\({obs_dim},\).*got shape"),
+            (np.full(obs_dim, np.nan), r"options\['initial_state'\] must hold finite"),
+            (["a"] * obs_dim, r"options\['initial_state'\] must hold real numbers"),
+            (np.full(obs_dim, 1e6), r"options\['initial_state'\]\[0\].*outside"),
+        ]:
+            cases.append((env_id, value, match))
+    return cases
+
+
+@pytest.mark.parametrize(("env_id", "value", "match"), bad_initial_state_cases())
+def test_bad_initial_state(env_id, value, match):
+    env = env_class(env_id)()
+    with pytest.raises(ValueError, match=match):
+        env.reset(seed=0, options={"initial_state": value})
+    envs = vector_class(env_id)(num_envs=2)
+    with pytest.raises(ValueError, match=r"options\['initial_state'\]"):
+        envs.reset(seed=0, options={"initial_state": value})
+
+
+def test_initial_state_env_specific_checks():
+    env = env_class("HP-Pusher-v0")()
+    obs, _ = env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"cosine and sine.*entries 0 and 2"):
+        env.reset(options={"initial_state": np.where(np.arange(12) == 0, 0.1, obs)})
+    env = env_class("HP-UAV-v0")()
+    obs, _ = env.reset(seed=0)
+    clash = {"initial_state": obs, "hidden_params": {"ambient_temperature": float(obs[13]) + 1}}
+    with pytest.raises(ValueError, match=r"disagrees with options\['initial_state'\]\[13\]"):
+        env.reset(options=clash)
+    same = {"initial_state": obs, "hidden_params": {"ambient_temperature": float(obs[13])}}
+    np.testing.assert_array_equal(env.reset(options=same)[0], obs)

@@ -84,8 +84,8 @@ def initial_state_option(
         row, col = (int(i) for i in np.argwhere(outside)[0])
         where = f"[{col}]" if n is None else f"[{row}, {col}]"
         raise ValueError(
-            f"{_FIELD}{where} = {float(rows[row, col])!r} lies outside the observation space: entry "
-            f"{col} must lie in [{low[col]}, {high[col]}]"
+            f"{_FIELD}{where} = {float(rows[row, col])!r} lies outside the observation space: "
+            f"entry {col} must lie in [{low[col]}, {high[col]}]"
         )
     if check is not None:
         check(rows)

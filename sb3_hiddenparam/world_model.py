@@ -591,6 +591,106 @@ class TimeInvariantWorldModel(BaseEstimator, OnlineMemoryMixin):
         obs = np.asarray(observations, dtype=np.float32)
         return (obs + delta.cpu().numpy()).reshape(*lead, self.obs_dim)
 
+    @th.no_grad()
+    def imagine(self, initial_observations: Any, actions: Any, memory: Any) -> np.ndarray:
+        """
+        Roll the model forward on its own predictions: an "imagined" trajectory per row.
+
+        From ``initial_observations``, each step predicts the next observation (as
+        :meth:`predict`) from the previous *prediction*, the next action and ``memory``, which
+        is held fixed. Holding it is the point: in a time-invariant model the memory carries
+        the hidden parameter and nothing else worth keeping (the permuted-memory loss makes any
+        step's memory serve every step), so a fixed memory means "a system with this
+        parameter", and changing it changes the parameter the rollout imagines. A baseline
+        model (``time_invariant=False``) was trained with the memory of the current step, which
+        may also hold transient information (recent state changes); a fixed memory then holds
+        that stale information too, so its imagined trajectories are a weaker test of what the
+        memory knows about the parameter. Rows are independent (one batched forward pass per
+        step).
+
+        :param initial_observations: (..., obs_dim), the observations at step 0
+        :param actions: (..., T) integers for a Discrete space, else (..., T, act_dim); each
+            action must lie in the action space
+        :param memory: (..., hidden_size), e.g. from :meth:`memory`, held for every step
+        :return: float32 (..., T+1, obs_dim); index 0 is ``initial_observations``, index t the
+            observation imagined after t actions
+        """
+        self._check_is_fitted()
+        obs = as_float_array(initial_observations, "initial_observations", last_dim=self.obs_dim)
+        lead = obs.shape[:-1]
+        mem = as_float_array(memory, "memory", last_dim=self.hidden_size)
+        if mem.shape[:-1] != lead:
+            raise ValueError(
+                f"memory must have shape {(*lead, self.hidden_size)} to match "
+                f"initial_observations {obs.shape}, got {mem.shape}"
+            )
+        act = self._check_action_sequence(actions, lead)
+        horizon = act.shape[len(lead)]
+        batch = int(np.prod(lead, dtype=np.int64))
+        out = np.empty((batch, horizon + 1, self.obs_dim), dtype=np.float32)
+        out[:, 0] = obs.reshape(batch, self.obs_dim)
+        if horizon == 0 or batch == 0:
+            return out.reshape(*lead, horizon + 1, self.obs_dim)
+        self.network.eval()
+        dev = self.device
+        act_flat = np.array(act.reshape(batch, horizon, *act.shape[len(lead) + 1 :]))
+        act_t = self.network.action_encoder(th.as_tensor(act_flat, device=dev))
+        mem_t = th.as_tensor(mem.reshape(batch, self.hidden_size), device=dev)
+        obs_mean = th.as_tensor(self.obs_mean_, device=dev)
+        obs_std = th.as_tensor(self.obs_std_, device=dev)
+        delta_mean = th.as_tensor(self.delta_mean_, device=dev)
+        delta_std = th.as_tensor(self.delta_std_, device=dev)
+        for t in range(horizon):
+            current = out[:, t]
+            obs_t = (th.as_tensor(current, device=dev) - obs_mean) / obs_std
+            delta = self.network.decode(obs_t, act_t[:, t], mem_t) * delta_std + delta_mean
+            out[:, t + 1] = current + delta.cpu().numpy()
+        return out.reshape(*lead, horizon + 1, self.obs_dim)
+
+    def _check_action_sequence(self, actions: Any, lead: tuple[int, ...]) -> np.ndarray:
+        """
+        Validate the action sequences of :meth:`imagine`: shape ``(*lead, T)`` (Discrete) or
+        ``(*lead, T, act_dim)`` (Box), every action in the action space.
+
+        :return: int64 (Discrete) or float32 (Box) actions
+        """
+        space = self.action_space
+        if isinstance(space, spaces.Discrete):
+            act = np.asarray(actions)
+            if act.ndim != len(lead) + 1 or act.shape[:-1] != lead:
+                raise ValueError(
+                    f"actions must have shape {(*lead, 'T')} (one Discrete action per step, "
+                    f"leading shape as initial_observations), got shape {act.shape}"
+                )
+            whole = act.dtype.kind in "iub" or (
+                act.dtype.kind == "f" and bool(np.all(act == np.round(act)))
+            )
+            if not whole:
+                raise ValueError(f"actions must be whole numbers for {space}")
+            low, high = int(space.start), int(space.start + space.n)
+            if act.size and (act.min() < low or act.max() >= high):
+                raise ValueError(
+                    f"actions must lie in [{low}, {high}) for {space}, got values in "
+                    f"[{act.min()}, {act.max()}]"
+                )
+            return act.astype(np.int64)
+        box = cast(spaces.Box, space)
+        act_dim = box.shape[0]
+        act = as_float_array(actions, "actions")
+        if act.ndim != len(lead) + 2 or act.shape[: len(lead)] != lead or act.shape[-1] != act_dim:
+            raise ValueError(
+                f"actions must have shape {(*lead, 'T', act_dim)} (one action of {box} per "
+                f"step, leading shape as initial_observations), got shape {act.shape}"
+            )
+        outside = (act < box.low) | (act > box.high)
+        if outside.any():
+            index = tuple(int(i) for i in np.argwhere(outside)[0])
+            raise ValueError(
+                f"actions must lie in the action space {box}; actions{list(index)} = "
+                f"{float(act[index])!r}"
+            )
+        return act
+
     # ------------------------------------------------------------------ files
     def _normalisation_arrays(self) -> dict[str, np.ndarray]:
         """The fitted normalisation, named ``normalisation.<attribute>`` (archives, checkpoints)."""

@@ -378,7 +378,8 @@ def check_imagination(
       (the model's per-entry normalisation, so that entries in different units weigh alike;
       the L1 of the model's training loss);
     - ``matching_error`` uses the memory of ``v`` itself, ``farthest_error`` the memory of the
-      value farthest from ``v`` in the sweep; ``matching_closer`` says whether the first is
+      value farthest from ``v`` in the sweep (of two as far, the lower one; so for the middle
+      of three values the lowest); ``matching_closer`` says whether the first is
       smaller;
     - per draw, ``spearman_imagined_real`` is Spearman's rho between the imagined final values
       of ``variable`` (each value's memory; actions and start as in the draw) and the real

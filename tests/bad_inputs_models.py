@@ -21,6 +21,7 @@ from sb3_hiddenparam import (
     TimeInvariantWorldModel,
     TrajectoryDataset,
 )
+from sb3_hiddenparam.analysis import imagine_for_values, memories_by_value
 
 # ---------------------------------------------------------------------- TimeInvariantWorldModel
 WORLD_MODEL_SETTINGS = [
@@ -205,6 +206,44 @@ for name, (obs, act, mem, message) in PREDICT.items():
         (ValueError, TypeError),
         message,
     )
+
+
+ACT4x5 = np.zeros((4, 5), np.int64)
+IMAGINE = {
+    "memory-rows": (OBS4, ACT4x5, MEM4[:3], r"memory must have shape \(4, 8\) to match initial"),
+    "actions-no-steps": (OBS4, ACT4, MEM4, r"actions must have shape \(4, 'T'\)"),
+    "actions-rows": (OBS4, ACT4x5[:3], MEM4, r"actions must have shape \(4, 'T'\)"),
+    "actions-too-large": (OBS4, ACT4x5 + 3, MEM4, r"actions must lie in \[0, 3\) for Discrete"),
+    "actions-fraction": (OBS4, ACT4x5 + 0.5, MEM4, "actions must be whole numbers for Discrete"),
+    "observations-size": (np.zeros((4, 3)), ACT4x5, MEM4, "initial_observations must have"),
+}
+for name, (obs, act, mem, message) in IMAGINE.items():
+    case(
+        f"world_model.imagine.{name}",
+        lambda e, o=obs, a=act, m=mem: e.model.imagine(o, a, m),
+        (ValueError, TypeError),
+        message,
+    )
+case(
+    "analysis.memories_by_value.extrapolation",
+    lambda e: memories_by_value(e.model, e.data, [0.5, 1.0]),
+    ValueError,
+    r"values \[0.5\] of 'gravity_scale' lie outside the labelled range.*extrapolation",
+)
+case(
+    "analysis.imagine_for_values.unknown-variable",
+    lambda e: imagine_for_values(
+        e.model, e.data, OBS4[0], ACT4, run_real=False, variables=["speed"]
+    ),
+    ValueError,
+    r"variables \['speed'\] are not observation names; the valid ones are",
+)
+case(
+    "analysis.imagine_for_values.box-actions-for-discrete",
+    lambda e: imagine_for_values(e.model, e.data, OBS4[0], np.zeros((4, 2)), run_real=False),
+    ValueError,
+    r"actions must have shape \(T,\) \(one Discrete action per step\)",
+)
 
 
 def pendulum_model(env: Env) -> TimeInvariantWorldModel:

@@ -15,7 +15,13 @@ from typing import Any
 
 import pandas as pd
 
+from sb3_hiddenparam.analysis.imagine import (
+    check_imagination,
+    imagine_for_values,
+    plot_imagined_trajectories,
+)
 from sb3_hiddenparam.analysis.maps import maps_for_models, plot_feature_maps
+from sb3_hiddenparam.analysis.probe import FEATURE_SETS, parameter_task
 from sb3_hiddenparam.analysis.state_effects import (
     check_same_training_data,
     convergence,
@@ -25,10 +31,11 @@ from sb3_hiddenparam.analysis.state_effects import (
     summarize_state_effects,
 )
 from sb3_hiddenparam.collect import collect_trajectories
+from sb3_hiddenparam.concurrency import fit_concurrently
 from sb3_hiddenparam.config import PipelineConfig
 from sb3_hiddenparam.data import TrajectoryDataset
 from sb3_hiddenparam.embedding import LatentBisimEmbedder
-from sb3_hiddenparam.io import atomic_write_text
+from sb3_hiddenparam.io import atomic_write_bytes, atomic_write_text
 from sb3_hiddenparam.mlp_world_model import MLPWorldModel
 from sb3_hiddenparam.type_aliases import PathLike
 from sb3_hiddenparam.world_model import TimeInvariantWorldModel
@@ -40,9 +47,21 @@ EXPLAIN_FILES = (
     "state_effects.csv",
     "state_effects_per_seed.csv",
     "state_effects.png",
+    "imagined.png",
+    "imagined_summary.csv",
+    "imagined_draws.csv",
+    "imagined_per_step.csv",
     "maps.png",
     "maps_scores.csv",
 )
+#: Labelled trajectories for the imagined trajectories' memories: this many per value (a
+#: discrete prior) or in all (continuous), collected with seed ``seed + IMAGINE_SEED_OFFSET``.
+IMAGINE_PER_VALUE = 30
+IMAGINE_CONTINUOUS = 150
+IMAGINE_SEED_OFFSET = 40_000
+#: Draws and horizon of the imagined-vs-real check.
+IMAGINE_DRAWS = 50
+IMAGINE_HORIZON = 20
 
 
 @dataclass
@@ -53,6 +72,7 @@ class ExplainResult:
     :param state_effects: :func:`summarize_state_effects`' table
     :param state_effects_per_seed: one :func:`state_effects` table per stateless seed
     :param convergence: relative validation-loss drop over the last 20 % of the epochs, per model
+    :param imagination: :func:`check_imagination`'s summary row
     :param map_scores: the maps' scores
     :param timings: seconds per part
     :param sections: Markdown lines for the report
@@ -61,9 +81,22 @@ class ExplainResult:
     state_effects: pd.DataFrame
     state_effects_per_seed: pd.DataFrame
     convergence: dict[str, float]
+    imagination: pd.DataFrame
     map_scores: pd.DataFrame
     timings: dict[str, float] = field(default_factory=dict)
     sections: list[str] = field(default_factory=list)
+
+
+def save_figure(fig: Any, path: Path, dpi: int = 110) -> None:
+    """Save a matplotlib figure as PNG atomically and close it (pyplot's or not)."""
+    import io
+
+    import matplotlib.pyplot as plt
+
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=dpi)
+    plt.close(fig)
+    atomic_write_bytes(path, buffer.getvalue())
 
 
 def load_run(run_dir: PathLike) -> tuple[dict[str, Any], PipelineConfig]:
@@ -111,7 +144,8 @@ def stateless_models(
     :param world_model: the stateful model they are compared with
     :param data: the training data (default: collected again)
     :param progress_bar: show progress bars
-    :param fit: fits several models at once (default: one after another)
+    :param fit: fits several models on the data (default: :func:`fit_concurrently`, one
+        thread each)
     :return: the models
     :raises ValueError: if a saved model or the data is not the world model's
     """
@@ -130,11 +164,7 @@ def stateless_models(
                 config.env_id, **config.collection_kwargs(), progress_bar=progress_bar
             )
         new = [MLPWorldModel.matching(world_model, seed=i, progress_bar=progress_bar) for i in todo]
-        if fit is None:
-            for model in new:
-                model.fit(data)
-        else:
-            fit(new, data)
+        (fit or fit_concurrently)(new, data)
         for i, model in zip(todo, new, strict=True):
             check_same_training_data(world_model, model)
             model.save(paths[i])
@@ -193,6 +223,12 @@ def explain_models(
     timings["state_effects"] = time.perf_counter() - start
 
     start = time.perf_counter()
+    ranked = summary[summary["group"] == "all"].dropna(subset=["ratio"])
+    variable = str(ranked.loc[ranked["ratio"].idxmax(), "variable"])
+    imagination = _imagination(out, config, time_invariant, test, parameter, variable)
+    timings["imagined_trajectories"] = time.perf_counter() - start
+
+    start = time.perf_counter()
     coords, scores = maps_for_models(
         config.env_id,
         baseline,
@@ -206,8 +242,64 @@ def explain_models(
     atomic_write_text(out / "maps_scores.csv", scores.to_csv(index=False))
     timings["maps"] = time.perf_counter() - start
     sections = _state_effect_lines(summary, conv, config, len(stateless))
+    sections += _imagination_lines(imagination)
     sections += _map_lines(scores, config)
-    return ExplainResult(summary, per_seed, conv, scores, timings, sections)
+    return ExplainResult(summary, per_seed, conv, imagination, scores, timings, sections)
+
+
+def _imagination(
+    out: Path,
+    config: PipelineConfig,
+    world_model: TimeInvariantWorldModel,
+    held_out: TrajectoryDataset,
+    parameter: str,
+    variable: str,
+) -> pd.DataFrame:
+    """The imagined-vs-real check and the figure of its first draw; the summary row."""
+    import gymnasium as gym
+
+    task = parameter_task(held_out.metadata.get("hidden_param_prior"), parameter)
+    discrete = task["kind"] == "classification"
+    n = IMAGINE_PER_VALUE * len(task["classes"]) if discrete else IMAGINE_CONTINUOUS
+    labelled = collect_trajectories(
+        config.env_id,
+        n,
+        config.horizon,
+        policy=config.policy,
+        seed=config.seed + IMAGINE_SEED_OFFSET,
+        env_kwargs=config.env_kwargs,
+        hold_probability=config.hold_probability,
+        progress_bar=False,
+    )
+    horizon = min(IMAGINE_HORIZON, int(held_out.lengths.max()))
+    results = check_imagination(
+        world_model,
+        labelled,
+        held_out,
+        variable=variable,
+        n_draws=IMAGINE_DRAWS,
+        horizon=horizon,
+        name=parameter,
+        seed=config.seed,
+    )
+    for key in ("summary", "draws", "per_step"):
+        atomic_write_text(out / f"imagined_{key}.csv", results[key].to_csv(index=False))
+    first = results["draws"].iloc[0]
+    i, t0 = int(first["trajectory"]), int(first["start_step"])
+    frame = imagine_for_values(
+        world_model,
+        labelled,
+        held_out.observations[i, t0],
+        held_out.actions[i, t0 : t0 + horizon],
+        name=parameter,
+    )
+    env = gym.make(config.env_id, **config.env_kwargs)
+    names = list(held_out.observation_names)
+    units = env.unwrapped.metadata.get("observation_units") or [""] * len(names)
+    env.close()
+    fig = plot_imagined_trajectories(frame, units=dict(zip(names, units, strict=False)))
+    save_figure(fig, out / "imagined.png")
+    return results["summary"]
 
 
 def explain_run(run_dir: PathLike, *, progress_bar: bool = True) -> ExplainResult:
@@ -295,9 +387,37 @@ def _state_effect_lines(
     ]
 
 
+def _imagination_lines(summary: pd.DataFrame) -> list[str]:
+    row = summary.iloc[0]
+    return [
+        "## Imagined trajectories",
+        "",
+        "The time-invariant world model rolled forward on its own predictions from one "
+        "observation and one action sequence, with the memory of each hidden-parameter value "
+        f"held fixed (the mean memory of labelled trajectories with that value), against the "
+        "real env run from the same state with the same actions and the true value (dashed). "
+        f"Over {int(row['n_draws'])} draws of (start, {int(row['horizon'])} actions) from "
+        "held-out trajectories:",
+        "",
+        f"- the imagined trajectory with the matching value's memory is closer to the real one "
+        f"than with the farthest value's memory on **{row['fraction_closer']:.1%}** of (draw, "
+        f"value) pairs (normalised error {row['mean_matching_error']:.3f} against "
+        f"{row['mean_farthest_error']:.3f});",
+        f"- the imagined final **{row['variable']}** (the state-effect table's first variable) "
+        f"is ordered across the values as the real one: Spearman mean "
+        f"**{row['spearman_mean']:.2f}**, median {row['spearman_median']:.2f} "
+        f"({int(row['spearman_defined'])} draws with an ordering).",
+        "",
+        "![imagined trajectories](imagined.png)",
+        "",
+    ]
+
+
 def _map_lines(scores: pd.DataFrame, config: PipelineConfig) -> list[str]:
     main = scores[(scores["space"] == "map")]
     pivot = main.pivot_table(index="features", columns=["score_name", "step"], values="score")
+    pivot = pivot.reindex([f for f in FEATURE_SETS if f in pivot.index])
+    pivot.columns = [f"{name} step {step}" for name, step in pivot.columns]
     return [
         "## Maps",
         "",

@@ -6,15 +6,11 @@ from __future__ import annotations
 import contextlib
 import json
 import time
-from collections.abc import Iterator, Mapping, Sequence
-from concurrent.futures import ThreadPoolExecutor
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
-import torch as th
 
 from sb3_hiddenparam.analysis.probe import (
     evaluate_hidden_param_estimation,
@@ -23,6 +19,7 @@ from sb3_hiddenparam.analysis.probe import (
 )
 from sb3_hiddenparam.collect import collect_trajectories
 from sb3_hiddenparam.common import check_int
+from sb3_hiddenparam.concurrency import fit_concurrently, torch_threads
 from sb3_hiddenparam.config import (
     ENV_PRESETS,
     QUICK_OVERRIDES,
@@ -51,48 +48,6 @@ __all__ = [
     "run_pipeline",
     "torch_threads",
 ]
-
-
-@contextmanager
-def torch_threads(n_threads: int) -> Iterator[None]:
-    """Run a block with ``n_threads`` torch intra-op threads, restoring the setting after."""
-    previous = th.get_num_threads()
-    th.set_num_threads(n_threads)
-    try:
-        yield
-    finally:
-        th.set_num_threads(previous)
-
-
-def fit_concurrently(
-    models: Sequence[TimeInvariantWorldModel],
-    data: TrajectoryDataset,
-    fit_kwargs: Sequence[Mapping[str, Any]] | None = None,
-) -> list[TimeInvariantWorldModel]:
-    """
-    Fit several world models at once, one Python thread and one torch thread each.
-
-    The networks are small, so torch gains little from splitting one operation over cores,
-    while independent models keep every core busy (torch releases the GIL inside its
-    operations): on 2 cores this is about twice as fast as fitting them one after the other.
-    Each model has its own seeded generators, so results do not depend on the scheduling.
-
-    :param models: unfitted models
-    :param data: training trajectories
-    :param fit_kwargs: keyword arguments of each model's ``fit`` (e.g. ``checkpoint_path``,
-        ``resume_from``), one mapping per model (default: none)
-    :return: the fitted models
-    """
-    kwargs = list(fit_kwargs) if fit_kwargs is not None else [{} for _ in models]
-    if len(kwargs) != len(models):
-        raise ValueError(f"fit_kwargs must hold one mapping per model ({len(models)})")
-    for position, model in enumerate(models):
-        model._progress_position = position
-    if not models:
-        return []
-    with torch_threads(1), ThreadPoolExecutor(max_workers=len(models)) as pool:
-        jobs = zip(models, kwargs, strict=True)
-        return list(pool.map(lambda job: job[0].fit(data, **job[1]), jobs))
 
 
 #: The folder, inside the report folder, that holds what an unfinished run has done so far.

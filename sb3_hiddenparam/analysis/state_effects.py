@@ -342,6 +342,11 @@ def plot_state_effects(
         cbar_kws={"label": "error ratio, stateless / stateful"},
         annot_kws={"fontsize": 7},
     )
+    colorbar = ax.collections[0].colorbar
+    assert colorbar is not None
+    ticks = [t for t in (0.25, 0.5, 0.8, 1, 1.25, 2, 4, 8, 16) if abs(np.log(t)) <= span]
+    colorbar.set_ticks(ticks, labels=[f"{t:g}" for t in ticks])
+    colorbar.minorticks_off()
     ax.set_xlabel(str(summary.attrs.get("parameter") or "group"))
     ax.set_ylabel("")
     fig.suptitle(

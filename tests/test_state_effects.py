@@ -230,7 +230,7 @@ def per_seed_tables(ratios: dict[int, list[float]]) -> pd.DataFrame:
 
 def test_summary_is_the_geometric_mean_with_a_t_interval():
     per_seed = per_seed_tables(
-        {0: [2.0, 1.0, 4.0, 1.0], 1: [8.0, 1.0, 4.0, 2.0], 3: [4.0, 1.0, 4.0, 4.0]}
+        {0: [1.0, 1.0, 4.0, 1.0], 1: [2.0, 1.0, 4.0, 2.0], 3: [32.0, 1.0, 4.0, 4.0]}
     )
     summary = summarize_state_effects(per_seed)
     assert list(summary.columns) == [
@@ -250,9 +250,9 @@ def test_summary_is_the_geometric_mean_with_a_t_interval():
     assert summary.attrs["parameter"] == "p"
     assert (summary["n_seeds"] == 3).all()
     a_all = summary.iloc[0]
-    assert a_all["ratio"] == pytest.approx(4.0)  # (2 * 8 * 4) ** (1 / 3)
-    # log ratios ln 2 * (1, 3, 2): sd ln 2, half-width t * ln 2 / sqrt 3
-    half = T_975_2 * np.log(2) / np.sqrt(3)
+    assert a_all["ratio"] == pytest.approx(4.0)  # (1 * 2 * 32) ** (1 / 3), not the median 2
+    # log ratios ln 2 * (0, 1, 5): mean 2 ln 2, sd ln 2 * sqrt(7), half-width t * sd / sqrt 3
+    half = T_975_2 * np.log(2) * np.sqrt(7) / np.sqrt(3)
     assert a_all["ratio_low"] == pytest.approx(4.0 * np.exp(-half))
     assert a_all["ratio_high"] == pytest.approx(4.0 * np.exp(half))
     assert summary.iloc[3]["ratio"] == pytest.approx(2.0)  # (1 * 2 * 4) ** (1 / 3)

@@ -31,6 +31,7 @@ from sb3_hiddenparam.data import TrajectoryDataset, collection_facts
 from sb3_hiddenparam.torch_layers import ActionEncoder, action_dim, build_mlp
 from sb3_hiddenparam.type_aliases import PathLike
 from sb3_hiddenparam.world_model import (
+    TimeInvariantWorldModel,
     check_trajectory_data,
     fit_transition_normalisation,
     transition_tensors,
@@ -145,7 +146,7 @@ class MLPWorldModel(BaseEstimator):
         return MLPNetwork(self.obs_dim, self.action_space, self.decoder_sizes)
 
     @classmethod
-    def matching(cls, world_model: Any, **overrides: Any) -> MLPWorldModel:
+    def matching(cls, world_model: TimeInvariantWorldModel, **overrides: Any) -> MLPWorldModel:
         """
         An unfitted stateless model with a stateful world model's spaces, decoder and training
         budget (learning rate, batch size, epochs, validation share, clipping, seed, device).
@@ -153,7 +154,12 @@ class MLPWorldModel(BaseEstimator):
         :param world_model: a :class:`~sb3_hiddenparam.world_model.TimeInvariantWorldModel`
         :param overrides: settings to change (e.g. ``seed``, ``n_epochs``)
         :return: the model
+        :raises TypeError: if ``world_model`` is not a ``TimeInvariantWorldModel``
         """
+        if not isinstance(world_model, TimeInvariantWorldModel):
+            raise TypeError(
+                f"world_model must be a TimeInvariantWorldModel, got {type(world_model).__name__}"
+            )
         params: dict[str, Any] = {
             name: getattr(world_model, name)
             for name in (

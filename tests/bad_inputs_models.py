@@ -1,11 +1,14 @@
-"""Bad-input rows for TimeInvariantWorldModel and LatentBisimEmbedder."""
+"""Bad-input rows for TimeInvariantWorldModel, LatentBisimEmbedder, MLPWorldModel and the
+state effects."""
 
 import math
 
 import numpy as np
+import pandas as pd
 from bad_input_table import (
     EMB_NOT_FITTED,
     INTEGER,
+    NOT_FITTED,
     WM_NOT_FITTED,
     Env,
     case,
@@ -22,6 +25,15 @@ from sb3_hiddenparam import (
     TrajectoryDataset,
 )
 from sb3_hiddenparam.analysis import imagine_for_values, memories_by_value
+from sb3_hiddenparam.analysis.state_effects import (
+    paired_stateless_models,
+    plot_state_effects,
+    prediction_errors,
+    state_effects,
+    summarize_state_effects,
+)
+from sb3_hiddenparam.mlp_world_model import MLPWorldModel
+from sb3_hiddenparam.report import write_html_report
 
 # ---------------------------------------------------------------------- TimeInvariantWorldModel
 WORLD_MODEL_SETTINGS = [
@@ -392,4 +404,228 @@ case(
     ValueError,
     "holds a 'TimeInvariantWorldModel' archive, expected 'LatentBisimEmbedder'",
     setup=save_world_model,
+)
+
+# ---------------------------------------------------------------------- MLPWorldModel
+MLP_SETTINGS = [
+    ("decoder_sizes", (), ValueError, "decoder_sizes must name at least one hidden layer"),
+    ("decoder_sizes", 64, TypeError, "decoder_sizes must be a sequence of layer sizes"),
+    ("decoder_sizes", (16, 0), ValueError, r"decoder_sizes\[1\] must be an integer >= 1, got 0"),
+    ("learning_rate", 0.0, ValueError, r"learning_rate must be a finite number in \(0.0, inf\]"),
+    ("learning_rate", math.nan, ValueError, r"learning_rate must be a finite number"),
+    ("batch_size", 0, ValueError, "batch_size " + INTEGER.format(low=1, value=0)),
+    ("n_epochs", -1, ValueError, "n_epochs " + INTEGER.format(low=0, value=-1)),
+    ("n_epochs", 2.5, TypeError, "n_epochs must be an integer >= 0"),
+    ("validation_fraction", 1.0, ValueError, r"validation_fraction must be .* \[0.0, 1.0\)"),
+    ("max_grad_norm", 0.0, ValueError, r"max_grad_norm must be a finite number in \(0.0, inf\]"),
+    ("device", "tpu", ValueError, "device must be 'auto', 'cpu', 'cuda' or a torch.device, got"),
+    ("seed", -1, ValueError, "seed " + INTEGER.format(low=0, value=-1)),
+    ("split_seed", -1, ValueError, "split_seed " + INTEGER.format(low=0, value=-1)),
+    ("split_seed", "0", TypeError, "split_seed must be an integer >= 0"),
+    ("progress_bar", "no", TypeError, "progress_bar must be True or False"),
+    ("observation_space", spaces.Discrete(3), TypeError, "observation_space must be a 1-D"),
+    ("action_space", spaces.MultiDiscrete([3, 3]), TypeError, "action_space must be a 1-D Box or"),
+]
+
+
+def new_mlp(env: Env, **changes) -> MLPWorldModel:
+    kwargs = {"decoder_sizes": (16,), "n_epochs": 1, "progress_bar": False, **changes}
+    obs_space = kwargs.pop("observation_space", env.data.observation_space)
+    act_space = kwargs.pop("action_space", env.data.action_space)
+    return MLPWorldModel(obs_space, act_space, **kwargs)
+
+
+def fitted_mlp(env: Env, data: TrajectoryDataset | None = None) -> MLPWorldModel:
+    """A stateless model paired with ``env.baseline`` (one epoch), on ``data`` or its data."""
+    return MLPWorldModel.matching(env.baseline, n_epochs=1).fit(env.data if data is None else data)
+
+
+def save_mlp(env: Env) -> None:
+    fitted_mlp(env).save(env.path("mlp.safetensors"))
+
+
+for field, value, error, message in MLP_SETTINGS:
+    case(
+        f"mlp_world_model.{field}={value!r}",
+        lambda e, f=field, v=value: new_mlp(e, **{f: v}),
+        error,
+        message,
+    )
+    if field not in ("observation_space", "action_space"):
+        case(
+            f"mlp_world_model.set_params.{field}={value!r}",
+            lambda e, f=field, v=value: new_mlp(e).set_params(**{f: v}),
+            error,
+            message,
+        )
+case(
+    "mlp_world_model.matching.not-a-world-model",
+    lambda e: MLPWorldModel.matching("model"),
+    TypeError,
+    "world_model must be a TimeInvariantWorldModel, got str",
+)
+case(
+    "mlp_world_model.matching.bad-override",
+    lambda e: MLPWorldModel.matching(e.baseline, n_epochs=-1),
+    ValueError,
+    "n_epochs " + INTEGER.format(low=0, value=-1),
+)
+for name, data, error, message in (
+    ("array", lambda e: np.zeros((4, 3, 2)), TypeError, "data must be a TrajectoryDataset"),
+    ("cartpole", lambda e: e.other_data["CartPole"], ValueError, "data has obs_dim 4, but"),
+    ("box-actions", box_action_data, ValueError, "data has action_space Box"),
+    ("Discrete(4)", wider_discrete_data, ValueError, r"data has actions in \[0, 3\], outs"),
+):
+    case(f"mlp_world_model.fit.data={name}", lambda e, d=data: new_mlp(e).fit(d(e)), error, message)
+MLP_NOT_FITTED = NOT_FITTED.format(*["MLPWorldModel"] * 3)
+case(
+    "mlp_world_model.predict-unfitted",
+    lambda e: new_mlp(e).predict(np.zeros(2), 0),
+    NotFittedError,
+    MLP_NOT_FITTED,
+)
+case(
+    "mlp_world_model.save-unfitted",
+    lambda e: new_mlp(e).save(e.path()),
+    NotFittedError,
+    MLP_NOT_FITTED,
+)
+MLP_PREDICT = {
+    "observations-size": (np.zeros((4, 3)), ACT4, r"observations must have shape \(\.\.\., 2"),
+    "observations-nan": (np.full((4, 2), np.nan), ACT4, "observations must be finite"),
+    "observations-str": ("obs", ACT4, "observations must be a numeric array, got str"),
+    "actions-rows": (OBS4, ACT4[:3], r"actions must have shape \(4,\) \(Discrete\)"),
+    "actions-2d": (OBS4, ACT4[:, None], r"actions must have shape \(4,\) \(Discrete\)"),
+}
+for name, (obs, act, message) in MLP_PREDICT.items():
+    case(
+        f"mlp_world_model.predict.{name}",
+        lambda e, o=obs, a=act: fitted_mlp(e).predict(o, a),
+        (ValueError, TypeError),
+        message,
+    )
+case(
+    "mlp_world_model.load-missing",
+    lambda e: MLPWorldModel.load(e.path("missing")),
+    FileNotFoundError,
+    "No such archive",
+)
+case(
+    "mlp_world_model.load-a-world-model",
+    lambda e: MLPWorldModel.load(e.path("model.safetensors")),
+    ValueError,
+    "holds a 'TimeInvariantWorldModel' archive, expected 'MLPWorldModel'",
+    setup=save_world_model,
+)
+case(
+    "world_model.load-an-mlp",
+    lambda e: TimeInvariantWorldModel.load(e.path("mlp.safetensors")),
+    ValueError,
+    "holds a 'MLPWorldModel' archive, expected 'TimeInvariantWorldModel'",
+    setup=save_mlp,
+)
+case(
+    "mlp_world_model.load.device='tpu'",
+    lambda e: MLPWorldModel.load(e.path("mlp.safetensors"), device="tpu"),
+    ValueError,
+    "device must be 'auto', 'cpu', 'cuda' or a torch.device, got 'tpu'",
+    setup=save_mlp,
+)
+
+# ---------------------------------------------------------------------- state effects
+STATE_EFFECTS = {
+    "stateful=mlp": (
+        lambda e: state_effects(fitted_mlp(e), fitted_mlp(e), e.data),
+        TypeError,
+        "stateful must be a TimeInvariantWorldModel, got MLPWorldModel",
+    ),
+    "stateless=world-model": (
+        lambda e: state_effects(e.baseline, e.baseline, e.data),
+        TypeError,
+        "stateless must be an MLPWorldModel, got TimeInvariantWorldModel",
+    ),
+    "data=array": (
+        lambda e: state_effects(e.baseline, fitted_mlp(e), e.data.observations),
+        TypeError,
+        "data must be a TrajectoryDataset, got ndarray",
+    ),
+    "stateless-on-other-data": (
+        lambda e: state_effects(e.baseline, fitted_mlp(e, e.data[:40]), e.data),
+        ValueError,
+        r"the stateless model was fitted on other data than the stateful one \(data digest",
+    ),
+    "start_step=horizon": (
+        lambda e: state_effects(e.baseline, fitted_mlp(e), e.data, start_step=8),
+        ValueError,
+        "start_step must be below the data's horizon 8, got 8",
+    ),
+    "start_step=-1": (
+        lambda e: state_effects(e.baseline, fitted_mlp(e), e.data, start_step=-1),
+        ValueError,
+        "start_step " + INTEGER.format(low=0, value=-1),
+    ),
+    "start_step=1.5": (
+        lambda e: state_effects(e.baseline, fitted_mlp(e), e.data, start_step=1.5),
+        TypeError,
+        "start_step must be an integer >= 0",
+    ),
+    "n_bins=0": (
+        lambda e: state_effects(e.baseline, fitted_mlp(e), e.data, n_bins=0),
+        ValueError,
+        "n_bins " + INTEGER.format(low=1, value=0),
+    ),
+    "parameter-unknown": (
+        lambda e: state_effects(e.baseline, fitted_mlp(e), e.data, parameter="mass"),
+        ValueError,
+        r"parameter must be one of the data's hidden parameters \['gravity_scale'\], got 'mass'",
+    ),
+    "data-without-labels": (
+        lambda e: state_effects(
+            e.baseline, fitted_mlp(e), TrajectoryDataset(e.data.observations, e.data.actions)
+        ),
+        ValueError,
+        r"the env has hidden parameters \[\]: pass parameter=<name>",
+    ),
+    "prediction_errors.model=str": (
+        lambda e: prediction_errors("model", e.data),
+        TypeError,
+        "model must be a TimeInvariantWorldModel or an MLPWorldModel, got str",
+    ),
+    "summarize.no-seed-column": (
+        lambda e: summarize_state_effects(pd.DataFrame({"variable": ["a"], "group": ["all"]})),
+        ValueError,
+        r"per_seed must have the columns seed, variable, group, ratio; missing \['seed', 'ratio'\]",
+    ),
+    "plot.no-suffix": (
+        lambda e: plot_state_effects(
+            pd.DataFrame({"variable": ["a"], "group": ["all"], "ratio": [2.0]}), e.path("plot")
+        ),
+        ValueError,
+        "path must end in a file format suffix such as .png",
+    ),
+    "plot.no-ratio-column": (
+        lambda e: plot_state_effects(pd.DataFrame({"variable": ["a"], "group": ["all"]})),
+        ValueError,
+        "summary must have a 'ratio' column",
+    ),
+    "paired_stateless_models.other-data": (
+        lambda e: paired_stateless_models(e.baseline, e.data[:40], seeds=(0,), n_epochs=1),
+        ValueError,
+        "the stateless model was fitted on other data",
+    ),
+}
+for name, (call, error, message) in STATE_EFFECTS.items():
+    case(f"analysis.state_effects.{name}", call, error, message)
+
+
+def report_with_a_missing_image(env: Env) -> None:
+    env.path("report.md").write_text("# Report\n\n![effects](effects.png)\n")
+
+
+case(
+    "report.write_html_report.missing-image",
+    lambda e: write_html_report(e.path("report.md"), e.path("report.html")),
+    ValueError,
+    r"links the image 'effects\.png', which is not in",
+    setup=report_with_a_missing_image,
 )

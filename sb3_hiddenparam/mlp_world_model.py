@@ -278,8 +278,16 @@ class MLPWorldModel(BaseEstimator):
         lead = obs.shape[:-1]
         if isinstance(self.action_space, spaces.Discrete):
             act = np.asarray(actions)
+            whole = act.dtype.kind in "iub" or (
+                act.dtype.kind == "f" and bool(np.all(act == np.round(act)))
+            )
+            if not whole:
+                raise ValueError(f"actions must be whole numbers for {self.action_space}")
             if act.shape != lead:
                 raise ValueError(f"actions must have shape {lead} (Discrete), got {act.shape}")
+            low, high = self.action_space.start, self.action_space.start + self.action_space.n
+            if act.size and (act.min() < low or act.max() >= high):
+                raise ValueError(f"actions must lie in [{low}, {high}) for {self.action_space}")
         else:
             act = as_float_array(
                 actions, "actions", last_dim=cast(spaces.Box, self.action_space).shape[0]

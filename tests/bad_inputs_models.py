@@ -496,6 +496,11 @@ MLP_PREDICT = {
     "observations-str": ("obs", ACT4, "observations must be a numeric array, got str"),
     "actions-rows": (OBS4, ACT4[:3], r"actions must have shape \(4,\) \(Discrete\)"),
     "actions-2d": (OBS4, ACT4[:, None], r"actions must have shape \(4,\) \(Discrete\)"),
+    "actions-too-large": (OBS4, ACT4 + 3, r"actions must lie in \[0, 3\) for Discrete"),
+    "actions-negative": (OBS4, ACT4 - 1, r"actions must lie in \[0, 3\) for Discrete"),
+    "actions-fraction": (OBS4, ACT4 + 0.5, "actions must be whole numbers for Discrete"),
+    "actions-nan": (OBS4, np.full(4, np.nan), "actions must be whole numbers"),
+    "actions-str": (OBS4, np.full(4, "a"), "actions must be whole numbers"),
 }
 for name, (obs, act, message) in MLP_PREDICT.items():
     case(

@@ -47,6 +47,7 @@ class PipelineConfig:
         table (0: no understanding stage: no state effects, imagined trajectories or maps)
     :param n_effect_trajectories: held-out trajectories of the state-effect table
     :param map_method: ``"tsne"`` or ``"umap"`` (the optional ``maps`` extra), for the maps
+    :param n_map_trajectories: fresh trajectories in the maps (one point each per panel)
     :param seed: seed of everything
     """
 
@@ -74,6 +75,7 @@ class PipelineConfig:
     n_stateless_seeds: int = 3
     n_effect_trajectories: int = 500
     map_method: str = "tsne"
+    n_map_trajectories: int = 300
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -191,6 +193,7 @@ _INT_FIELDS = {
     "n_neighbors": 1,
     "n_stateless_seeds": 0,
     "n_effect_trajectories": 2,
+    "n_map_trajectories": 30,
     "seed": 0,
 }
 #: Old field name -> new one (read by :meth:`PipelineConfig.from_dict`).
@@ -227,6 +230,7 @@ QUICK_OVERRIDES: dict[str, Any] = {
     "n_test": 20,
     "n_stateless_seeds": 2,
     "n_effect_trajectories": 40,
+    "n_map_trajectories": 40,
 }
 
 

@@ -236,6 +236,7 @@ def explain_models(
         embedder,
         seed=config.seed,
         method=config.map_method,
+        n_trajectories=config.n_map_trajectories,
         env_kwargs=config.env_kwargs,
     )
     plot_feature_maps(coords, scores, out / "maps.png", title=f"{config.env_id}: {parameter}")

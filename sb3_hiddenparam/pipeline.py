@@ -29,8 +29,15 @@ from sb3_hiddenparam.config import (
 )
 from sb3_hiddenparam.data import TrajectoryDataset
 from sb3_hiddenparam.embedding import LatentBisimEmbedder
+from sb3_hiddenparam.explain import STATELESS_MODEL, ExplainResult, explain_models
 from sb3_hiddenparam.io import atomic_write_text
-from sb3_hiddenparam.report import package_versions, plot_estimation, write_report
+from sb3_hiddenparam.mlp_world_model import MLPWorldModel
+from sb3_hiddenparam.report import (
+    package_versions,
+    plot_estimation,
+    write_html_report,
+    write_report,
+)
 from sb3_hiddenparam.type_aliases import PathLike
 from sb3_hiddenparam.world_model import TimeInvariantWorldModel
 
@@ -137,7 +144,9 @@ class RunFolder:
     def files(self) -> list[Path]:
         """Every file a run may keep here (the settings last: they mark an unfinished run)."""
         names = [*WORLD_MODELS, "embedder"]
+        stateless = sorted(self.root.glob("mlp_world_model_seed*.safetensors"))
         return [
+            *stateless,
             self.data,
             *(self.fit_checkpoint(name) for name in WORLD_MODELS),
             *(self.model(name) for name in names),
@@ -181,6 +190,8 @@ class PipelineResult:
     timings: dict[str, float]
     out_dir: Path
     stages: dict[str, str] = field(default_factory=dict)
+    stateless: list[MLPWorldModel] = field(default_factory=list)
+    understanding: ExplainResult | None = None
 
 
 def run_pipeline(
@@ -232,7 +243,7 @@ def run_pipeline(
     data = timed("collect", lambda: _training_data(config, folder, resuming, stages, progress_bar))
     parameter = str(data.hidden_params.columns[0])
     task = parameter_task(data.metadata.get("hidden_param_prior"), parameter)
-    baseline, time_invariant = timed(
+    baseline, time_invariant, stateless = timed(
         "fit_world_models",
         lambda: _world_models(config, data, folder, stages, progress_bar, checkpoint_every),
     )
@@ -252,11 +263,28 @@ def run_pipeline(
         ),
     )
     summary = summarize_estimation(results)
+    out.mkdir(parents=True, exist_ok=True)
+    understanding = None
+    if stateless:
+        understanding = timed(
+            "explain",
+            lambda: explain_models(
+                out,
+                config,
+                baseline,
+                time_invariant,
+                embedder,
+                stateless,
+                progress_bar=progress_bar,
+            ),
+        )
     timings["total"] = time.perf_counter() - start_all
 
     baseline.save(out / "models" / "baseline_world_model.safetensors")
     time_invariant.save(out / "models" / "time_invariant_world_model.safetensors")
     embedder.save(out / "models" / "embedder.safetensors")
+    for model in stateless:
+        model.save(out / "models" / STATELESS_MODEL.format(seed=model.seed))
     atomic_write_text(out / "results.csv", summary.to_csv(index=False))
     atomic_write_text(out / "results_per_seed.csv", results.to_csv(index=False))
     history = pd.concat(
@@ -278,10 +306,24 @@ def run_pipeline(
         "data": {"n_trajectories": len(data), "mean_length": float(data.lengths.mean())},
     }
     atomic_write_text(out / "config.json", json.dumps(meta, indent=2))
-    write_report(out / "report.md", summary, meta, history, figure.name)
+    if understanding is not None:
+        meta["explain_timings_s"] = understanding.timings
+    sections = understanding.sections if understanding is not None else []
+    write_report(out / "report.md", summary, meta, history, figure.name, extra=sections)
+    write_html_report(out / "report.md", out / "report.html")
     folder.finish()
     return PipelineResult(
-        config, results, summary, baseline, time_invariant, embedder, timings, out, stages
+        config,
+        results,
+        summary,
+        baseline,
+        time_invariant,
+        embedder,
+        timings,
+        out,
+        stages,
+        stateless,
+        understanding,
     )
 
 
@@ -321,8 +363,9 @@ def _world_models(
     stages: dict[str, str],
     progress_bar: bool,
     checkpoint_every: int,
-) -> tuple[TimeInvariantWorldModel, TimeInvariantWorldModel]:
-    """Fit the baseline and time-invariant world models (concurrently), or reuse them."""
+) -> tuple[TimeInvariantWorldModel, TimeInvariantWorldModel, list[MLPWorldModel]]:
+    """Fit the baseline and time-invariant world models and the stateless models (all at
+    once), or reuse them."""
     common: dict[str, Any] = {
         "hidden_size": config.hidden_size,
         "decoder_sizes": tuple(config.decoder_sizes),
@@ -343,7 +386,22 @@ def _world_models(
             **common,
         ),
     }
-    to_fit, fit_kwargs = [], []
+    stateless = {
+        f"mlp_world_model_seed{seed}": MLPWorldModel.matching(
+            models["baseline_world_model"], seed=seed, progress_bar=progress_bar
+        )
+        for seed in range(config.n_stateless_seeds)
+    }
+    to_fit: list[str] = []
+    fit_kwargs: list[dict[str, Any]] = []
+    for name in stateless:
+        if folder.model(name).is_file():
+            stateless[name] = MLPWorldModel.load(folder.model(name))
+            stages[name] = "reused"
+        else:
+            to_fit.append(name)
+            fit_kwargs.append({})
+            stages[name] = "fitted"
     for name in WORLD_MODELS:
         if folder.model(name).is_file():
             models[name] = TimeInvariantWorldModel.load(folder.model(name))
@@ -360,11 +418,21 @@ def _world_models(
                 "resume_from": resume_from,
             }
         )
-    fit_concurrently([models[name] for name in to_fit], data, fit_kwargs)
-    for name in to_fit:
-        models[name].save(folder.model(name))
-        folder.fit_checkpoint(name).unlink(missing_ok=True)
-    return models["baseline_world_model"], models["time_invariant_world_model"]
+    every: dict[str, Any] = {**models, **stateless}
+    # the world models first: they take longest, so they start first on the cores
+    order = sorted(to_fit, key=lambda name: name not in models)
+    fit_concurrently(
+        [every[name] for name in order], data, [fit_kwargs[to_fit.index(n)] for n in order]
+    )
+    for name in order:
+        every[name].save(folder.model(name))
+        if name in models:
+            folder.fit_checkpoint(name).unlink(missing_ok=True)
+    return (
+        models["baseline_world_model"],
+        models["time_invariant_world_model"],
+        list(stateless.values()),
+    )
 
 
 def _embedder(

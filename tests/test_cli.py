@@ -2,6 +2,7 @@ import contextlib
 import io
 import json
 import os
+import shutil
 import stat
 import subprocess
 import sys
@@ -11,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from safetensors.numpy import load_file
 
 import sb3_hiddenparam.pipeline
 from sb3_hiddenparam import (
@@ -20,11 +22,18 @@ from sb3_hiddenparam import (
 )
 from sb3_hiddenparam.analysis import FEATURE_SETS, evaluate_hidden_param_estimation
 from sb3_hiddenparam.cli import _parse_env_kwargs, main
+from sb3_hiddenparam.explain import EXPLAIN_FILES
 from sb3_hiddenparam.pipeline import QUICK_OVERRIDES, default_config, run_pipeline
 
 ENV_ID = "HP-MountainCar-v0"
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
-MODELS = ("baseline_world_model", "time_invariant_world_model", "embedder")
+MODELS = (
+    "baseline_world_model",
+    "time_invariant_world_model",
+    "embedder",
+    "mlp_world_model_seed0",  # the quick budget's two stateless models
+    "mlp_world_model_seed1",
+)
 
 
 def run_cli(argv: list[str]):
@@ -69,6 +78,8 @@ def test_quick_run_writes_the_report_folder(quick_run):
         "report.md",
         "config.json",
         "training_history.csv",
+        "report.html",
+        *EXPLAIN_FILES,
     ):
         assert (out / name).is_file() and (out / name).stat().st_size > 0, name
     assert sorted(p.name for p in (out / "models").iterdir()) == sorted(
@@ -366,3 +377,60 @@ def test_pipeline_with_a_split_memory(tmp_path):
     assert result.time_invariant.invariant_size == 4
     assert result.baseline.invariant_size == result.baseline.hidden_size
     assert json.loads((tmp_path / "config.json").read_text())["config"]["invariant_size"] == 4
+
+
+def test_report_sections_and_html(quick_run):
+    """The understanding stage's sections are in report.md, and report.html is one file with
+    every figure embedded."""
+    _, _, result, out = quick_run
+    report = (out / "report.md").read_text()
+    for heading in ("## State effects", "## Imagined trajectories", "## Maps"):
+        assert heading in report
+    for figure in ("state_effects.png", "imagined.png", "maps.png", "accuracy.png"):
+        assert f"]({figure})" in report
+    page = (out / "report.html").read_text()
+    assert page.startswith("<!DOCTYPE html>") and "<table>" in page
+    assert page.count('src="data:image/png;base64,') == 4
+    assert 'src="state_effects.png"' not in page
+    effects = pd.read_csv(out / "state_effects.csv")
+    assert set(effects["variable"]) == {"position", "velocity"}
+    assert result.understanding is not None
+    assert result.understanding.state_effects["n_seeds"].max() == 2
+
+
+def test_explain_fits_only_what_is_missing(quick_run, tmp_path):
+    """`hp-analyze explain` reuses the run's models, refits a removed stateless model with the
+    same result, and writes the report again."""
+    _, _, _, out = quick_run
+    run = tmp_path / "run"
+    shutil.copytree(out, run)
+    removed = run / "models" / "mlp_world_model_seed1.safetensors"
+    before = load_file(removed)
+    removed.unlink()
+    (run / "report.html").unlink()
+    kept = [
+        "baseline_world_model",
+        "time_invariant_world_model",
+        "embedder",
+        "mlp_world_model_seed0",
+    ]
+    mtimes = {name: (run / "models" / f"{name}.safetensors").stat().st_mtime_ns for name in kept}
+    stdout = io.StringIO()
+    with contextlib.redirect_stdout(stdout):
+        code = main(["explain", str(run), "--no-progress"])
+    assert code == 0, stdout.getvalue()
+    assert "State effects of gravity_scale" in stdout.getvalue()
+    after = load_file(removed)
+    assert before.keys() == after.keys()
+    assert all(np.array_equal(before[k], after[k]) for k in before)  # the same data, refitted
+    assert {
+        name: (run / "models" / f"{name}.safetensors").stat().st_mtime_ns for name in kept
+    } == mtimes  # loaded, not refitted
+    assert (run / "report.html").is_file()
+    assert "explain: state_effects" in (run / "report.md").read_text()
+
+
+def test_explain_refuses_a_folder_without_a_run(tmp_path, capsys):
+    code = main(["explain", str(tmp_path), "--no-progress"])
+    assert code == 2
+    assert "does not hold a finished run" in capsys.readouterr().err

@@ -14,6 +14,8 @@ from pathlib import Path
 
 import pytest
 
+from sb3_hiddenparam.explain import EXPLAIN_FILES
+
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
 #: The Markdown files whose citations are checked (generated pages are not in git).
@@ -30,6 +32,10 @@ REPORT_OUTPUTS = {
     "baseline_world_model.safetensors",
     "time_invariant_world_model.safetensors",
     "embedder.safetensors",
+    "report.html",
+    "mlp_world_model_seed0.safetensors",
+    "mlp_world_model_seed1.safetensors",
+    *EXPLAIN_FILES,
 }
 #: Paths in other projects' repositories that the docs cite (e.g. "like Gymnasium's
 #: `box2d/car_dynamics.py`"); add one here only if it is not meant to be a path of ours.

@@ -161,7 +161,8 @@ def quick_config(**changes):
 
 def test_a_run_reuses_every_finished_stage(tmp_path, monkeypatch):
     """An unfinished run whose stages were all done (it stopped before writing the report):
-    resuming reuses the data and the three models, and gives the same results."""
+    resuming reuses the data and the five models (the quick budget's two stateless ones
+    included), and gives the same results."""
     first = tmp_path / "first"
     with monkeypatch.context() as patch:
         patch.setattr(RunFolder, "finish", lambda self: None)  # as if stopped at the very end
@@ -171,16 +172,22 @@ def test_a_run_reuses_every_finished_stage(tmp_path, monkeypatch):
         "baseline_world_model": "fitted",
         "time_invariant_world_model": "fitted",
         "embedder": "fitted",
+        "mlp_world_model_seed0": "fitted",
+        "mlp_world_model_seed1": "fitted",
     }
     folder = RunFolder(first)
     names = sorted(p.name for p in folder.root.iterdir())
+    stateless = ["mlp_world_model_seed0.safetensors", "mlp_world_model_seed1.safetensors"]
     assert names == sorted(
-        ["config.json", "train_data.safetensors", "embedder.safetensors"]
+        ["config.json", "train_data.safetensors", "embedder.safetensors", *stateless]
         + [f"{name}.safetensors" for name in WORLD_MODELS]
     )  # fit checkpoints are removed once their model is saved
     after = run_pipeline(quick_config(), first, progress_bar=False, resume=True)
     assert set(after.stages.values()) == {"reused"}
     pd.testing.assert_frame_equal(after.results, before.results)
+    pd.testing.assert_frame_equal(
+        after.understanding.state_effects, before.understanding.state_effects
+    )
     assert not folder.root.exists()
 
 

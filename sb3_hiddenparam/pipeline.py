@@ -305,9 +305,9 @@ def run_pipeline(
         "versions": package_versions(),
         "data": {"n_trajectories": len(data), "mean_length": float(data.lengths.mean())},
     }
-    atomic_write_text(out / "config.json", json.dumps(meta, indent=2))
     if understanding is not None:
         meta["explain_timings_s"] = understanding.timings
+    atomic_write_text(out / "config.json", json.dumps(meta, indent=2))
     sections = understanding.sections if understanding is not None else []
     write_report(out / "report.md", summary, meta, history, figure.name, extra=sections)
     write_html_report(out / "report.md", out / "report.html")

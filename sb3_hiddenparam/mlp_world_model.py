@@ -32,9 +32,8 @@ from sb3_hiddenparam.torch_layers import ActionEncoder, action_dim, build_mlp
 from sb3_hiddenparam.type_aliases import PathLike
 from sb3_hiddenparam.world_model import (
     TimeInvariantWorldModel,
+    TransitionModelMixin,
     check_trajectory_data,
-    fit_transition_normalisation,
-    transition_tensors,
 )
 
 
@@ -62,7 +61,7 @@ class MLPNetwork(nn.Module):
         return self.decoder(th.cat([obs, act], dim=-1))
 
 
-class MLPWorldModel(BaseEstimator):
+class MLPWorldModel(TransitionModelMixin, BaseEstimator):
     """
     A stateless world model: it predicts ``s_{t+1}`` from ``(s_t, a_t)`` alone, with no memory
     of the trajectory, so it cannot infer the hidden parameters (the paper's "non-stateful world
@@ -204,8 +203,7 @@ class MLPWorldModel(BaseEstimator):
             )
         else:
             train, val = data, None
-        for name, value in fit_transition_normalisation(train).items():
-            setattr(self, name, value)
+        self._fit_normalisation(train)
         tensors = self._tensors(train)
         val_tensors = self._tensors(val) if val is not None else None
         steps_per_epoch = max(1, math.ceil(len(train) / self.batch_size))
@@ -247,14 +245,6 @@ class MLPWorldModel(BaseEstimator):
         self.history_ = pd.DataFrame(history)
         self.data_metadata_ = {**collection_facts(data.metadata), "digest": data.digest()}
 
-    def _normalisation(self) -> dict[str, np.ndarray]:
-        return {name: cast(np.ndarray, getattr(self, name)) for name in NORMALISATION}
-
-    def _tensors(self, data: TrajectoryDataset) -> dict[str, th.Tensor]:
-        return transition_tensors(
-            data, self._normalisation(), self.network.action_encoder, self.device
-        )
-
     def _loss(self, batch: dict[str, th.Tensor]) -> th.Tensor:
         """The masked L1 loss, averaged as the stateful model's (per transition and entry)."""
         obs, act, delta, lengths = batch["obs"], batch["act"], batch["delta"], batch["lengths"]
@@ -276,30 +266,12 @@ class MLPWorldModel(BaseEstimator):
         self._check_is_fitted()
         obs = as_float_array(observations, "observations", last_dim=self.obs_dim)
         lead = obs.shape[:-1]
-        if isinstance(self.action_space, spaces.Discrete):
-            act = np.asarray(actions)
-            whole = act.dtype.kind in "iub" or (
-                act.dtype.kind == "f" and bool(np.all(act == np.round(act)))
-            )
-            if not whole:
-                raise ValueError(f"actions must be whole numbers for {self.action_space}")
-            if act.shape != lead:
-                raise ValueError(f"actions must have shape {lead} (Discrete), got {act.shape}")
-            low, high = self.action_space.start, self.action_space.start + self.action_space.n
-            if act.size and (act.min() < low or act.max() >= high):
-                raise ValueError(f"actions must lie in [{low}, {high}) for {self.action_space}")
-        else:
-            act = as_float_array(
-                actions, "actions", last_dim=cast(spaces.Box, self.action_space).shape[0]
-            )
-            if act.shape[:-1] != lead:
-                raise ValueError(
-                    f"actions must have shape {(*lead, act.shape[-1])}, got {act.shape}"
-                )
-        stats = {k: th.as_tensor(v, device=self.device) for k, v in self._normalisation().items()}
-        obs_t = (th.as_tensor(obs, device=self.device) - stats["obs_mean_"]) / stats["obs_std_"]
-        act_t = self.network.action_encoder(th.as_tensor(act, device=self.device))
-        delta = self.network(obs_t, act_t) * stats["delta_std_"] + stats["delta_mean_"]
+        act = self._check_actions(actions, lead)
+        obs_t, act_t = self._encode_transition_inputs(obs, act)
+        stats = self._normalisation()
+        delta_std = th.as_tensor(stats["delta_std_"], device=self.device)
+        delta_mean = th.as_tensor(stats["delta_mean_"], device=self.device)
+        delta = self.network(obs_t, act_t) * delta_std + delta_mean
         return obs + delta.cpu().numpy().reshape(obs.shape)
 
     # ------------------------------------------------------------------ files
@@ -311,7 +283,7 @@ class MLPWorldModel(BaseEstimator):
         """
         self._save_archive(
             path,
-            {f"normalisation.{name}": getattr(self, name) for name in NORMALISATION},
+            self._normalisation_arrays(),
             {
                 "observation_space": space_to_dict(self.observation_space),
                 "action_space": space_to_dict(self.action_space),
@@ -339,10 +311,6 @@ class MLPWorldModel(BaseEstimator):
                 **cls._params_from_metadata(metadata),
             )
             model._restore(arrays, metadata)
-            for name in NORMALISATION:
-                value = arrays[f"normalisation.{name}"]
-                if value.shape != (model.obs_dim,):
-                    raise ValueError(f"normalisation {name} has shape {value.shape}")
-                setattr(model, name, value)
+            model._load_normalisation(arrays)
             model.data_metadata_ = metadata.get("data_metadata")
         return model

@@ -123,7 +123,96 @@ def transition_tensors(
     }
 
 
-class TimeInvariantWorldModel(BaseEstimator, OnlineMemoryMixin):
+class TransitionModelMixin:
+    """
+    What the world models that predict the normalised state change from ``(s_t, a_t)`` share
+    (:class:`TimeInvariantWorldModel` and the stateless
+    :class:`~sb3_hiddenparam.mlp_world_model.MLPWorldModel`): the fitted normalisation
+    (``NORMALISATION`` attributes: fitting, tensors, archive entries) and the checks and
+    encoding of a batch of observations and actions. The class sets ``obs_dim``,
+    ``action_space``, ``device`` and a ``network`` with an ``action_encoder``.
+    """
+
+    obs_dim: int
+    action_space: spaces.Space
+    device: th.device
+    network: th.nn.Module
+    obs_mean_: np.ndarray | None
+    obs_std_: np.ndarray | None
+    delta_mean_: np.ndarray | None
+    delta_std_: np.ndarray | None
+
+    def _normalisation(self) -> dict[str, np.ndarray]:
+        """The fitted normalisation statistics by attribute name (``NORMALISATION``)."""
+        stats = {name: getattr(self, name) for name in NORMALISATION}
+        assert all(value is not None for value in stats.values())
+        return stats
+
+    def _fit_normalisation(self, data: TrajectoryDataset) -> None:
+        for name, value in fit_transition_normalisation(data).items():
+            setattr(self, name, value)
+
+    def _tensors(self, data: TrajectoryDataset) -> dict[str, th.Tensor]:
+        """Normalised sequences of ``data`` on the model's device."""
+        return transition_tensors(
+            data, self._normalisation(), cast(Any, self.network).action_encoder, self.device
+        )
+
+    def _normalisation_arrays(self) -> dict[str, np.ndarray]:
+        """The fitted normalisation, named ``normalisation.<attribute>`` (archives, checkpoints)."""
+        return {f"normalisation.{name}": getattr(self, name) for name in NORMALISATION}
+
+    def _load_normalisation(self, arrays: dict[str, np.ndarray]) -> None:
+        """Set the normalisation from :meth:`_normalisation_arrays`' entries, checking shapes."""
+        for name in NORMALISATION:
+            value = arrays[f"normalisation.{name}"]
+            if value.shape != (self.obs_dim,):
+                raise ValueError(f"normalisation {name} has shape {value.shape}")
+            setattr(self, name, value)
+
+    def _check_actions(self, actions: Any, lead: tuple[int, ...]) -> np.ndarray:
+        """
+        Validate the actions of a batch whose observations have leading shape ``lead``:
+        whole numbers in range for a Discrete space, ``(*lead, act_dim)`` floats for a Box.
+
+        :return: the actions
+        """
+        if isinstance(self.action_space, spaces.Discrete):
+            act = np.asarray(actions)
+            whole = act.dtype.kind in "iub" or (
+                act.dtype.kind == "f" and bool(np.all(act == np.round(act)))
+            )
+            if not whole:
+                raise ValueError(f"actions must be whole numbers for {self.action_space}")
+            if act.shape != lead:
+                raise ValueError(f"actions must have shape {lead} (Discrete), got {act.shape}")
+            low, high = self.action_space.start, self.action_space.start + self.action_space.n
+            if act.size and (act.min() < low or act.max() >= high):
+                raise ValueError(f"actions must lie in [{low}, {high}) for {self.action_space}")
+        else:
+            act = as_float_array(
+                actions, "actions", last_dim=cast(spaces.Box, self.action_space).shape[0]
+            )
+            if act.shape[:-1] != lead:
+                raise ValueError(
+                    f"actions must have shape {(*lead, act.shape[-1])}, got {act.shape}"
+                )
+        return act
+
+    def _encode_transition_inputs(
+        self, obs: np.ndarray, act: np.ndarray
+    ) -> tuple[th.Tensor, th.Tensor]:
+        """Normalised observations and encoded actions (checked inputs) on the device."""
+        stats = self._normalisation()
+        dev = self.device
+        obs_t = (th.as_tensor(obs, device=dev) - th.as_tensor(stats["obs_mean_"], device=dev)) / (
+            th.as_tensor(stats["obs_std_"], device=dev)
+        )
+        act_t = cast(Any, self.network).action_encoder(th.as_tensor(act, device=dev))
+        return obs_t, act_t
+
+
+class TimeInvariantWorldModel(TransitionModelMixin, BaseEstimator, OnlineMemoryMixin):
     """
     GRU world model with an MLP encoder and decoder and a skip connection around the GRU
     (the decoder sees the state and action directly). It predicts the normalised state change
@@ -286,22 +375,6 @@ class TimeInvariantWorldModel(BaseEstimator, OnlineMemoryMixin):
     # ------------------------------------------------------------------ tensors
     def _check_data(self, data: TrajectoryDataset) -> None:
         check_trajectory_data(data, self.observation_space, self.action_space)
-
-    def _tensors(self, data: TrajectoryDataset) -> dict[str, th.Tensor]:
-        """Normalised sequences of ``data`` on the model's device."""
-        return transition_tensors(
-            data, self._normalisation(), self.network.action_encoder, self.device
-        )
-
-    def _normalisation(self) -> dict[str, np.ndarray]:
-        """The fitted normalisation statistics by attribute name (``NORMALISATION``)."""
-        stats = {name: getattr(self, name) for name in NORMALISATION}
-        assert all(value is not None for value in stats.values())
-        return stats
-
-    def _fit_normalisation(self, data: TrajectoryDataset) -> None:
-        for name, value in fit_transition_normalisation(data).items():
-            setattr(self, name, value)
 
     def _losses(
         self, batch: dict[str, th.Tensor], generator: th.Generator | None
@@ -537,26 +610,7 @@ class TimeInvariantWorldModel(BaseEstimator, OnlineMemoryMixin):
                 f"memory must have shape {(*lead, self.hidden_size)} to match observations "
                 f"{obs.shape}, got {mem.shape}"
             )
-        if isinstance(self.action_space, spaces.Discrete):
-            act = np.asarray(actions)
-            whole = act.dtype.kind in "iub" or (
-                act.dtype.kind == "f" and bool(np.all(act == np.round(act)))
-            )
-            if not whole:
-                raise ValueError(f"actions must be whole numbers for {self.action_space}")
-            if act.shape != lead:
-                raise ValueError(f"actions must have shape {lead} (Discrete), got {act.shape}")
-            low, high = self.action_space.start, self.action_space.start + self.action_space.n
-            if act.size and (act.min() < low or act.max() >= high):
-                raise ValueError(f"actions must lie in [{low}, {high}) for {self.action_space}")
-        else:
-            act = as_float_array(
-                actions, "actions", last_dim=cast(spaces.Box, self.action_space).shape[0]
-            )
-            if act.shape[:-1] != lead:
-                raise ValueError(
-                    f"actions must have shape {(*lead, act.shape[-1])}, got {act.shape}"
-                )
+        act = self._check_actions(actions, lead)
         return obs, act, mem, lead
 
     def _encode_inputs(
@@ -564,12 +618,8 @@ class TimeInvariantWorldModel(BaseEstimator, OnlineMemoryMixin):
     ) -> tuple[th.Tensor, th.Tensor, th.Tensor, tuple[int, ...]]:
         """Validate and normalise ``predict``'s inputs; returns (obs, act, memory, batch shape)."""
         obs, act, mem, lead = self._check_inputs(observations, actions, memory)
-        dev = self.device
-        obs_t = (th.as_tensor(obs, device=dev) - th.as_tensor(self.obs_mean_, device=dev)) / (
-            th.as_tensor(self.obs_std_, device=dev)
-        )
-        act_t = self.network.action_encoder(th.as_tensor(act, device=dev))
-        return obs_t, act_t, th.as_tensor(mem, device=dev), lead
+        obs_t, act_t = self._encode_transition_inputs(obs, act)
+        return obs_t, act_t, th.as_tensor(mem, device=self.device), lead
 
     @th.no_grad()
     def predict(self, observations: Any, actions: Any, memory: Any) -> np.ndarray:
@@ -692,18 +742,6 @@ class TimeInvariantWorldModel(BaseEstimator, OnlineMemoryMixin):
         return act
 
     # ------------------------------------------------------------------ files
-    def _normalisation_arrays(self) -> dict[str, np.ndarray]:
-        """The fitted normalisation, named ``normalisation.<attribute>`` (archives, checkpoints)."""
-        return {f"normalisation.{name}": getattr(self, name) for name in NORMALISATION}
-
-    def _load_normalisation(self, arrays: dict[str, np.ndarray]) -> None:
-        """Set the normalisation from :meth:`_normalisation_arrays`' entries, checking shapes."""
-        for name in NORMALISATION:
-            value = arrays[f"normalisation.{name}"]
-            if value.shape != (self.obs_dim,):
-                raise ValueError(f"normalisation {name} has shape {value.shape}")
-            setattr(self, name, value)
-
     def save(self, path: PathLike) -> None:
         """
         Save weights and settings to one safetensors file (JSON metadata, no pickle, atomic).

@@ -35,7 +35,7 @@ from sb3_hiddenparam.concurrency import fit_concurrently
 from sb3_hiddenparam.config import PipelineConfig
 from sb3_hiddenparam.data import TrajectoryDataset
 from sb3_hiddenparam.embedding import LatentBisimEmbedder
-from sb3_hiddenparam.io import atomic_write_bytes, atomic_write_text
+from sb3_hiddenparam.io import atomic_write_text, save_figure
 from sb3_hiddenparam.mlp_world_model import MLPWorldModel
 from sb3_hiddenparam.type_aliases import PathLike
 from sb3_hiddenparam.world_model import TimeInvariantWorldModel
@@ -87,16 +87,13 @@ class ExplainResult:
     sections: list[str] = field(default_factory=list)
 
 
-def save_figure(fig: Any, path: Path, dpi: int = 110) -> None:
-    """Save a matplotlib figure as PNG atomically and close it (pyplot's or not)."""
-    import io
-
+def close_and_save(fig: Any, path: Path, dpi: int = 110) -> None:
+    """Save a (pyplot) figure as PNG atomically (:func:`~sb3_hiddenparam.io.save_figure`) and
+    close it."""
     import matplotlib.pyplot as plt
 
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=dpi)
+    save_figure(fig, path, dpi=dpi)
     plt.close(fig)
-    atomic_write_bytes(path, buffer.getvalue())
 
 
 def load_run(run_dir: PathLike) -> tuple[dict[str, Any], PipelineConfig]:
@@ -299,7 +296,7 @@ def _imagination(
     units = env.unwrapped.metadata.get("observation_units") or [""] * len(names)
     env.close()
     fig = plot_imagined_trajectories(frame, units=dict(zip(names, units, strict=False)))
-    save_figure(fig, out / "imagined.png")
+    close_and_save(fig, out / "imagined.png")
     return results["summary"]
 
 

@@ -91,6 +91,26 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
     return _write_atomically(path, write)
 
 
+def save_figure(figure: Any, path: str | os.PathLike[str], *, dpi: int = 120) -> Path:
+    """
+    Save a matplotlib figure atomically, in the format its suffix names (e.g. ``.png``).
+
+    :param figure: the figure (anything with matplotlib's ``savefig``)
+    :param path: destination file
+    :param dpi: resolution
+    :return: the path
+    :raises ValueError: if ``path`` has no file format suffix
+    """
+    import io
+
+    suffix = os.fspath(path).rsplit(".", 1)[-1] if "." in os.path.basename(path) else ""
+    if not suffix:
+        raise ValueError(f"path must end in a file format suffix such as .png, got {path!r}")
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format=suffix, dpi=dpi)
+    return atomic_write_bytes(path, buffer.getvalue())
+
+
 def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
     """Write ``text`` (UTF-8) to ``path`` atomically."""
     return atomic_write_bytes(path, text.encode("utf-8"))

@@ -20,7 +20,7 @@ import pandas as pd
 import seaborn as sns
 
 from sb3_hiddenparam.analysis.probe import FEATURE_SETS
-from sb3_hiddenparam.io import atomic_write_bytes, atomic_write_text
+from sb3_hiddenparam.io import atomic_write_text, save_figure
 
 _PACKAGES = (
     "sb3-hiddenparam",
@@ -88,11 +88,8 @@ def plot_estimation(
     ax.legend(loc="best")
     fig.tight_layout()
     path = out_dir / ("accuracy.png" if classification else "error.png")
-    tmp = out_dir / f".{path.name}.tmp.png"
-    fig.savefig(tmp, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
-    atomic_write_bytes(path, tmp.read_bytes())
-    tmp.unlink()
     return path
 
 

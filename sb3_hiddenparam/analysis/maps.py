@@ -44,7 +44,6 @@ says whether the map's neighbourhoods are those of the features.
 from __future__ import annotations
 
 import inspect
-import io
 import math
 import os
 import warnings
@@ -73,7 +72,7 @@ from sb3_hiddenparam.analysis.probe import (
 from sb3_hiddenparam.collect import DEFAULT_HOLD_PROBABILITY, collect_trajectories
 from sb3_hiddenparam.common import check_choice, check_float, check_int
 from sb3_hiddenparam.embedding import LatentBisimEmbedder
-from sb3_hiddenparam.io import atomic_write_bytes
+from sb3_hiddenparam.io import save_figure
 from sb3_hiddenparam.world_model import TimeInvariantWorldModel
 
 #: The map methods: scikit-learn's t-SNE and umap-learn's UMAP.
@@ -472,12 +471,7 @@ def plot_feature_maps(
     methods = ", ".join(_METHOD_NAMES.get(m, m) for m in dict.fromkeys(scores["method"]))
     fig.suptitle(title or f"{methods} maps")
     if path is not None:
-        suffix = os.fspath(path).rsplit(".", 1)[-1] if "." in os.path.basename(path) else ""
-        if not suffix:
-            raise ValueError(f"path must end in a file format suffix such as .png, got {path!r}")
-        buffer = io.BytesIO()
-        fig.savefig(buffer, format=suffix, dpi=dpi)
-        atomic_write_bytes(path, buffer.getvalue())
+        save_figure(fig, path, dpi=dpi)
     return fig
 
 

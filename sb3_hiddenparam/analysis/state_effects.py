@@ -30,7 +30,6 @@ does not.
 
 from __future__ import annotations
 
-import io
 import os
 from collections.abc import Sequence
 from typing import Any
@@ -44,7 +43,7 @@ from sb3_hiddenparam.analysis.probe import _only_parameter, parameter_task, trai
 from sb3_hiddenparam.collect import DEFAULT_HOLD_PROBABILITY, collect_trajectories
 from sb3_hiddenparam.common import check_int
 from sb3_hiddenparam.data import DATA_FACTS, TrajectoryDataset
-from sb3_hiddenparam.io import atomic_write_bytes
+from sb3_hiddenparam.io import save_figure
 from sb3_hiddenparam.mlp_world_model import MLPWorldModel
 from sb3_hiddenparam.world_model import TimeInvariantWorldModel
 
@@ -353,12 +352,7 @@ def plot_state_effects(
         title or f"State effects of {summary.attrs.get('parameter', 'the hidden parameter')}"
     )
     if path is not None:
-        suffix = os.fspath(path).rsplit(".", 1)[-1] if "." in os.path.basename(path) else ""
-        if not suffix:
-            raise ValueError(f"path must end in a file format suffix such as .png, got {path!r}")
-        buffer = io.BytesIO()
-        fig.savefig(buffer, format=suffix, dpi=dpi)
-        atomic_write_bytes(path, buffer.getvalue())
+        save_figure(fig, path, dpi=dpi)
     return fig
 
 

@@ -259,16 +259,12 @@ def _imagination(
     task = parameter_task(held_out.metadata.get("hidden_param_prior"), parameter)
     discrete = task["kind"] == "classification"
     n = IMAGINE_PER_VALUE * len(task["classes"]) if discrete else IMAGINE_CONTINUOUS
-    labelled = collect_trajectories(
-        config.env_id,
-        n,
-        config.horizon,
-        policy=config.policy,
-        seed=config.seed + IMAGINE_SEED_OFFSET,
-        env_kwargs=config.env_kwargs,
-        hold_probability=config.hold_probability,
-        progress_bar=False,
-    )
+    collection = {
+        **config.collection_kwargs(),
+        "n_trajectories": n,
+        "seed": config.seed + IMAGINE_SEED_OFFSET,
+    }
+    labelled = collect_trajectories(config.env_id, **collection, progress_bar=False)
     horizon = min(IMAGINE_HORIZON, int(held_out.lengths.max()))
     results = check_imagination(
         world_model,

@@ -604,14 +604,20 @@ class TimeInvariantWorldModel(TransitionModelMixin, BaseEstimator, OnlineMemoryM
         """
         obs = as_float_array(observations, "observations", last_dim=self.obs_dim)
         lead = obs.shape[:-1]
-        mem = as_float_array(memory, "memory", last_dim=self.hidden_size)
-        if mem.shape[:-1] != lead:
-            raise ValueError(
-                f"memory must have shape {(*lead, self.hidden_size)} to match observations "
-                f"{obs.shape}, got {mem.shape}"
-            )
+        mem = self._check_memory(memory, obs, "observations")
         act = self._check_actions(actions, lead)
         return obs, act, mem, lead
+
+    def _check_memory(self, memory: Any, obs: np.ndarray, name: str) -> np.ndarray:
+        """Validate memories for the observations ``obs`` (argument ``name``): float32
+        ``(*obs.shape[:-1], hidden_size)``."""
+        mem = as_float_array(memory, "memory", last_dim=self.hidden_size)
+        if mem.shape[:-1] != obs.shape[:-1]:
+            raise ValueError(
+                f"memory must have shape {(*obs.shape[:-1], self.hidden_size)} to match {name} "
+                f"{obs.shape}, got {mem.shape}"
+            )
+        return mem
 
     def _encode_inputs(
         self, observations: Any, actions: Any, memory: Any
@@ -668,12 +674,7 @@ class TimeInvariantWorldModel(TransitionModelMixin, BaseEstimator, OnlineMemoryM
         self._check_is_fitted()
         obs = as_float_array(initial_observations, "initial_observations", last_dim=self.obs_dim)
         lead = obs.shape[:-1]
-        mem = as_float_array(memory, "memory", last_dim=self.hidden_size)
-        if mem.shape[:-1] != lead:
-            raise ValueError(
-                f"memory must have shape {(*lead, self.hidden_size)} to match "
-                f"initial_observations {obs.shape}, got {mem.shape}"
-            )
+        mem = self._check_memory(memory, obs, "initial_observations")
         act = self._check_action_sequence(actions, lead)
         horizon = act.shape[len(lead)]
         batch = int(np.prod(lead, dtype=np.int64))

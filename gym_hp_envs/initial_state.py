@@ -30,7 +30,7 @@ _FIELD = "options['initial_state']"
 
 def initial_state_option(
     options: Mapping[str, Any] | None,
-    observation_space: spaces.Box,
+    observation_space: spaces.Space[Any],
     n: int | None = None,
     check: InitialStateCheck | None = None,
 ) -> np.ndarray | None:
@@ -51,6 +51,10 @@ def initial_state_option(
     """
     if not isinstance(options, Mapping) or INITIAL_STATE_KEY not in options:
         return None
+    if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) != 1:
+        raise TypeError(
+            f"{_FIELD} needs an env with a 1-D Box observation space, got {observation_space}"
+        )
     value = options[INITIAL_STATE_KEY]
     obs_dim = int(observation_space.shape[0])
     expected = f"({obs_dim},)" if n is None else f"({n}, {obs_dim}) or ({obs_dim},)"

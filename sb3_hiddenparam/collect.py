@@ -110,6 +110,36 @@ def _hidden_params_from_info(info: Mapping[str, Any], num_envs: int) -> dict[str
     return out
 
 
+def _check_step_params(
+    info: Mapping[str, Any],
+    at_reset: Mapping[str, np.ndarray],
+    rows: np.ndarray,
+    num_envs: int,
+    env_id: str,
+    step: int,
+) -> None:
+    """Raise a ``ValueError`` if a step's ``info["hidden_params"]`` disagrees with the reset's
+    for the sub-envs ``rows`` still in their first episode (names or values)."""
+    if "hidden_params" not in info and not at_reset:
+        return
+    now = _hidden_params_from_info(info, num_envs)
+    if set(now) != set(at_reset):
+        raise ValueError(
+            f"{env_id} reports hidden parameters {sorted(at_reset)} at reset but {sorted(now)} "
+            f"at step {step}; info['hidden_params'] must name the same parameters on reset and "
+            "every step"
+        )
+    for name, values in now.items():
+        differ = values[rows] != at_reset[name][rows]
+        if differ.any():
+            i = int(rows[np.argmax(differ)])
+            raise ValueError(
+                f"{env_id} changed hidden parameter {name!r} within an episode: "
+                f"{at_reset[name][i]!r} at reset, {values[i]!r} at step {step} (sub-env {i}); "
+                "a hidden parameter must stay fixed until the episode ends"
+            )
+
+
 def _prior_of(envs: gym.vector.VectorEnv) -> dict | None:
     prior = getattr(envs.unwrapped, "hidden_param_prior", None)
     if prior is None:
@@ -278,7 +308,8 @@ def collect_trajectories(
                 first = batch * num_envs
                 count = min(num_envs, n_trajectories - first)
                 obs, info = envs.reset(seed=int(reset_seeds[batch]))
-                for name, values in _hidden_params_from_info(info, num_envs).items():
+                at_reset = _hidden_params_from_info(info, num_envs)
+                for name, values in at_reset.items():
                     hidden.setdefault(name, np.empty(n_trajectories))[first : first + count] = (
                         values[:count]
                     )
@@ -297,8 +328,9 @@ def collect_trajectories(
                 for t in range(horizon):
                     action = act(obs, rng, previous)
                     previous = action
-                    obs, _, terminated, truncated, _ = envs.step(action)
+                    obs, _, terminated, truncated, info = envs.step(action)
                     rows = rows_all[:count][active[:count]]
+                    _check_step_params(info, at_reset, rows, num_envs, env_id, t + 1)
                     act_block[rows, t] = action[rows]
                     obs_block[rows, t + 1] = obs[rows]
                     done = (terminated | truncated) & active

@@ -72,8 +72,10 @@ class ExplainResult:
     :param state_effects: :func:`summarize_state_effects`' table
     :param state_effects_per_seed: one :func:`state_effects` table per stateless seed
     :param convergence: relative validation-loss drop over the last 20 % of the epochs, per model
-    :param imagination: :func:`check_imagination`'s summary row
-    :param map_scores: the maps' scores
+    :param imagination: :func:`check_imagination`'s summary row (empty unless the env has
+        one hidden parameter)
+    :param map_scores: the maps' scores, with a ``parameter`` column (empty for an env with
+        no varying parameter)
     :param timings: seconds per part
     :param sections: Markdown lines for the report
     """
@@ -181,8 +183,10 @@ def explain_models(
 ) -> ExplainResult:
     """
     The understanding stage for fitted models: the state-effect table and figure (baseline
-    GRU against each stateless model, on ``n_effect_trajectories`` held-out trajectories)
-    and the maps of the three feature sets; files (:data:`EXPLAIN_FILES`) into ``out_dir``.
+    GRU against each stateless model, on ``n_effect_trajectories`` held-out trajectories,
+    split by the value of each hidden parameter), the imagined-vs-real check (for one hidden
+    parameter) and the maps of the three feature sets (one figure per parameter:
+    ``maps_<name>.png`` for several); files (:data:`EXPLAIN_FILES`) into ``out_dir``.
 
     :param out_dir: the report folder
     :param config: the run's settings
@@ -219,29 +223,41 @@ def explain_models(
     conv.update({f"MLP seed {m.seed}": convergence(m) for m in stateless})
     timings["state_effects"] = time.perf_counter() - start
 
-    start = time.perf_counter()
-    ranked = summary[summary["group"] == "all"].dropna(subset=["ratio"])
-    variable = str(ranked.loc[ranked["ratio"].idxmax(), "variable"])
-    imagination = _imagination(out, config, time_invariant, test, parameter, variable)
-    timings["imagined_trajectories"] = time.perf_counter() - start
+    parameters = [str(name) for name in test.hidden_params.columns]
+    sections = _state_effect_lines(summary, conv, config, len(stateless))
+    imagination = pd.DataFrame()
+    if len(parameters) == 1:
+        start = time.perf_counter()
+        ranked = summary[summary["group"] == "all"].dropna(subset=["ratio"])
+        variable = str(ranked.loc[ranked["ratio"].idxmax(), "variable"])
+        imagination = _imagination(out, config, time_invariant, test, parameter, variable)
+        timings["imagined_trajectories"] = time.perf_counter() - start
+        sections += _imagination_lines(imagination)
+    else:
+        sections += _no_imagination_lines(parameters)
 
     start = time.perf_counter()
-    coords, scores = maps_for_models(
-        config.env_id,
-        baseline,
-        time_invariant,
-        embedder,
-        seed=config.seed,
-        method=config.map_method,
-        n_trajectories=config.n_map_trajectories,
-        env_kwargs=config.env_kwargs,
-    )
-    plot_feature_maps(coords, scores, out / "maps.png", title=f"{config.env_id}: {parameter}")
-    atomic_write_text(out / "maps_scores.csv", scores.to_csv(index=False))
-    timings["maps"] = time.perf_counter() - start
-    sections = _state_effect_lines(summary, conv, config, len(stateless))
-    sections += _imagination_lines(imagination)
-    sections += _map_lines(scores, config)
+    all_scores = []
+    for name in parameters:
+        coords, scores = maps_for_models(
+            config.env_id,
+            baseline,
+            time_invariant,
+            embedder,
+            seed=config.seed,
+            method=config.map_method,
+            n_trajectories=config.n_map_trajectories,
+            parameter=name,
+            env_kwargs=config.env_kwargs,
+        )
+        figure = "maps.png" if len(parameters) == 1 else f"maps_{name}.png"
+        plot_feature_maps(coords, scores, out / figure, title=f"{config.env_id}: {name}")
+        all_scores.append(scores.assign(parameter=name))
+        sections += _map_lines(scores, config, figure, name if len(parameters) > 1 else None)
+    scores = pd.concat(all_scores, ignore_index=True) if all_scores else pd.DataFrame()
+    if all_scores:
+        atomic_write_text(out / "maps_scores.csv", scores.to_csv(index=False))
+        timings["maps"] = time.perf_counter() - start
     return ExplainResult(summary, per_seed, conv, imagination, scores, timings, sections)
 
 
@@ -306,7 +322,12 @@ def explain_run(run_dir: PathLike, *, progress_bar: bool = True) -> ExplainResul
     :param progress_bar: show progress bars
     :return: the stage's result
     """
-    from sb3_hiddenparam.report import write_html_report, write_report
+    from sb3_hiddenparam.report import (
+        estimation_figure_name,
+        report_tasks,
+        write_html_report,
+        write_report,
+    )
 
     run = Path(run_dir)
     meta, config = load_run(run)
@@ -328,7 +349,8 @@ def explain_run(run_dir: PathLike, *, progress_bar: bool = True) -> ExplainResul
     atomic_write_text(run / "config.json", json.dumps(meta, indent=2))
     summary = pd.read_csv(run / "results.csv")
     history = pd.read_csv(run / "training_history.csv")
-    figure = "accuracy.png" if meta["task"]["kind"] == "classification" else "error.png"
+    tasks = report_tasks(meta)
+    figure = meta.get("figure", estimation_figure_name(tasks) if tasks else "")
     write_report(run / "report.md", summary, meta, history, figure, extra=result.sections)
     write_html_report(run / "report.md", run / "report.html")
     return result
@@ -345,7 +367,8 @@ def _state_effect_lines(
     cells = pd.DataFrame(index=wide.index)
     for group in groups:
         part = summary[summary["group"] == group].set_index("variable")
-        cells[group if group == "all" else f"{parameter} {group}"] = [
+        several = len(summary.attrs.get("parameters", [parameter])) > 1  # labels named
+        cells[group if group == "all" or several else f"{parameter} {group}"] = [
             "constant"
             if pd.isna(part.loc[v, "ratio"])
             else (
@@ -407,19 +430,38 @@ def _imagination_lines(summary: pd.DataFrame) -> list[str]:
     ]
 
 
-def _map_lines(scores: pd.DataFrame, config: PipelineConfig) -> list[str]:
+def _no_imagination_lines(parameters: Sequence[str]) -> list[str]:
+    why = (
+        "the env has no varying hidden parameter"
+        if not parameters
+        else f"the env has {len(parameters)} hidden parameters ({', '.join(parameters)}): "
+        "the real env needs every value, and a memory per value of one parameter averages "
+        "over the others"
+    )
+    return [
+        "## Imagined trajectories",
+        "",
+        f"Not drawn: {why}. The check is defined for one hidden parameter at a time.",
+        "",
+    ]
+
+
+def _map_lines(
+    scores: pd.DataFrame, config: PipelineConfig, figure: str, parameter: str | None
+) -> list[str]:
     main = scores[(scores["space"] == "map")]
     pivot = main.pivot_table(index="features", columns=["score_name", "step"], values="score")
     pivot = pivot.reindex([f for f in FEATURE_SETS if f in pivot.index])
     pivot.columns = [f"{name} step {step}" for name, step in pivot.columns]
     return [
-        "## Maps",
+        f"## Maps: {parameter}" if parameter else "## Maps",
         "",
         f"{'t-SNE' if config.map_method == 'tsne' else 'UMAP'} maps of the three feature sets "
-        "at steps 5, 10 and 15 of fresh trajectories; each panel's score is measured on the "
-        "map (see the docs' Maps section).",
+        "at steps 5, 10 and 15 of fresh trajectories"
+        + (f", coloured by {parameter}" if parameter else "")
+        + "; each panel's score is measured on the map (see the docs' Maps section).",
         "",
-        "![maps](maps.png)",
+        f"![maps]({figure})",
         "",
         pivot.round(3).to_markdown(),
         "",

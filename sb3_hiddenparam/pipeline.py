@@ -14,7 +14,7 @@ import pandas as pd
 
 from sb3_hiddenparam.analysis.probe import (
     evaluate_hidden_param_estimation,
-    parameter_task,
+    parameter_tasks,
     summarize_estimation,
 )
 from sb3_hiddenparam.collect import collect_trajectories
@@ -33,6 +33,7 @@ from sb3_hiddenparam.explain import STATELESS_MODEL, ExplainResult, explain_mode
 from sb3_hiddenparam.io import atomic_write_text
 from sb3_hiddenparam.mlp_world_model import MLPWorldModel
 from sb3_hiddenparam.report import (
+    estimation_figure_name,
     package_versions,
     plot_estimation,
     write_html_report,
@@ -205,8 +206,11 @@ def run_pipeline(
     """
     Run the paper's experiment and write the report folder.
 
-    ``out_dir`` receives ``results.csv`` (mean and spread per feature set and step),
-    ``results_per_seed.csv``, ``accuracy.png`` (or ``error.png`` for continuous parameters),
+    One world model pair and one embedder serve every hidden parameter the env reports (none,
+    one or several: the features are learnt without labels); each parameter is scored by the
+    probe. ``out_dir`` receives ``results.csv`` (mean and spread per parameter, feature set
+    and step), ``results_per_seed.csv``, ``accuracy.png`` (or ``error.png`` for a continuous
+    parameter; ``estimation.png``, a panel per parameter, for several),
     ``report.md``, ``config.json``, ``training_history.csv`` and ``models/`` (the fitted
     world models and embedder as safetensors files). While the run goes on, ``checkpoints/``
     holds what it has finished (see :class:`RunFolder`), so that ``resume=True`` continues an
@@ -241,8 +245,7 @@ def run_pipeline(
         return value
 
     data = timed("collect", lambda: _training_data(config, folder, resuming, stages, progress_bar))
-    parameter = str(data.hidden_params.columns[0])
-    task = parameter_task(data.metadata.get("hidden_param_prior"), parameter)
+    tasks = parameter_tasks(data.metadata.get("hidden_param_prior"), data.hidden_params.columns)
     baseline, time_invariant, stateless = timed(
         "fit_world_models",
         lambda: _world_models(config, data, folder, stages, progress_bar, checkpoint_every),
@@ -295,21 +298,26 @@ def run_pipeline(
         ignore_index=True,
     )
     atomic_write_text(out / "training_history.csv", history.to_csv(index=False))
-    figure = plot_estimation(results, task, out, title=f"{config.env_id}: {parameter}")
-    meta = {
+    figure = estimation_figure_name(tasks) if tasks else ""
+    if tasks:
+        title = config.env_id if len(tasks) > 1 else f"{config.env_id}: {next(iter(tasks))}"
+        plot_estimation(results, tasks, out, title=title)
+    meta: dict[str, Any] = {
         "config": config.to_dict(),
         "timings_s": timings,
         "stages": stages,
-        "parameter": parameter,
-        "task": task,
+        "tasks": tasks,
+        "figure": figure,
         "versions": package_versions(),
         "data": {"n_trajectories": len(data), "mean_length": float(data.lengths.mean())},
     }
+    if len(tasks) == 1:  # as in runs of 0.1, which had one parameter
+        meta["parameter"], meta["task"] = next(iter(tasks.items()))
     if understanding is not None:
         meta["explain_timings_s"] = understanding.timings
     atomic_write_text(out / "config.json", json.dumps(meta, indent=2))
     sections = understanding.sections if understanding is not None else []
-    write_report(out / "report.md", summary, meta, history, figure.name, extra=sections)
+    write_report(out / "report.md", summary, meta, history, figure, extra=sections)
     write_html_report(out / "report.md", out / "report.html")
     folder.finish()
     return PipelineResult(
@@ -341,14 +349,18 @@ def _training_data(
     data = collect_trajectories(
         config.env_id, **config.collection_kwargs(), progress_bar=progress_bar
     )
-    # fail before training (and before writing anything) if the env has no single hidden
-    # parameter with a prior
-    if len(data.hidden_params.columns) != 1:
+    # fail before training (and before writing anything) if the env does not keep the
+    # hidden-parameter contract, or a hidden parameter has no prior or does not vary
+    prior = data.metadata.get("hidden_param_prior")
+    if prior is None:
         raise ValueError(
-            f"{config.env_id} reports hidden parameters {list(data.hidden_params.columns)} in "
-            "info['hidden_params']; the pipeline needs exactly one"
+            f"{config.env_id} has no hidden_param_prior (it reports "
+            f"{list(data.hidden_params.columns)} in info['hidden_params']): the pipeline needs "
+            "an env that keeps the hidden-parameter contract (an env attribute "
+            "hidden_param_prior, empty for an env with no varying parameter, and "
+            "info['hidden_params'] on reset and every step)"
         )
-    parameter_task(data.metadata.get("hidden_param_prior"), str(data.hidden_params.columns[0]))
+    parameter_tasks(prior, data.hidden_params.columns)
     if not resuming:
         folder.start(config)
     data.save(folder.data)

@@ -47,47 +47,69 @@ def package_versions() -> dict[str, str]:
     return versions
 
 
+def estimation_figure_name(tasks: Mapping[str, Mapping[str, Any]]) -> str:
+    """
+    The estimation figure's file name: ``accuracy.png`` or ``error.png`` for one parameter
+    (as before several parameters), ``estimation.png`` for several (one panel each).
+
+    :param tasks: ``{parameter: task}`` of :func:`~sb3_hiddenparam.analysis.probe.parameter_tasks`
+    """
+    if len(tasks) == 1:
+        (task,) = tasks.values()
+        return "accuracy.png" if task["kind"] == "classification" else "error.png"
+    return "estimation.png"
+
+
 def plot_estimation(
-    results: pd.DataFrame, task: Mapping[str, Any], out_dir: Path, *, title: str = ""
+    results: pd.DataFrame,
+    tasks: Mapping[str, Mapping[str, Any]],
+    out_dir: Path,
+    *,
+    title: str = "",
 ) -> Path:
     """
-    Three curves (one per feature set) of the per-step kNN score, mean over seeds with a
-    one-standard-deviation band; chance level marked for classification.
+    Per hidden parameter, one panel of three curves (one per feature set) of the per-step kNN
+    score, mean over seeds with a one-standard-deviation band; chance level marked for
+    classification.
 
     :param results: per-seed results of ``evaluate_hidden_param_estimation``
-    :param task: from ``parameter_task``
-    :param out_dir: folder for ``accuracy.png`` (classification) or ``error.png`` (regression)
+    :param tasks: ``{parameter: task}`` from ``parameter_tasks`` (at least one)
+    :param out_dir: folder for the figure (:func:`estimation_figure_name`)
     :param title: figure title
     :return: the PNG path
     """
-    classification = task["kind"] == "classification"
+    if not tasks:
+        raise ValueError("tasks must name at least one hidden parameter to plot")
     sns.set_theme(style="whitegrid", context="notebook")
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    sns.lineplot(
-        data=results,
-        x="step",
-        y="value",
-        hue="features",
-        hue_order=[f for f in FEATURE_SETS if f in set(results["features"])],
-        errorbar="sd",
-        ax=ax,
-    )
-    if classification:
-        chance = 1.0 / len(task["classes"])
-        ax.axhline(
-            chance, color="grey", linestyle="--", linewidth=1, label=f"chance ({chance:.2f})"
-        )
-        ax.set_ylabel("kNN accuracy")
-        ax.set_ylim(0, 1.02)
-    else:
-        ax.set_ylabel("kNN mean absolute error / prior range")
-        ax.set_ylim(bottom=0)
+    fig, axes = plt.subplots(1, len(tasks), figsize=(7 * len(tasks), 4.5), squeeze=False)
     n_seeds = results["seed"].nunique()
-    ax.set_xlabel("time step (transitions observed)")
-    ax.set_title(f"{title} (mean ± sd over {n_seeds} seeds)")
-    ax.legend(loc="best")
+    for ax, (name, task) in zip(axes[0], tasks.items(), strict=True):
+        part = results[results["parameter"] == name] if "parameter" in results else results
+        sns.lineplot(
+            data=part,
+            x="step",
+            y="value",
+            hue="features",
+            hue_order=[f for f in FEATURE_SETS if f in set(part["features"])],
+            errorbar="sd",
+            ax=ax,
+        )
+        if task["kind"] == "classification":
+            chance = 1.0 / len(task["classes"])
+            ax.axhline(
+                chance, color="grey", linestyle="--", linewidth=1, label=f"chance ({chance:.2f})"
+            )
+            ax.set_ylabel("kNN accuracy")
+            ax.set_ylim(0, 1.02)
+        else:
+            ax.set_ylabel("kNN mean absolute error / prior range")
+            ax.set_ylim(bottom=0)
+        ax.set_xlabel("time step (transitions observed)")
+        head = title if len(tasks) == 1 else f"{title}: {name}" if title else name
+        ax.set_title(f"{head} (mean ± sd over {n_seeds} seeds)")
+        ax.legend(loc="best")
     fig.tight_layout()
-    path = out_dir / ("accuracy.png" if classification else "error.png")
+    path = out_dir / estimation_figure_name(tasks)
     save_figure(fig, path, dpi=120)
     plt.close(fig)
     return path
@@ -95,20 +117,31 @@ def plot_estimation(
 
 def summary_table(summary: pd.DataFrame, steps: list[int] | None = None) -> pd.DataFrame:
     """
-    A wide table ``mean ± std`` with one row per feature set and one column per chosen step.
+    A wide table ``mean ± std`` with one row per feature set (per parameter and feature set,
+    for several parameters) and one column per chosen step.
 
     :param summary: from ``summarize_estimation``
     :param steps: steps to show (default: 0, 1, 5, 10, 20 and the last)
     """
-    last = int(summary["step"].max())
+    last = int(summary["step"].max()) if len(summary) else 0
     if steps is None:
         steps = sorted({s for s in (0, 1, 5, 10, 20, last) if s <= last})
     chosen = summary[summary["step"].isin(steps)].copy()
-    chosen["cell"] = chosen.apply(
-        lambda r: f"{r['mean']:.3f} ± {0 if pd.isna(r['std']) else r['std']:.3f}", axis=1
-    )
-    table = chosen.pivot(index="features", columns="step", values="cell")
-    table = table.reindex([f for f in FEATURE_SETS if f in table.index])
+    chosen["cell"] = [
+        f"{m:.3f} ± {0 if pd.isna(sd) else sd:.3f}"
+        for m, sd in zip(chosen["mean"], chosen["std"], strict=True)
+    ]
+    several = "parameter" in chosen and chosen["parameter"].nunique() > 1
+    index = ["parameter", "features"] if several else "features"
+    table = chosen.pivot(index=index, columns="step", values="cell")
+    order = {name: i for i, name in enumerate(FEATURE_SETS)}
+    if several:
+        first = {name: i for i, name in enumerate(dict.fromkeys(chosen["parameter"]))}
+        table = table.sort_index(
+            key=lambda c: c.map(first) if c.name == "parameter" else c.map(order)
+        )
+    else:
+        table = table.reindex([f for f in FEATURE_SETS if f in table.index])
     table.columns = [f"step {c}" for c in table.columns]
     return table
 
@@ -127,46 +160,23 @@ def write_report(
 
     :param path: destination
     :param summary: from ``summarize_estimation``
-    :param meta: ``config``, ``timings_s``, ``parameter``, ``task``, ``versions``, ``data``
-        and optionally ``stages`` (what each stage did, from ``PipelineResult.stages``)
+    :param meta: ``config``, ``timings_s``, ``tasks`` (``{parameter: task}``; a run of 0.1
+        has ``parameter`` and ``task`` instead), ``versions``, ``data`` and optionally
+        ``stages`` (what each stage did, from ``PipelineResult.stages``)
     :param history: world-model training history (with a ``model`` column)
-    :param figure_name: the figure's file name in the same folder
+    :param figure_name: the estimation figure's file name in the same folder (not shown
+        when the env has no varying parameter)
     :param extra: Markdown lines after the results (the understanding stage's sections)
     """
     config = meta["config"]
-    task = meta["task"]
-    metric = "kNN accuracy" if task["kind"] == "classification" else "kNN normalised MAE"
-    last = int(summary["step"].max())
+    tasks = report_tasks(meta)
     lines = [
         f"# Hidden-parameter analysis: {config['env_id']}",
         "",
-        f"Hidden parameter **{meta['parameter']}** ({task['kind']}); {metric} of a "
-        f"k={config['n_neighbors']} nearest-neighbour probe on {config['n_labelled']} labelled / "
-        f"{config['n_test']} test "
-        f"trajectories, mean ± sd over {config['n_eval_seeds']} evaluation seeds, each with fresh "
-        "trajectories.",
-        "",
-        f"![{metric}]({figure_name})",
-        "",
-        "## Results",
-        "",
-        summary_table(summary).to_markdown(),
-        "",
-        f"Last step ({last}):",
-        "",
+        *_results_lines(summary, tasks, config, figure_name),
     ]
-    final = summary[summary["step"] == last].set_index("features")
-    for name in FEATURE_SETS:
-        if name in final.index:
-            row = final.loc[name]
-            lines.append(
-                f"- {name}: {row['mean']:.3f} ± {0 if pd.isna(row['std']) else row['std']:.3f} "
-                f"(min {row['min']:.3f}, max {row['max']:.3f})"
-            )
-    if task["kind"] == "classification":
-        lines.append(f"- chance: {1 / len(task['classes']):.3f}")
     last_epochs = history.groupby("model").tail(1).set_index("model")
-    lines += ["", *extra]
+    lines += [*extra]
     timings = dict(meta["timings_s"])
     timings.update({f"explain: {k}": v for k, v in meta.get("explain_timings_s", {}).items()})
     lines += [
@@ -194,6 +204,69 @@ def write_report(
         "",
     ]
     atomic_write_text(path, "\n".join(lines))
+
+
+def report_tasks(meta: Mapping[str, Any]) -> dict[str, Any]:
+    """
+    ``{parameter: task}`` of a run's ``config.json``: its ``tasks``, or, for a run of 0.1
+    (one parameter), its ``parameter`` and ``task``.
+    """
+    if "tasks" in meta:
+        return dict(meta["tasks"])
+    return {meta["parameter"]: meta["task"]}
+
+
+def _results_lines(
+    summary: pd.DataFrame,
+    tasks: Mapping[str, Mapping[str, Any]],
+    config: Mapping[str, Any],
+    figure_name: str,
+) -> list[str]:
+    """The estimation part of the report: what was measured, the figure, the tables."""
+    if not tasks:
+        return [
+            "No hidden parameter varies in this env (its `info['hidden_params']` is empty): "
+            "there is nothing to estimate. The features were learnt all the same; the count "
+            "below says how many varying parameters they show.",
+            "",
+        ]
+    probe = (
+        f"k={config['n_neighbors']} nearest-neighbour probe on {config['n_labelled']} labelled "
+        f"/ {config['n_test']} test trajectories, mean ± sd over {config['n_eval_seeds']} "
+        "evaluation seeds, each with fresh trajectories"
+    )
+    names = ", ".join(f"**{name}** ({task['kind']})" for name, task in tasks.items())
+    several = len(tasks) > 1
+    lines = [
+        f"Hidden parameter{'s' if several else ''} {names}; kNN accuracy (discrete) or "
+        f"normalised MAE (continuous) of a {probe}."
+        + (
+            " One world model and one embedder for all of them, fitted without labels."
+            if several
+            else ""
+        ),
+        "",
+        f"![estimation]({figure_name})",
+        "",
+    ]
+    for name, task in tasks.items():
+        part = summary[summary["parameter"] == name] if "parameter" in summary else summary
+        last = int(part["step"].max())
+        lines += [f"## Results: {name}" if several else "## Results", ""]
+        lines += [summary_table(part).to_markdown(), "", f"Last step ({last}):", ""]
+        final = part[part["step"] == last].set_index("features")
+        for feature_set in FEATURE_SETS:
+            if feature_set in final.index:
+                row = final.loc[feature_set]
+                sd = 0 if pd.isna(row["std"]) else row["std"]
+                lines.append(
+                    f"- {feature_set}: {row['mean']:.3f} ± {sd:.3f} "
+                    f"(min {row['min']:.3f}, max {row['max']:.3f})"
+                )
+        if task["kind"] == "classification":
+            lines.append(f"- chance: {1 / len(task['classes']):.3f}")
+        lines.append("")
+    return lines
 
 
 def _resumed_lines(stages: dict[str, str]) -> list[str]:

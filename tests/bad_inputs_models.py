@@ -586,10 +586,13 @@ STATE_EFFECTS = {
     ),
     "data-without-labels": (
         lambda e: state_effects(
-            e.baseline, fitted_mlp(e), TrajectoryDataset(e.data.observations, e.data.actions)
+            e.baseline,
+            fitted_mlp(e),
+            TrajectoryDataset(e.data.observations, e.data.actions),
+            parameter="gravity_scale",
         ),
         ValueError,
-        r"the env has hidden parameters \[\]: pass parameter=<name>",
+        r"parameter must be one of the data's hidden parameters \[\], got 'gravity_scale'",
     ),
     "prediction_errors.model=str": (
         lambda e: prediction_errors("model", e.data),

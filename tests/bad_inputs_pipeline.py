@@ -144,7 +144,7 @@ case(
         default_config("CartPole-v1", quick=True), report(e), progress_bar=False
     ),
     ValueError,
-    r"CartPole-v1 reports hidden parameters \[\] in info\['hidden_params'\]; the pipeline needs",
+    r"CartPole-v1 has no hidden_param_prior \(it reports \[\] in info\['hidden_params'\]\)",
 )
 
 
@@ -207,7 +207,7 @@ case(
     "evaluate.parameter=friction",
     evaluate(parameter="friction"),
     ValueError,
-    "the data carry no prior for hidden parameter 'friction'",
+    r"parameter must name the env's hidden parameters \['gravity_scale'\], got \['friction'\]",
 )
 case("evaluate.policy=greedy", evaluate(policy="greedy"), ValueError, "policy must be 'random'")
 case(
@@ -307,5 +307,5 @@ case(
     "cli.env-without-hidden-parameters",
     lambda e: e.cli("run", "--env", "CartPole-v1", "--out", str(report(e)), "--quick"),
     CliRejected,
-    "hp-analyze: error: CartPole-v1 reports hidden parameters .* the pipeline needs exactly one",
+    "hp-analyze: error: CartPole-v1 has no hidden_param_prior .* hidden-parameter contract",
 )

@@ -147,7 +147,7 @@ def test_results_csv(quick_run):
     np.testing.assert_array_equal(summary["n_seeds"], QUICK_OVERRIDES["n_eval_seeds"])
     np.testing.assert_allclose(summary["mean"], result.summary["mean"])
     per_seed = pd.read_csv(out / "results_per_seed.csv")
-    assert list(per_seed.columns) == ["seed", "features", "step", "metric", "value"]
+    assert list(per_seed.columns) == ["seed", "parameter", "features", "step", "metric", "value"]
     assert len(per_seed) == QUICK_OVERRIDES["n_eval_seeds"] * 3 * n_steps
     np.testing.assert_allclose(per_seed["value"], result.results["value"])
 
@@ -312,7 +312,7 @@ def test_env_without_hidden_parameters_fails_before_training(tmp_path, capsys):
         ["run", "--env", "CartPole-v1", "--out", str(tmp_path / "out"), "--quick", "--no-progress"]
     )
     assert code == 2
-    assert "needs exactly one" in capsys.readouterr().err
+    assert "has no hidden_param_prior" in capsys.readouterr().err
     assert not (tmp_path / "out" / "models" / "baseline_world_model.safetensors").exists()
 
 

@@ -140,7 +140,8 @@ def test_feature_sets(hp_data, baseline_model, ti_model, embedder):
 
 
 def test_evaluate_returns_tidy_results(results):
-    assert list(results.columns) == ["seed", "features", "step", "metric", "value"]
+    assert list(results.columns) == ["seed", "parameter", "features", "step", "metric", "value"]
+    assert set(results["parameter"]) == {"gravity_scale"}
     assert set(results["features"]) == set(FEATURE_SETS)
     assert sorted(results["seed"].unique()) == [10_000, 10_001]
     assert set(results["metric"]) == {"accuracy"}

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -30,6 +30,10 @@ KNN_METRICS = {
 }
 
 
+#: The columns of :func:`evaluate_hidden_param_estimation`'s results.
+RESULT_COLUMNS = ("seed", "parameter", "features", "step", "metric", "value")
+
+
 def parameter_task(prior: Mapping[str, Any] | None, name: str) -> dict[str, Any]:
     """
     Read from a prior description (``HiddenParamPrior.to_dict()``) whether parameter ``name``
@@ -44,11 +48,36 @@ def parameter_task(prior: Mapping[str, Any] | None, name: str) -> dict[str, Any]
             "'hidden_param_prior'); collect them from an env that exposes hidden_param_prior"
         )
     spec = prior[name]
-    if spec.get("kind") == "discrete":
-        return {"kind": "classification", "classes": [float(v) for v in spec["values"]]}
-    if spec.get("kind") == "uniform":
-        return {"kind": "regression", "low": float(spec["low"]), "high": float(spec["high"])}
-    raise ValueError(f"unknown prior kind {spec.get('kind')!r} for {name!r}")
+    kind = spec.get("kind")
+    if kind == "discrete":
+        task: dict[str, Any] = {
+            "kind": "classification",
+            "classes": [float(v) for v in spec["values"]],
+        }
+        single = len(task["classes"]) == 1
+    elif kind == "uniform":
+        task = {"kind": "regression", "low": float(spec["low"]), "high": float(spec["high"])}
+        single = task["low"] == task["high"]
+    else:
+        raise ValueError(f"unknown prior kind {kind!r} for {name!r}")
+    if single:
+        raise ValueError(
+            f"hidden parameter {name!r} has a prior with one value only ({spec}): it does not "
+            "vary between trajectories, so there is nothing to estimate; give it a set or "
+            "range of values, or leave it out of the env's hidden parameters"
+        )
+    return task
+
+
+def parameter_tasks(prior: Mapping[str, Any] | None, names: Sequence[str]) -> dict[str, Any]:
+    """
+    :func:`parameter_task` for each of ``names``, in order.
+
+    :param prior: ``HiddenParamPrior.to_dict()`` of the data
+    :param names: the hidden parameters (none: an env without a varying parameter)
+    :return: ``{name: task}``
+    """
+    return {str(name): parameter_task(prior, str(name)) for name in names}
 
 
 def knn_scores(
@@ -119,7 +148,7 @@ def evaluate_hidden_param_estimation(
     n_test: int = 100,
     n_neighbors: int = 5,
     seed: int = 0,
-    parameter: str | None = None,
+    parameter: str | Sequence[str] | None = None,
     env_kwargs: dict[str, Any] | None = None,
     policy: str | Callable[..., Any] | None = None,
     hold_probability: float | None = None,
@@ -128,8 +157,9 @@ def evaluate_hidden_param_estimation(
     """
     The paper's protocol: for each evaluation seed, collect fresh ``n_labelled`` labelled and
     ``n_test`` test trajectories, compute the three feature sets, and score a kNN estimate of
-    the hidden parameter at every time step. Discrete priors give accuracy; continuous ones
-    the mean absolute error divided by the prior's range.
+    each hidden parameter at every time step (one world model and one embedder for all of
+    them: the features are learnt without labels). Discrete priors give accuracy; continuous
+    ones the mean absolute error divided by the prior's range.
 
     :param env_id: the env the models were trained on
     :param baseline: world model trained with ``time_invariant=False``
@@ -141,7 +171,8 @@ def evaluate_hidden_param_estimation(
     :param n_test: test trajectories per seed
     :param n_neighbors: k of the kNN
     :param seed: base seed; evaluation seed i collects with seed ``seed + 10_000 + i``
-    :param parameter: the hidden parameter to estimate (default: the only one)
+    :param parameter: the hidden parameter(s) to estimate (default: every one the env reports;
+        an env with none gives no rows)
     :param env_kwargs: env keyword arguments (as used for training, or a shifted prior)
     :param policy: data-collection policy of the evaluation trajectories (default: the one the
         world models' training data was collected with, from their ``data_metadata_``, else
@@ -150,8 +181,9 @@ def evaluate_hidden_param_estimation(
     :param hold_probability: for the ``"sticky"`` policy (default: the training data's, else
         0.8)
     :param progress_bar: show a tqdm bar over seeds
-    :return: tidy DataFrame, one row per (seed, features, step): columns ``seed``, ``features``,
-        ``step``, ``metric`` (``"accuracy"`` or ``"normalised_mae"``), ``value``
+    :return: tidy DataFrame, one row per (seed, parameter, features, step): columns ``seed``,
+        ``parameter``, ``features``, ``step``, ``metric`` (``"accuracy"`` or
+        ``"normalised_mae"``), ``value``
     """
     _check_models(baseline, time_invariant, embedder)
     horizon = check_int(horizon, "horizon", low=1)
@@ -166,7 +198,7 @@ def evaluate_hidden_param_estimation(
             hold_probability = trained_hold
     if hold_probability is None:
         hold_probability = DEFAULT_HOLD_PROBABILITY
-    rows = []
+    rows: list[dict[str, Any]] = []
     for i in tqdm(range(n_seeds), desc="evaluate", unit="seed", disable=not progress_bar):
         eval_seed = seed + 10_000 + i
         data = collect_trajectories(
@@ -179,31 +211,36 @@ def evaluate_hidden_param_estimation(
             hold_probability=hold_probability,
             progress_bar=False,
         )
-        name = parameter or _only_parameter(data)
-        task = parameter_task(data.metadata.get("hidden_param_prior"), name)
-        values = data.hidden_params[name].to_numpy()
-        metric = "accuracy" if task["kind"] == "classification" else "normalised_mae"
-        for features, array in feature_sets(data, baseline, time_invariant, embedder).items():
-            scores = knn_scores(
-                array[:n_labelled],
-                values[:n_labelled],
-                array[n_labelled:],
-                values[n_labelled:],
-                task,
-                n_neighbors=n_neighbors,
-                metric=KNN_METRICS[features],
-            )
-            for step, value in enumerate(scores):
-                rows.append(
+        names = _parameters(data, parameter)
+        tasks = parameter_tasks(data.metadata.get("hidden_param_prior"), names)
+        if not tasks:
+            continue
+        features = feature_sets(data, baseline, time_invariant, embedder)
+        for name, task in tasks.items():
+            values = data.hidden_params[name].to_numpy()
+            metric = "accuracy" if task["kind"] == "classification" else "normalised_mae"
+            for feature_set, array in features.items():
+                scores = knn_scores(
+                    array[:n_labelled],
+                    values[:n_labelled],
+                    array[n_labelled:],
+                    values[n_labelled:],
+                    task,
+                    n_neighbors=n_neighbors,
+                    metric=KNN_METRICS[feature_set],
+                )
+                rows.extend(
                     {
                         "seed": eval_seed,
-                        "features": features,
+                        "parameter": name,
+                        "features": feature_set,
                         "step": step,
                         "metric": metric,
                         "value": float(value),
                     }
+                    for step, value in enumerate(scores)
                 )
-    return pd.DataFrame(rows)
+    return pd.DataFrame(rows, columns=RESULT_COLUMNS)
 
 
 def training_policy(*models: TimeInvariantWorldModel) -> tuple[str, float]:
@@ -234,14 +271,23 @@ def summarize_estimation(results: pd.DataFrame) -> pd.DataFrame:
     """
     Mean and spread over seeds of :func:`evaluate_hidden_param_estimation`'s results.
 
-    :return: one row per (features, step): ``mean``, ``std``, ``min``, ``max``, ``n_seeds``
+    :return: one row per (parameter, features, step): ``mean``, ``std``, ``min``, ``max``,
+        ``n_seeds``
     """
-    grouped = results.groupby(["features", "step", "metric"], sort=False)["value"]
+    keys = ["parameter", "features", "step", "metric"]
+    if "parameter" not in results.columns:  # results of 0.1, before several parameters
+        keys = keys[1:]
+    grouped = results.groupby(keys, sort=False)["value"]
     summary = grouped.agg(["mean", "std", "min", "max", "count"]).reset_index()
     summary = summary.rename(columns={"count": "n_seeds"})
     order = {name: i for i, name in enumerate(FEATURE_SETS)}
+    first = {name: i for i, name in enumerate(dict.fromkeys(summary.get("parameter", [])))}
     summary = summary.sort_values(
-        ["features", "step"], key=lambda c: c.map(order) if c.name == "features" else c
+        keys[:-1],
+        key=lambda c: (
+            c.map(order) if c.name == "features" else c.map(first) if c.name == "parameter" else c
+        ),
+        kind="stable",
     )
     return summary.reset_index(drop=True)
 
@@ -270,3 +316,17 @@ def _only_parameter(data: TrajectoryDataset) -> str:
     if len(columns) != 1:
         raise ValueError(f"the env has hidden parameters {columns}: pass parameter=<name>")
     return str(columns[0])
+
+
+def _parameters(data: TrajectoryDataset, parameter: str | Sequence[str] | None) -> list[str]:
+    """The parameters to score: ``parameter`` (checked against the data's), or all of them."""
+    columns = [str(c) for c in data.hidden_params.columns]
+    if parameter is None:
+        return columns
+    names = [parameter] if isinstance(parameter, str) else [str(p) for p in parameter]
+    unknown = [name for name in names if name not in columns]
+    if unknown:
+        raise ValueError(
+            f"parameter must name the env's hidden parameters {columns}, got {unknown} too"
+        )
+    return names

@@ -39,7 +39,7 @@ import pandas as pd
 from matplotlib.figure import Figure
 from scipy import stats
 
-from sb3_hiddenparam.analysis.probe import _only_parameter, parameter_task, training_policy
+from sb3_hiddenparam.analysis.probe import parameter_task, training_policy
 from sb3_hiddenparam.collect import DEFAULT_HOLD_PROBABILITY, collect_trajectories
 from sb3_hiddenparam.common import check_int
 from sb3_hiddenparam.data import DATA_FACTS, TrajectoryDataset
@@ -153,13 +153,15 @@ def state_effects(
     :param stateful: a fitted :class:`TimeInvariantWorldModel` (the paper's RNN)
     :param stateless: a fitted :class:`MLPWorldModel` fitted on the same data
     :param data: held-out trajectories with their hidden-parameter values
-    :param parameter: the hidden parameter to split by (default: the only one)
-    :param kind: :func:`~sb3_hiddenparam.analysis.probe.parameter_task`'s dict (default: from
-        ``data``'s prior)
+    :param parameter: the hidden parameter(s) to split by (default: every one of the data's;
+        with several, a group's label starts with its parameter's name; with none, only
+        ``"all"``)
+    :param kind: :func:`~sb3_hiddenparam.analysis.probe.parameter_task`'s dict for a single
+        ``parameter`` (default: from ``data``'s prior)
     :param n_bins: value bins for a continuous parameter
     :param start_step: the first transition counted (0: all)
     :return: one row per variable and group, :data:`STATE_EFFECT_COLUMNS`; ``attrs`` holds
-        ``parameter``
+        ``parameters`` (the list split by) and ``parameter`` (their names joined, for titles)
     """
     if not isinstance(stateful, TimeInvariantWorldModel):
         raise TypeError(
@@ -176,23 +178,34 @@ def state_effects(
         raise ValueError(
             f"start_step must be below the data's horizon {data.horizon}, got {start_step}"
         )
-    name = parameter or _only_parameter(data)
-    if name not in data.hidden_params.columns:
+    columns = [str(c) for c in data.hidden_params.columns]
+    split = [parameter] if isinstance(parameter, str) else list(parameter or columns)
+    unknown = [name for name in split if name not in columns]
+    if unknown:
         raise ValueError(
-            f"parameter must be one of the data's hidden parameters "
-            f"{list(data.hidden_params.columns)}, got {name!r}"
+            f"parameter must be one of the data's hidden parameters {columns}, got {unknown[0]!r}"
         )
-    kind = kind or parameter_task(data.metadata.get("hidden_param_prior"), name)
+    if kind is not None and len(split) != 1:
+        raise ValueError(f"kind describes one parameter; pass parameter=<name> too (of {split})")
+    prior = data.metadata.get("hidden_param_prior")
+    kinds = {name: kind or parameter_task(prior, name) for name in split}
     errors = {
         "stateful": prediction_errors(stateful, data)[:, start_step:],
         "stateless": prediction_errors(stateless, data)[:, start_step:],
     }
-    values = data.hidden_params[name].to_numpy(dtype=float)
+    groups = [("all", np.nan, np.nan, np.ones(len(data), bool))]
+    for name, task in kinds.items():
+        values = data.hidden_params[name].to_numpy(dtype=float)
+        for label, low, high, mask in _groups(values, task, n_bins)[1:]:  # [0] is "all"
+            groups.append((label if len(kinds) == 1 else f"{name} {label}", low, high, mask))
+    if len(kinds) == 1:  # the value range of the whole data, as before several parameters
+        values = data.hidden_params[split[0]].to_numpy(dtype=float)
+        groups[0] = ("all", float(values.min()), float(values.max()), groups[0][3])
     names = list(data.observation_names)
     change = np.abs(np.diff(data.observations, axis=1))[data.transition_mask]
     constant = change.max(axis=0) == 0
     rows = []
-    for label, low, high, mask in _groups(values, kind, n_bins):
+    for label, low, high, mask in groups:
         mean = {key: np.nanmean(err[mask], axis=(0, 1)) for key, err in errors.items()}
         count = int(np.isfinite(errors["stateful"][mask][..., 0]).sum())
         for i, variable in enumerate(names):
@@ -212,7 +225,8 @@ def state_effects(
                 }
             )
     table = pd.DataFrame(rows, columns=list(STATE_EFFECT_COLUMNS))
-    table.attrs["parameter"] = name
+    table.attrs["parameters"] = split
+    table.attrs["parameter"] = ", ".join(split) if split else "no varying parameter"
     return table
 
 

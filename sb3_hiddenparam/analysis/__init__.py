@@ -1,5 +1,18 @@
 """Analyses of learned hidden-parameter features."""
 
+from sb3_hiddenparam.analysis.disentanglement import (
+    DISENTANGLEMENT_COLUMNS,
+    AxisFit,
+    AxisMatch,
+    DCIResult,
+    MIGResult,
+    axis_correlations,
+    dci,
+    dci_from_importance,
+    disentanglement_scores,
+    find_axes,
+    mig,
+)
 from sb3_hiddenparam.analysis.imagine import (
     check_imagination,
     imagine_for_values,
@@ -25,17 +38,28 @@ from sb3_hiddenparam.analysis.probe import (
 )
 
 __all__ = [
+    "DISENTANGLEMENT_COLUMNS",
     "FEATURE_SETS",
     "MAP_METHODS",
     "MAP_STEPS",
+    "AxisFit",
+    "AxisMatch",
+    "DCIResult",
+    "MIGResult",
+    "axis_correlations",
     "check_imagination",
+    "dci",
+    "dci_from_importance",
+    "disentanglement_scores",
     "evaluate_hidden_param_estimation",
     "feature_maps",
     "feature_sets",
+    "find_axes",
     "imagine_for_values",
     "knn_scores",
     "maps_for_models",
     "memories_by_value",
+    "mig",
     "parameter_task",
     "plot_feature_maps",
     "plot_imagined_trajectories",

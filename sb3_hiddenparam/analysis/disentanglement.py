@@ -40,7 +40,9 @@ fits).
   ``|coefficient|``; it sees only linear relations, and gives one of two exact copies of a
   dimension all the weight where the trees split it between them). Discrete parameters are
   regressed on their value, like continuous ones (the importances and R^2 are then those of a
-  regression on an ordered value).
+  regression on an ordered value). The numbers depend on the regressor (features rotated by
+  15 degrees: disentanglement 0.69 with gradient boosting, 0.28 with the Lasso, which reads
+  the linear weights exactly): compare feature sets with the same one.
 - **MIG** (:func:`mig`; Chen et al. 2018, "Isolating sources of disentanglement in VAEs"): each
   feature dimension is cut into ``n_bins`` bins (equal width by default, or quantiles), a
   parameter with at most ``n_bins`` distinct values is taken as categories, a continuous one is
@@ -48,7 +50,10 @@ fits).
   (``sklearn.metrics.mutual_info_score``) is divided by the parameter's entropy, and the MIG of
   a parameter is the gap between its two most informative dimensions. MIG is their mean. It
   needs D >= 2, and is low when a parameter is spread over two dimensions, even two exact
-  copies (DCI's completeness sees that too). The binned estimate is biased up, by about
+  copies (DCI's completeness sees that too). It looks at each parameter's best dimensions
+  only, so one dimension that holds two parameters is not penalised (DCI's disentanglement
+  is: in the tests a + 0.9 b in one dimension, a discrete, scores MIG 0.69 and DCI
+  disentanglement 0). The binned estimate is biased up, by about
   (n_bins - 1)^2 / (2 N) nats for every pair: with 20 bins and N = 1000 a dimension
   independent of a parameter scores about 0.06 instead of 0, so features that are the
   parameters themselves score about 0.93, and independent features a little above 0.

@@ -1,4 +1,5 @@
-"""A quadrotor ISR mission with a hidden payload mass or ambient temperature, single and vector."""
+"""A quadrotor ISR mission with a hidden payload mass, ambient temperature or both, single and
+vector."""
 
 from __future__ import annotations
 
@@ -56,10 +57,15 @@ class _UAVSetup(UAVRenderingMixin):
     """
 
     metadata: dict[str, Any]
-    hidden_param_name: str
-    visible_param_name: str
+    #: The hidden parameters, payload mass first: one name, or both.
+    hidden_param_names: tuple[str, ...]
+    #: The hidden parameter when one is hidden; ``None`` when both are.
+    hidden_param_name: str | None
+    #: The visible parameter (observation 13); ``None`` when both are hidden.
+    visible_param_name: str | None
     #: The prior of both parameters, hidden and visible, that ``reset()`` draws from (payload
-    #: mass first); ``hidden_param_prior`` and ``visible_param_prior`` are its two halves.
+    #: mass first); ``hidden_param_prior`` and ``visible_param_prior`` are its two parts (with
+    #: both hidden: the whole prior, and an empty one).
     param_prior: HiddenParamPrior
     hidden_param_prior: HiddenParamPrior
     visible_param_prior: HiddenParamPrior
@@ -81,31 +87,47 @@ class _UAVSetup(UAVRenderingMixin):
         return reward, terminated
 
     def _visible_from_initial(
-        self, initial: np.ndarray, drawn: np.ndarray, options: Mapping[str, Any]
-    ) -> np.ndarray:
-        """The visible parameter of episodes started from ``options["initial_state"]``.
+        self, initial: np.ndarray, params: dict[str, Any], options: Mapping[str, Any]
+    ) -> None:
+        """Set the visible parameter of episodes started from ``options["initial_state"]``.
+
+        Nothing to set when both parameters are hidden (the observation is the state only).
 
         :param initial: the validated start observations, float64 ``(k, 14)``.
-        :param drawn: the visible values that the reset drew (or that
-            ``options["hidden_params"]`` fixed), ``(k,)``.
+        :param params: the parameters that the reset drew (or that ``options["hidden_params"]``
+            fixed), by name: floats (single env) or ``(k,)`` arrays; changed in place.
         :param options: the reset's options.
-        :return: observation 13 of ``initial``, or the value of ``options["hidden_params"]``
-            where that names the visible parameter too (they must agree to float32 precision).
-        :raises ValueError: if they disagree.
+        :raises ValueError: if ``options["hidden_params"]`` names the visible parameter too
+            with another value than observation 13 (they must agree to float32 precision).
         """
+        name = self.visible_param_name
+        if name is None:
+            return
         observed = initial[:, STATE_DIM]
         fixed = hidden_params_option(options, "{}") or {}
-        if self.visible_param_name not in fixed:
-            return observed
+        if name not in fixed:
+            params[name] = float(observed[0]) if np.ndim(params[name]) == 0 else observed
+            return
+        drawn = np.atleast_1d(params[name])
         agree = np.isclose(drawn, observed, rtol=1e-6, atol=1e-6)
         if not agree.all():
             i = int(np.argmin(agree))
             raise ValueError(
-                f"options['hidden_params'][{self.visible_param_name!r}] = {drawn[i]!r} "
+                f"options['hidden_params'][{name!r}] = {drawn[i]!r} "
                 f"disagrees with options['initial_state'][{STATE_DIM}] = {observed[i]!r}, the "
-                f"visible {self.visible_param_name}; give one of them, or equal values"
+                f"visible {name}; give one of them, or equal values"
             )
-        return drawn
+
+    def _split_params(self, params: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+        """``params`` by name split into the hidden ones and the visible one (empty if none)."""
+        hidden = {name: params[name] for name in self.hidden_param_names}
+        visible = self.visible_param_name
+        return hidden, {} if visible is None else {visible: params[visible]}
+
+    def _visible_values(self) -> np.ndarray | None:
+        """The visible parameter of every vehicle, ``(n,)``; ``None`` when both are hidden."""
+        visible = self.visible_param_name
+        return None if visible is None else self._params[visible]
 
     def _configure(
         self,
@@ -122,7 +144,7 @@ class _UAVSetup(UAVRenderingMixin):
         """
         check_render_mode(render_mode, self.metadata["render_modes"])
         (
-            self.hidden_param_name,
+            self.hidden_param_names,
             self.visible_param_name,
             self.param_prior,
             self.hidden_param_prior,
@@ -130,7 +152,10 @@ class _UAVSetup(UAVRenderingMixin):
         ) = build_priors(
             hidden, hidden_param_values, hidden_param_range, self._default_param_ranges
         )
-        # per instance: observation 13 is the visible parameter, which `hidden` picks
+        single = len(self.hidden_param_names) == 1
+        self.hidden_param_name = self.hidden_param_names[0] if single else None
+        # per instance: observation 13 is the visible parameter, which `hidden` picks (none
+        # when both are hidden)
         names, units = observation_labels(self.visible_param_name)
         self.metadata = {
             **type(self).metadata,
@@ -156,8 +181,9 @@ class HPUAVEnv(_UAVSetup, Env):
     pack and a payload (an ISR sensor pod). Two parameters are fixed during an episode and drawn
     anew at every reset: the **payload mass** and the **ambient temperature**. `hidden=` picks
     the one that is *hidden*; the other is *visible* as the 14th observation variable, as in the
-    paper. The payload acts through the vertical dynamics and the attitude, the temperature
-    through the battery.
+    paper. `hidden=("payload_mass", "ambient_temperature")` hides both (13 observation
+    variables). The payload acts through the vertical dynamics and the attitude, the
+    temperature through the battery.
 
     *Dynamics* (`gym_hp_envs.uav_dynamics`). A 6-DOF rigid body; world frame x, y horizontal
     and z up, body frame x forward, y left, z up, attitude as ZYX Euler angles (roll, pitch,
@@ -221,9 +247,11 @@ class HPUAVEnv(_UAVSetup, Env):
     | 13  | ambient temperature (visible parameter) | -40   | 60   | degC        |
 
     With `hidden="ambient_temperature"`, observation 13 is the payload mass, in kg, with the
-    bounds 0 and 2. The names (without the remarks in brackets) and the units (`""` for a `-`)
-    are the env's `metadata["observation_names"]` and `metadata["observation_units"]`, set per
-    instance (those of observation 13 depend on `hidden`; read them with
+    bounds 0 and 2. With both hidden (`hidden=("payload_mass", "ambient_temperature")`) there
+    is no observation 13: the shape is `(13,)`, the state variables 0-12. The names (without
+    the remarks in brackets) and the units (`""` for a `-`) are the env's
+    `metadata["observation_names"]` and `metadata["observation_units"]`, set per instance
+    (those of observation 13 depend on `hidden`; read them with
     `gym_hp_envs.observation_names(env)` and `observation_units(env)`).
 
     The position bounds are those of the flight area (leaving it ends the episode, and the last
@@ -246,14 +274,14 @@ class HPUAVEnv(_UAVSetup, Env):
     charge in [0.6, 1.0], all uniform.
 
     `reset(options={"initial_state": obs})` starts from a given state instead: `obs` is an
-    observation of this env (shape `(14,)`, within the observation space), and the returned
-    observation equals it exactly. Entries 0-12 are the vehicle's state (positions in the
-    mission frame); entry 13 sets the visible parameter (`options["hidden_params"]` may name
-    it too, with the same value). The observation does not fix the target's world
-    coordinates (the attribute `target`, used only to draw the mission): they are drawn as
-    without the option. It combines with `"hidden_params"`; the parameters and the start are
-    still drawn from `np_random` (then replaced). The vector env takes an array
-    `(num_envs, 14)` (or `(14,)` for all sub-envs).
+    observation of this env (shape `(14,)`, or `(13,)` with both parameters hidden, within the
+    observation space), and the returned observation equals it exactly. Entries 0-12 are the
+    vehicle's state (positions in the mission frame); entry 13 sets the visible parameter
+    (`options["hidden_params"]` may name it too, with the same value). The observation does
+    not fix the target's world coordinates (the attribute `target`, used only to draw the
+    mission): they are drawn as without the option. It combines with `"hidden_params"`; the
+    parameters and the start are still drawn from `np_random` (then replaced). The vector env
+    takes an array `(num_envs, 14)` (or `(14,)` for all sub-envs; 13 columns with both hidden).
 
     ## Episode End
 
@@ -277,7 +305,15 @@ class HPUAVEnv(_UAVSetup, Env):
     - `hidden="payload_mass"` (default) or `hidden="ambient_temperature"` picks the hidden one;
       the other is observation 13. `info["hidden_params"]` is `{hidden: float}` on reset and at
       every step (only the hidden one: the visible one is in the observation); both are the
-      attributes `hidden_params` and `visible_params`.
+      attributes `hidden_params` and `visible_params`. `hidden_param_name` and
+      `visible_param_name` are the two names.
+    - `hidden=("payload_mass", "ambient_temperature")` (either order; a list too, as JSON
+      gives it) hides both: `info["hidden_params"]` and `hidden_params` hold both (payload
+      mass first), `visible_params` is `{}`, the observation has no entry 13,
+      `hidden_param_names` is both names (payload mass first), and `hidden_param_name` and
+      `visible_param_name` are `None`. A tuple of one name is that name
+      (`("payload_mass",)` is `"payload_mass"`); an empty tuple, an unknown name or a name
+      given twice raises `ValueError`.
     - Both are drawn at every `reset()` from `self.np_random` (payload first), before the
       target and the start. `hidden_param_values={name: [...]}` sets a discrete set and
       `hidden_param_range={name: (low, high)}` a uniform range, for either name (the visible
@@ -286,7 +322,8 @@ class HPUAVEnv(_UAVSetup, Env):
       within the limits, inside the prior or not).
     - `param_prior` is the prior of both parameters (what `reset()` draws);
       `hidden_param_prior` that of the hidden one only (what `collect_trajectories` records),
-      `visible_param_prior` that of the visible one.
+      `visible_param_prior` that of the visible one. With both hidden, `hidden_param_prior` is
+      `param_prior` and `visible_param_prior` is empty (`HiddenParamPrior()`, no names).
 
     ## Rendering
 
@@ -294,7 +331,8 @@ class HPUAVEnv(_UAVSetup, Env):
     drawn with pygame on an offscreen surface): a top view of the flight area with the target
     area, the launch point, the vehicle's heading and its track, a side view (distance to the
     target centre against altitude) with the collection zone, a battery gauge and both
-    parameters. `render_mode="human"` shows the same picture in a pygame window.
+    parameters (each marked hidden or observed). `render_mode="human"` shows the same picture
+    in a pygame window.
 
     ## Arguments
 
@@ -302,7 +340,9 @@ class HPUAVEnv(_UAVSetup, Env):
     |-----------------------|------------------|--------------------------------------------------|
     | `render_mode`         | `None`           | `None`, `"human"` or `"rgb_array"`               |
     | `hidden`              | `"payload_mass"` | the hidden parameter: `"payload_mass"` or        |
-    |                       |                  | `"ambient_temperature"` (else `ValueError`)      |
+    |                       |                  | `"ambient_temperature"`, or a tuple or list of   |
+    |                       |                  | one or both names (both: no visible parameter;   |
+    |                       |                  | else `ValueError`)                               |
     | `hidden_param_values` | `None`           | discrete value sets that replace the default     |
     |                       |                  | priors, by name                                  |
     | `hidden_param_range`  | `None`           | continuous `(low, high)` ranges that replace the |
@@ -319,12 +359,18 @@ class HPUAVEnv(_UAVSetup, Env):
     >>> obs, info = env.reset(options=options)
     >>> info["hidden_params"], float(obs[13])
     ({'ambient_temperature': -5.0}, 0.30000001192092896)
+    >>> env = gym.make("HP-UAV-v0", hidden=("payload_mass", "ambient_temperature"))
+    >>> obs, info = env.reset(seed=0, options=options)
+    >>> obs.shape, info["hidden_params"]
+    ((13,), {'payload_mass': 0.3, 'ambient_temperature': -5.0})
 
     ```
 
     ## Version History
 
-    * v0: Initial version.
+    * v0: Initial version. Later, without a version bump (the default and a single `hidden`
+      name behave as before, bit for bit): `hidden` also takes a tuple or list of names, so
+      that both parameters can be hidden.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": round(1 / DT)}  # noqa: RUF012
@@ -333,7 +379,7 @@ class HPUAVEnv(_UAVSetup, Env):
         self,
         render_mode: str | None = None,
         *,
-        hidden: str = "payload_mass",
+        hidden: str | tuple[str, ...] | list[str] = "payload_mass",
         hidden_param_values: Mapping[str, Sequence[float]] | None = None,
         hidden_param_range: Mapping[str, tuple[float, float]] | None = None,
     ) -> None:
@@ -378,7 +424,7 @@ class HPUAVEnv(_UAVSetup, Env):
             raise ValueError(f"action must be finite, got {action!r}")
         a = np.clip(a, -1.0, 1.0).reshape(1, 4)
         reward, terminated = self._task(self._state, a, *simulate(self._state, self._consts, a))
-        obs = observations(self._state, self._params[self.visible_param_name], bool(terminated[0]))
+        obs = observations(self._state, self._visible_values(), bool(terminated[0]))
         self._record_trails(self._state)
         if self.render_mode == "human":
             self.render()
@@ -393,9 +439,10 @@ class HPUAVEnv(_UAVSetup, Env):
         :param seed: the seed of ``np_random``, as in ``gymnasium.Env.reset``.
         :param options: ``{"hidden_params": {name: value}}`` fixes the payload mass and/or the
             ambient temperature (either name, hidden or visible) for this episode;
-            ``{"initial_state": obs}`` starts from the observation ``obs`` (shape ``(14,)``,
-            see Starting State).
-        :return: the observation and ``{"hidden_params": {hidden_name: value}}``.
+            ``{"initial_state": obs}`` starts from the observation ``obs`` (shape ``(14,)``, or
+            ``(13,)`` with both hidden; see Starting State).
+        :return: the observation and ``{"hidden_params": {hidden_name: value}}`` (both names
+            with both hidden).
         """
         initial = initial_state_option(options, self.observation_space)
         super().reset(seed=seed)
@@ -403,12 +450,9 @@ class HPUAVEnv(_UAVSetup, Env):
         state, target = self._sample_starts(self.np_random, 1)
         if initial is not None:
             assert options is not None
-            visible = np.array([params[self.visible_param_name]])
-            visible = self._visible_from_initial(initial[None], visible, options)
-            params[self.visible_param_name] = float(visible[0])
+            self._visible_from_initial(initial[None], params, options)
             state = initial[:STATE_DIM].reshape(STATE_DIM, 1).copy()
-        self.hidden_params = {self.hidden_param_name: params[self.hidden_param_name]}
-        self.visible_params = {self.visible_param_name: params[self.visible_param_name]}
+        self.hidden_params, self.visible_params = self._split_params(params)
         self._params = {name: np.array([params[name]]) for name in PARAM_NAMES}
         self._consts = vehicle_constants(
             self._params["payload_mass"], self._params["ambient_temperature"]
@@ -417,7 +461,7 @@ class HPUAVEnv(_UAVSetup, Env):
         self._record_trails(state, restart=slice(None))
         if self.render_mode == "human":
             self.render()
-        return observations(state, self._params[self.visible_param_name], False)[0], self._info()
+        return observations(state, self._visible_values(), False)[0], self._info()
 
     def render(self) -> np.ndarray | None:
         """Draw the mission (see Rendering).
@@ -448,22 +492,25 @@ class HPUAVVectorEnv(_UAVSetup, NextStepAutoreset, VectorEnv):
     Every sub-env has its own payload mass and ambient temperature, drawn from the vector env's
     ``np_random`` at ``reset()`` and again at each sub-env's autoreset
     (``AutoresetMode.NEXT_STEP``: the step after an episode ends resets that sub-env, ignores
-    its action and returns reward 0). ``info["hidden_params"]`` is ``{hidden_name: float64
-    array of shape (num_envs,)}`` on reset and at every step; ``reset(options={"hidden_params":
-    {name: v}})`` with ``v`` a scalar or an array of shape ``(num_envs,)`` fixes the values for
-    the episodes that this reset starts. The state is ``state``, a float64 array of shape
-    ``(13, num_envs)``, and the target centres are ``target``, shape ``(2, num_envs)``. All
-    sub-envs are stepped by the same batched function as :class:`HPUAVEnv` (which is a batch of
-    one), so a sub-env and the single env give bit-identical trajectories.
+    its action and returns reward 0). ``info["hidden_params"]`` is ``{hidden_name: float64 array
+    of shape (num_envs,)}`` (both names with both hidden) on reset and at every step;
+    ``reset(options={"hidden_params": {name: v}})`` with ``v`` a scalar or an array of shape
+    ``(num_envs,)`` fixes the values for the episodes that this reset starts. The state is
+    ``state``, a float64 array of shape ``(13, num_envs)``, and the target centres are
+    ``target``, shape ``(2, num_envs)``. All sub-envs are stepped by the same batched function
+    as :class:`HPUAVEnv` (which is a batch of one), so a sub-env and the single env give
+    bit-identical trajectories.
 
     ``render()`` returns one picture per sub-env (as :class:`HPUAVEnv`'s), a tuple, like
     Gymnasium's ``CartPoleVectorEnv``. ``metadata`` names the observation entries as the
-    single env's (per instance: observation 13 is the visible parameter).
+    single env's (per instance: observation 13 is the visible parameter, none with both
+    hidden).
 
     :param num_envs: the number of sub-environments.
     :param max_episode_steps: episodes are truncated after this many steps.
     :param render_mode: ``None`` or ``"rgb_array"`` (one frame per sub-env; needs pygame).
-    :param hidden: ``"payload_mass"`` (default) or ``"ambient_temperature"``.
+    :param hidden: ``"payload_mass"`` (default) or ``"ambient_temperature"``, or a tuple or
+        list of one or both names (both: 13 observation entries, no visible parameter).
     :param hidden_param_values: discrete value sets that replace the default priors, by name.
     :param hidden_param_range: continuous ``(low, high)`` ranges that replace the default priors.
     """
@@ -480,7 +527,7 @@ class HPUAVVectorEnv(_UAVSetup, NextStepAutoreset, VectorEnv):
         max_episode_steps: int = 400,
         render_mode: str | None = None,
         *,
-        hidden: str = "payload_mass",
+        hidden: str | tuple[str, ...] | list[str] = "payload_mass",
         hidden_param_values: Mapping[str, Sequence[float]] | None = None,
         hidden_param_range: Mapping[str, tuple[float, float]] | None = None,
     ) -> None:
@@ -544,13 +591,11 @@ class HPUAVVectorEnv(_UAVSetup, NextStepAutoreset, VectorEnv):
 
     def _observation(self, clip: bool) -> np.ndarray:
         assert self.state is not None
-        return observations(self.state, self._params[self.visible_param_name], clip)
+        return observations(self.state, self._visible_values(), clip)
 
     def _info(self) -> dict[str, Any]:
         return {
-            "hidden_params": {
-                self.hidden_param_name: self.hidden_params[self.hidden_param_name].copy()
-            }
+            "hidden_params": {name: values.copy() for name, values in self.hidden_params.items()}
         }
 
     def reset(
@@ -562,9 +607,10 @@ class HPUAVVectorEnv(_UAVSetup, NextStepAutoreset, VectorEnv):
         :param options: ``{"hidden_params": {name: v}}``, ``v`` a scalar or an array of shape
             ``(num_envs,)``, fixes the payload mass and/or the ambient temperature for these
             episodes (later autoresets draw from the priors again); ``{"initial_state": obs}``,
-            shape ``(num_envs, 14)`` or ``(14,)``, starts them from the observations ``obs``
-            (as the single env's option).
-        :return: the observations, shape ``(num_envs, 14)``, and ``{"hidden_params": {...}}``.
+            shape ``(num_envs, 14)`` or ``(14,)`` (13 columns with both hidden), starts them
+            from the observations ``obs`` (as the single env's option).
+        :return: the observations, shape ``(num_envs, 14)`` (13 columns with both hidden), and
+            ``{"hidden_params": {...}}``.
         """
         n = self.num_envs
         initial = initial_state_option(options, self.single_observation_space, n)
@@ -574,13 +620,11 @@ class HPUAVVectorEnv(_UAVSetup, NextStepAutoreset, VectorEnv):
         )
         if initial is not None:
             assert options is not None
-            visible = self.visible_param_name
-            params[visible] = self._visible_from_initial(initial, params[visible], options)
+            self._visible_from_initial(initial, params, options)
         self._params = {name: np.empty(n) for name in PARAM_NAMES}
         self._set_params(slice(None), params)
         # views: autoresets update them in place
-        self.hidden_params = {self.hidden_param_name: self._params[self.hidden_param_name]}
-        self.visible_params = {self.visible_param_name: self._params[self.visible_param_name]}
+        self.hidden_params, self.visible_params = self._split_params(self._params)
         self.state, self.target = self._sample_starts(self.np_random, n)
         if initial is not None:
             self.state = np.ascontiguousarray(initial[:, :STATE_DIM].T)

@@ -105,7 +105,7 @@ _C_SOC_PER_COULOMB = 24
 _C_POWER = 25
 N_CONSTS = 26
 
-# observation: 13 state variables, then the visible parameter
+# observation: 13 state variables, then the visible parameter (none when both are hidden)
 STATE_DIM = 13
 #: Names of the 13 state variables (observations 0-12).
 STATE_NAMES: tuple[str, ...] = (
@@ -403,24 +403,31 @@ PARAM_LABELS: dict[str, tuple[str, str]] = {
 }
 
 
-def observation_labels(visible: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
-    """The names and units of the 14 observation entries: 13 state variables and ``visible``.
+def observation_labels(visible: str | None) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The names and units of the observation entries: 13 state variables and ``visible``.
 
-    :param visible: the visible parameter, ``"payload_mass"`` or ``"ambient_temperature"``.
-    :return: ``(names, units)``, 14 strings each.
+    :param visible: the visible parameter, ``"payload_mass"`` or ``"ambient_temperature"``, or
+        ``None`` when both are hidden (no observation 13).
+    :return: ``(names, units)``, 14 strings each (13 without a visible parameter).
     """
+    if visible is None:
+        return STATE_LABELS, STATE_UNITS
     name, unit = PARAM_LABELS[visible]
     return (*STATE_LABELS, name), (*STATE_UNITS, unit)
 
 
-def observation_bounds(visible: str) -> tuple[np.ndarray, np.ndarray]:
-    """The observation Box bounds (float32): 13 state variables and the visible parameter."""
+def observation_bounds(visible: str | None) -> tuple[np.ndarray, np.ndarray]:
+    """The observation Box bounds (float32): 13 state variables and the visible parameter
+    (none when ``visible`` is ``None``: both hidden)."""
     inf = np.inf
-    lo, hi = PHYSICAL_LIMITS[visible]
     low = [-XY_LIMIT, -XY_LIMIT, 0.0, -math.pi, -math.pi / 2, -math.pi]
-    low += [-inf] * 6 + [0.0, lo]
+    low += [-inf] * 6 + [0.0]
     high = [XY_LIMIT, XY_LIMIT, Z_LIMIT, math.pi, math.pi / 2, math.pi]
-    high += [inf] * 6 + [1.0, hi]
+    high += [inf] * 6 + [1.0]
+    if visible is not None:
+        lo, hi = PHYSICAL_LIMITS[visible]
+        low.append(lo)
+        high.append(hi)
     return np.array(low, dtype=np.float32), np.array(high, dtype=np.float32)
 
 
@@ -428,15 +435,18 @@ _POSITION_LOW = np.array([-XY_LIMIT, -XY_LIMIT, 0.0], dtype=np.float32)
 _POSITION_HIGH = np.array([XY_LIMIT, XY_LIMIT, Z_LIMIT], dtype=np.float32)
 
 
-def observations(state: np.ndarray, visible: np.ndarray, clip: bool) -> np.ndarray:
-    """The float32 observations, shape ``(n, 14)``.
+def observations(state: np.ndarray, visible: np.ndarray | None, clip: bool) -> np.ndarray:
+    """The float32 observations, shape ``(n, 14)``: the state and the visible parameter
+    (``(n, 13)``, the state only, when ``visible`` is ``None``: both parameters hidden).
 
     Only a terminal state (out of bounds, on the ground) leaves the observation Box: ``clip``
     (set when some episode terminated) clips the position to it.
     """
-    obs = np.empty((state.shape[1], STATE_DIM + 1), dtype=np.float32)
+    size = STATE_DIM if visible is None else STATE_DIM + 1
+    obs = np.empty((state.shape[1], size), dtype=np.float32)
     obs[:, :STATE_DIM] = state.T
-    obs[:, STATE_DIM] = visible
+    if visible is not None:
+        obs[:, STATE_DIM] = visible
     if clip:
         position = obs[:, :3]
         np.maximum(position, _POSITION_LOW, out=position)

@@ -141,8 +141,8 @@ class HPUAVHoverEnv(_HoverTask, HPUAVEnv):
     """
     ## Description
 
-    The quadrotor of HP-UAV-v0, with its hidden **payload mass** (or ambient temperature),
-    holding a set point: 10 m above the launch point, as tightly as it can, for 20 s. The
+    The quadrotor of HP-UAV-v0, with its hidden **payload mass** (or ambient temperature, or
+    both), holding a set point: 10 m above the launch point, as tightly as it can, for 20 s. The
     vehicle, the flight controller, the battery, the actions, the observations and the
     parameters are those of `HPUAVEnv` (`gym_hp_envs.uav_dynamics`); the reward, the start,
     the default temperature prior and the episode length differ.
@@ -197,9 +197,11 @@ class HPUAVHoverEnv(_HoverTask, HPUAVEnv):
     | 12  | battery (state of charge)               | 0     | 1    | -           |
     | 13  | ambient temperature (visible parameter) | -40   | 60   | degC        |
 
-    With `hidden="ambient_temperature"`, observation 13 is the payload mass (kg, 0 to 2). As
-    in HP-UAV-v0, the names (without the remarks in brackets) and the units (`""` for a `-`)
-    are the env's `metadata["observation_names"]` and `metadata["observation_units"]`.
+    With `hidden="ambient_temperature"`, observation 13 is the payload mass (kg, 0 to 2); with
+    both hidden (`hidden=("payload_mass", "ambient_temperature")`) there is no observation 13
+    (shape `(13,)`). As in HP-UAV-v0, the names (without the remarks in brackets) and the
+    units (`""` for a `-`) are the env's `metadata["observation_names"]` and
+    `metadata["observation_units"]`.
 
     ## Rewards
 
@@ -221,9 +223,10 @@ class HPUAVHoverEnv(_HoverTask, HPUAVEnv):
     point, so the attribute `target` (its world coordinates) is `(0, 0)`.
 
     As in HP-UAV-v0, `reset(options={"initial_state": obs})` starts from a given observation
-    (shape `(14,)`: the 13 state variables and the visible parameter, entry 13), and the
-    returned observation equals it; the set point stays at `(0, 0, 10)` m (the observation is
-    relative to it, so nothing else is taken). It combines with `"hidden_params"`.
+    (shape `(14,)`: the 13 state variables and the visible parameter, entry 13; `(13,)` with
+    both hidden), and the returned observation equals it; the set point stays at `(0, 0, 10)` m
+    (the observation is relative to it, so nothing else is taken). It combines with
+    `"hidden_params"`.
 
     ## Episode End
 
@@ -243,9 +246,9 @@ class HPUAVHoverEnv(_HoverTask, HPUAVEnv):
     | `ambient_temperature` | U[0, 30] °C        | [-40, 60] °C | battery resistance and     |
     |                       |                    |              | capacity, air density      |
 
-    As HP-UAV-v0 (`hidden=` picks the hidden one, `hidden_param_values` /
+    As HP-UAV-v0 (`hidden=` picks the hidden one, or both, `hidden_param_values` /
     `hidden_param_range` set the priors, `reset(options={"hidden_params": {...}})` fixes
-    either for one episode, `info["hidden_params"]` holds the hidden one), with a warmer
+    either for one episode, `info["hidden_params"]` holds the hidden ones), with a warmer
     default temperature prior: below 0 °C a pack with a heavy payload cannot hold the vehicle
     up (its voltage sag caps the thrust), which would crash it whatever the policy.
 
@@ -261,7 +264,9 @@ class HPUAVHoverEnv(_HoverTask, HPUAVEnv):
     |-----------------------|------------------|--------------------------------------------------|
     | `render_mode`         | `None`           | `None`, `"human"` or `"rgb_array"`               |
     | `hidden`              | `"payload_mass"` | the hidden parameter: `"payload_mass"` or        |
-    |                       |                  | `"ambient_temperature"` (else `ValueError`)      |
+    |                       |                  | `"ambient_temperature"`, or a tuple or list of   |
+    |                       |                  | one or both names (both: no visible parameter;   |
+    |                       |                  | else `ValueError`)                               |
     | `hidden_param_values` | `None`           | discrete value sets that replace the default     |
     |                       |                  | priors, by name                                  |
     | `hidden_param_range`  | `None`           | continuous `(low, high)` ranges that replace the |
@@ -284,14 +289,16 @@ class HPUAVHoverEnv(_HoverTask, HPUAVEnv):
 
     ## Version History
 
-    * v0: Initial version.
+    * v0: Initial version. Later, without a version bump (the default and a single `hidden`
+      name behave as before, bit for bit): `hidden` also takes a tuple or list of names, so
+      that both parameters can be hidden.
     """
 
     def __init__(
         self,
         render_mode: str | None = None,
         *,
-        hidden: str = "payload_mass",
+        hidden: str | tuple[str, ...] | list[str] = "payload_mass",
         hidden_param_values: Mapping[str, Sequence[float]] | None = None,
         hidden_param_range: Mapping[str, tuple[float, float]] | None = None,
         reward_length: float = REWARD_LENGTH,
@@ -313,7 +320,8 @@ class HPUAVHoverVectorEnv(_HoverTask, HPUAVVectorEnv):
     :param num_envs: the number of sub-environments.
     :param max_episode_steps: episodes are truncated after this many steps.
     :param render_mode: ``None`` or ``"rgb_array"`` (one frame per sub-env; needs pygame).
-    :param hidden: ``"payload_mass"`` (default) or ``"ambient_temperature"``.
+    :param hidden: ``"payload_mass"`` (default) or ``"ambient_temperature"``, or a tuple or
+        list of one or both names (both: 13 observation entries, no visible parameter).
     :param hidden_param_values: discrete value sets that replace the default priors, by name.
     :param hidden_param_range: continuous ``(low, high)`` ranges that replace the default priors.
     :param reward_length: m, the distance at which the reward's distance term is 0.5.
@@ -325,7 +333,7 @@ class HPUAVHoverVectorEnv(_HoverTask, HPUAVVectorEnv):
         max_episode_steps: int = MAX_EPISODE_STEPS,
         render_mode: str | None = None,
         *,
-        hidden: str = "payload_mass",
+        hidden: str | tuple[str, ...] | list[str] = "payload_mass",
         hidden_param_values: Mapping[str, Sequence[float]] | None = None,
         hidden_param_range: Mapping[str, tuple[float, float]] | None = None,
         reward_length: float = REWARD_LENGTH,

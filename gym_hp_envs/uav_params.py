@@ -20,7 +20,8 @@ __all__ = [
     "check_override_limits",
 ]
 
-#: The two parameters; ``hidden=`` picks which one is hidden, the other is observed.
+#: The two parameters; ``hidden=`` picks which are hidden (one or both), the other (if any) is
+#: observed.
 PARAM_NAMES: tuple[str, str] = ("payload_mass", "ambient_temperature")
 #: The default priors: continuous uniform ranges (kg, degC), drawn at every reset.
 DEFAULT_HIDDEN_PARAM_RANGES: dict[str, tuple[float, float]] = {
@@ -29,11 +30,46 @@ DEFAULT_HIDDEN_PARAM_RANGES: dict[str, tuple[float, float]] = {
 }
 
 
-def check_hidden(hidden: Any) -> tuple[str, str]:
-    """Return ``(hidden, visible)`` parameter names or raise a ``ValueError``."""
-    if not isinstance(hidden, str) or hidden not in PARAM_NAMES:
-        raise ValueError(f"hidden must be one of {list(PARAM_NAMES)}, got {hidden!r}")
-    return hidden, PARAM_NAMES[1 - PARAM_NAMES.index(hidden)]
+def check_hidden(hidden: Any) -> tuple[tuple[str, ...], str | None]:
+    """Validate the ``hidden=`` kwarg of the UAV envs.
+
+    :param hidden: one parameter name (the other one is visible), or a tuple or list of one
+        or both names (a list: what a tuple becomes in JSON).
+    :return: ``(hidden names, visible name)``: the hidden names in ``PARAM_NAMES`` order
+        (payload mass first), whatever the order given, and the visible one (``None`` when
+        both are hidden).
+    :raises ValueError: on anything else (an unknown name, an empty tuple, a name given twice).
+    """
+    allowed = list(PARAM_NAMES)
+    if isinstance(hidden, str) and hidden in PARAM_NAMES:
+        names: tuple[Any, ...] = (hidden,)
+    elif isinstance(hidden, tuple | list):
+        names = tuple(hidden)
+        if not names:
+            raise ValueError(
+                f"hidden must name at least one of {allowed}, got an empty "
+                f"{type(hidden).__name__} {hidden!r}"
+            )
+        unknown = [name for name in names if not isinstance(name, str) or name not in PARAM_NAMES]
+        if unknown:
+            raise ValueError(
+                f"hidden has unknown parameter name(s) {unknown}; allowed: {allowed}, "
+                f"got {hidden!r}"
+            )
+        repeated = sorted({name for name in names if names.count(name) > 1})
+        if repeated:
+            raise ValueError(
+                f"hidden names {repeated[0]!r} more than once; give each of {allowed} at most "
+                f"once, got {hidden!r}"
+            )
+    else:
+        raise ValueError(
+            f"hidden must be one of {allowed}, or a tuple of one or both of them such as "
+            f"{PARAM_NAMES!r}, got {hidden!r}"
+        )
+    hidden_names = tuple(name for name in PARAM_NAMES if name in names)
+    visible = [name for name in PARAM_NAMES if name not in names]
+    return hidden_names, visible[0] if visible else None
 
 
 def _check_limits(name: str, field: str, low: float, high: float) -> None:
@@ -52,13 +88,15 @@ def build_priors(
     hidden_param_values: Any,
     hidden_param_range: Any,
     default_ranges: Mapping[str, tuple[float, float]] = DEFAULT_HIDDEN_PARAM_RANGES,
-) -> tuple[str, str, HiddenParamPrior, HiddenParamPrior, HiddenParamPrior]:
+) -> tuple[tuple[str, ...], str | None, HiddenParamPrior, HiddenParamPrior, HiddenParamPrior]:
     """Validate the constructor kwargs.
 
-    :return: ``(hidden_name, visible_name, full prior, hidden prior, visible prior)``; the full
-        prior holds both parameters (draw order: payload mass, then temperature).
+    :return: ``(hidden names, visible name, full prior, hidden prior, visible prior)`` (see
+        :func:`check_hidden`); the full prior holds both parameters (draw order: payload mass,
+        then temperature). With both hidden, the visible name is ``None``, the hidden prior is
+        the full prior and the visible prior is empty (``HiddenParamPrior()``).
     """
-    hidden_name, visible_name = check_hidden(hidden)
+    hidden_names, visible_name = check_hidden(hidden)
     values = {} if hidden_param_values is None else hidden_param_values
     ranges = {} if hidden_param_range is None else hidden_param_range
     if isinstance(values, Mapping) and isinstance(ranges, Mapping):
@@ -74,10 +112,12 @@ def build_priors(
     for name in PARAM_NAMES:
         kind = "hidden_param_values" if full.kind(name) == "discrete" else "hidden_param_range"
         _check_limits(name, f"{kind}[{name!r}]", *full.bounds(name))
+    if visible_name is None:
+        return hidden_names, None, full, full, HiddenParamPrior()
     spec = full.to_dict()
-    hidden_prior = HiddenParamPrior.from_dict({hidden_name: spec[hidden_name]})
+    hidden_prior = HiddenParamPrior.from_dict({name: spec[name] for name in hidden_names})
     visible_prior = HiddenParamPrior.from_dict({visible_name: spec[visible_name]})
-    return hidden_name, visible_name, full, hidden_prior, visible_prior
+    return hidden_names, visible_name, full, hidden_prior, visible_prior
 
 
 def check_override_limits(override: Mapping[str, Any]) -> None:

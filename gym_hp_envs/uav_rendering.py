@@ -9,7 +9,7 @@ The picture (720 x 400 pixels) shows, for one vehicle:
 - a **side view**, horizontal distance from the target centre against altitude: the collection
   zone (10 m, 5-15 m altitude), the ground, the vehicle with its velocity in that plane and its
   recent track;
-- a **battery gauge** (state of charge), the two parameters (which one is hidden) and whether
+- a **battery gauge** (state of charge), the two parameters (which are hidden) and whether
   the vehicle is collecting data.
 
 ``"rgb_array"`` draws on an offscreen ``pygame.Surface`` (no display needed); ``"human"`` shows
@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from typing import Any
 
 import numpy as np
@@ -109,7 +109,7 @@ class UAVRenderer:
         launch: np.ndarray,
         trail: np.ndarray,
         params: Mapping[str, float],
-        hidden: str,
+        hidden: Collection[str],
     ) -> np.ndarray:
         """Draw one vehicle's mission.
 
@@ -117,7 +117,7 @@ class UAVRenderer:
         :param launch: the launch point ``(x, y)`` in the mission frame (m).
         :param trail: recent positions, shape ``(k, 3)``, oldest first.
         :param params: both parameters' values, by name.
-        :param hidden: the name of the hidden parameter.
+        :param hidden: the names of the hidden parameters (one or both).
         :return: the frame, uint8 ``(400, 720, 3)``.
         """
         pygame = _pygame()
@@ -217,7 +217,7 @@ class UAVRenderer:
         self._text(surface, text, (left + width - 200, top + 26), small=True)
 
     def _draw_info(
-        self, surface: Any, state: np.ndarray, params: Mapping[str, float], hidden: str
+        self, surface: Any, state: np.ndarray, params: Mapping[str, float], hidden: Collection[str]
     ) -> None:
         pygame = _pygame()
         left, top, width, _ = _INFO
@@ -230,7 +230,7 @@ class UAVRenderer:
         self._text(surface, f"battery {100 * soc:3.0f} %", (left + 8, top + 12), small=True)
         row = top + 38
         for name, value in params.items():
-            role = "hidden" if name == hidden else "observed"
+            role = "hidden" if name in hidden else "observed"
             self._text(surface, f"{_format(name, value)} ({role})", (left + 8, row))
             row += 20
         if _collecting(state):
@@ -261,12 +261,12 @@ class UAVRenderingMixin:
 
     Keeps each vehicle's recent track (only when rendering) and a lazily built
     :class:`UAVRenderer`, dropped when pickling. The env sets ``render_mode``, ``metadata``,
-    ``hidden_param_name`` and ``_params`` (float64 ``(n,)`` arrays, by parameter name).
+    ``hidden_param_names`` and ``_params`` (float64 ``(n,)`` arrays, by parameter name).
     """
 
     render_mode: str | None
     metadata: dict[str, Any]
-    hidden_param_name: str
+    hidden_param_names: tuple[str, ...]
     _params: dict[str, np.ndarray]
 
     def _init_rendering(self, n: int) -> None:
@@ -307,7 +307,7 @@ class UAVRenderingMixin:
         params = {name: float(values[i]) for name, values in self._params.items()}
         # the launch point is the world origin: -target in the mission frame
         return self._renderer.draw(
-            state[:, i], -target[:, i], trail, params, self.hidden_param_name
+            state[:, i], -target[:, i], trail, params, self.hidden_param_names
         )
 
     def _close_renderer(self) -> None:

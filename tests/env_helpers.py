@@ -43,8 +43,14 @@ ENV_IDS = registered_env_ids()
 #: Env-specific constructor kwargs, each tested like the defaults (an env not listed: none).
 EXTRA_KWARGS = {
     "HP-MountainCar-v0": [{"start_distribution": "classic"}],
-    "HP-UAV-v0": [{"hidden": "ambient_temperature"}],
-    "HP-UAVHover-v0": [{"hidden": "ambient_temperature"}],
+    "HP-UAV-v0": [
+        {"hidden": "ambient_temperature"},
+        {"hidden": ("payload_mass", "ambient_temperature")},
+    ],
+    "HP-UAVHover-v0": [
+        {"hidden": "ambient_temperature"},
+        {"hidden": ("payload_mass", "ambient_temperature")},
+    ],
 }
 
 #: Warnings that ``check_env`` may give: Gymnasium's advice against infinite Box bounds

@@ -6,6 +6,7 @@ pickling, rendering) is tested in ``test_env_contract.py`` and ``test_rendering.
 """
 
 import math
+import pickle
 
 import gymnasium as gym
 import numpy as np
@@ -14,7 +15,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
 
 import gym_hp_envs  # noqa: F401  (registers HP-UAV-v0)
-from gym_hp_envs import HiddenParamPrior
+from gym_hp_envs import HiddenParamPrior, observation_names, observation_units
 from gym_hp_envs.battery import BatteryModel, BatteryParams
 from gym_hp_envs.uav import (
     DEFAULT_HIDDEN_PARAM_RANGES,
@@ -36,9 +37,9 @@ def fixed(payload, temperature):
     return {"hidden_params": {"payload_mass": payload, "ambient_temperature": temperature}}
 
 
-def vector_rollout(payload, temperature, n=64, steps=50, seed=0):
+def vector_rollout(payload, temperature, n=64, steps=50, seed=0, hidden="payload_mass"):
     """States ``(steps + 1, 13, n)`` of ``n`` vehicles from the same seeded starts and actions."""
-    envs = HPUAVVectorEnv(num_envs=n, max_episode_steps=1000)
+    envs = HPUAVVectorEnv(num_envs=n, max_episode_steps=1000, hidden=hidden)
     envs.reset(seed=seed, options=fixed(payload, temperature))
     actions = np.random.default_rng(seed).uniform(-1, 1, size=(steps, n, 4))
     states = [envs.state.copy()]
@@ -476,3 +477,244 @@ def test_battery_sizing_and_state_of_charge_start():
     starts = np.array([HPUAVEnv().reset(seed=s)[0][SOC] for s in range(100)])
     assert np.all((starts >= 0.6) & (starts <= 1.0))
     assert UAV_BATTERY.params.n_cells == 4 and UAV_BATTERY.params.capacity_ah == 0.3
+
+
+# ---------------------------------------------------------------- both parameters hidden
+BOTH = ("payload_mass", "ambient_temperature")
+
+
+@pytest.mark.parametrize(
+    "hidden",
+    [BOTH, BOTH[::-1], list(BOTH), list(BOTH[::-1])],
+    ids=["tuple", "reversed", "list", "list-reversed"],
+)
+def test_both_hidden_spaces_info_and_priors(hidden):
+    env = gym.make(ENV_ID, hidden=hidden)
+    unwrapped = env.unwrapped
+    one = HPUAVEnv()  # the state entries are those of the one-hidden env
+    box = env.observation_space
+    assert box.shape == (13,) and box.dtype == np.float32
+    np.testing.assert_array_equal(box.low, one.observation_space.low[:13])
+    np.testing.assert_array_equal(box.high, one.observation_space.high[:13])
+    assert observation_names(env) == observation_names(one)[:13]
+    assert observation_units(env) == observation_units(one)[:13]
+    assert unwrapped.hidden_param_names == BOTH  # the canonical order, whatever was given
+    assert unwrapped.hidden_param_name is None and unwrapped.visible_param_name is None
+    assert unwrapped.hidden_param_prior == unwrapped.param_prior
+    assert unwrapped.hidden_param_prior.names == BOTH
+    assert unwrapped.visible_param_prior == HiddenParamPrior()
+    assert (
+        unwrapped.visible_param_prior.names == () and unwrapped.visible_param_prior.to_dict() == {}
+    )
+    obs, info = env.reset(seed=0)
+    assert obs.shape == (13,) and box.contains(obs)
+    assert list(info["hidden_params"]) == list(BOTH)
+    assert all(type(value) is float for value in info["hidden_params"].values())
+    for name, (low, high) in DEFAULT_HIDDEN_PARAM_RANGES.items():
+        assert low <= info["hidden_params"][name] <= high
+    assert unwrapped.hidden_params == info["hidden_params"] and unwrapped.visible_params == {}
+    obs, *_, info = env.step(np.zeros(4))
+    assert obs.shape == (13,) and info["hidden_params"] == unwrapped.hidden_params
+
+    envs = gym.make_vec(ENV_ID, num_envs=5, hidden=hidden)
+    assert envs.single_observation_space == box and envs.observation_space.shape == (5, 13)
+    obs, info = envs.reset(seed=0)
+    assert obs.shape == (5, 13) and list(info["hidden_params"]) == list(BOTH)
+    for values in info["hidden_params"].values():
+        assert values.shape == (5,) and values.dtype == np.float64
+    assert envs.unwrapped.visible_params == {}
+    obs, *_, info = envs.step(np.zeros((5, 4)))
+    assert obs.shape == (5, 13)
+    for name in BOTH:
+        np.testing.assert_array_equal(
+            info["hidden_params"][name], envs.unwrapped.hidden_params[name]
+        )
+        info["hidden_params"][name][:] = -1.0  # a copy: the env is not affected
+        assert np.all(envs.unwrapped.hidden_params[name] != -1.0)
+    envs.close()
+
+
+def test_both_hidden_draws_vary_independently():
+    env = HPUAVEnv(hidden=BOTH)
+    env.reset(seed=0)
+    draws = np.array([list(env.reset()[1]["hidden_params"].values()) for _ in range(300)])
+    for column in draws.T:  # both drawn anew at every reset
+        assert np.unique(column).size == 300
+    assert abs(np.corrcoef(draws.T)[0, 1]) < 0.15
+    # fixing one leaves the other's draw (and the start) as it was
+    obs, info = env.reset(seed=5)
+    for name, value in (("payload_mass", 1.0), ("ambient_temperature", 50.0)):
+        fixed_obs, fixed_info = env.reset(seed=5, options={"hidden_params": {name: value}})
+        assert fixed_obs.tobytes() == obs.tobytes()
+        assert fixed_info["hidden_params"] == {**info["hidden_params"], name: value}
+    envs = HPUAVVectorEnv(num_envs=4000, hidden=BOTH)
+    _, info = envs.reset(seed=0)
+    payload, temperature = (
+        info["hidden_params"]["payload_mass"],
+        info["hidden_params"]["ambient_temperature"],
+    )
+    assert abs(np.corrcoef(payload, temperature)[0, 1]) < 0.05
+    assert payload.min() < 0.05 and payload.max() > 0.45
+    assert temperature.min() < -18 and temperature.max() > 18
+
+
+@pytest.mark.parametrize("one", HIDDEN)
+def test_both_hidden_is_the_one_hidden_env_without_observation_13(one):
+    """The same seed, actions and parameter values: the same flight, rewards and episode ends."""
+    both, single = HPUAVEnv(hidden=BOTH), HPUAVEnv(hidden=one)
+    steps = np.random.default_rng(0).uniform(-1, 1, size=(150, 4))
+    values = {"payload_mass": 0.45, "ambient_temperature": -15.0}
+    for env in (both, single):
+        env.reset(seed=4, options={"hidden_params": values})
+    ends = 0
+    for t, action in enumerate(steps):
+        obs_b, reward_b, terminated_b, _, info_b = both.step(action)
+        obs_s, reward_s, terminated_s, _, info_s = single.step(action)
+        assert obs_b.tobytes() == obs_s[:13].tobytes(), t
+        assert (reward_b, terminated_b) == (reward_s, terminated_s), t
+        assert info_b["hidden_params"] == values and info_s["hidden_params"] == {one: values[one]}
+        if terminated_b:
+            ends += 1
+            values = {"payload_mass": 0.05 * ends, "ambient_temperature": 35.0 - 10 * ends}
+            for env in (both, single):
+                env.reset(options={"hidden_params": values})
+    assert ends >= 1  # across a reset
+    # drawn values: the same draws (payload first), so the same starts and parameters
+    for seed in range(3):
+        obs_b, info_b = both.reset(seed=seed)
+        obs_s, info_s = single.reset(seed=seed)
+        assert obs_b.tobytes() == obs_s[:13].tobytes()
+        assert info_b["hidden_params"][one] == info_s["hidden_params"][one]
+    # the vector env too
+    states = {}
+    for hidden in (BOTH, one):
+        envs = HPUAVVectorEnv(num_envs=16, max_episode_steps=1000, hidden=hidden)
+        obs, _ = envs.reset(seed=0)
+        rollout = [obs[:, :13]]
+        for a in np.random.default_rng(1).uniform(-1, 1, size=(40, 16, 4)):
+            rollout.append(envs.step(a)[0][:, :13])
+        states[hidden] = np.stack(rollout)
+    assert states[BOTH].tobytes() == states[one].tobytes()
+
+
+def test_both_hidden_payload_acts_on_vertical_dynamics_temperature_on_the_battery():
+    light, heavy = vector_rollout(0.0, 15.0, hidden=BOTH), vector_rollout(0.5, 15.0, hidden=BOTH)
+    cold, warm = vector_rollout(0.25, -10.0, hidden=BOTH), vector_rollout(0.25, 40.0, hidden=BOTH)
+    np.testing.assert_array_equal(light, vector_rollout(0.0, 15.0))  # the one-hidden env's
+    assert light[-1, VZ].mean() > 2.0 and heavy[-1, VZ].mean() < -2.0
+    assert rms(light[:, VZ], heavy[:, VZ]) > 100 * rms(cold[:, VZ], warm[:, VZ])
+    drop_cold, drop_warm = cold[0, SOC] - cold[-1, SOC], warm[0, SOC] - warm[-1, SOC]
+    assert 1.5 < drop_cold.mean() / drop_warm.mean() < 2.0
+    assert rms(cold[:, SOC], warm[:, SOC]) > 10 * rms(light[:, SOC], heavy[:, SOC])
+
+
+def test_both_hidden_reset_options():
+    env = gym.make(
+        ENV_ID,
+        hidden=BOTH,
+        hidden_param_values={"payload_mass": [0.1], "ambient_temperature": [5.0]},
+    )
+    _, info = env.reset(seed=0, options=fixed(0.4, -5.0))
+    assert info["hidden_params"] == {"payload_mass": 0.4, "ambient_temperature": -5.0}
+    _, info = env.reset(options={"hidden_params": {"ambient_temperature": 30.0}})
+    assert info["hidden_params"] == {"payload_mass": 0.1, "ambient_temperature": 30.0}
+    _, info = env.reset(options={"hidden_params": {"payload_mass": 1.5}})  # out of the prior
+    assert info["hidden_params"] == {"payload_mass": 1.5, "ambient_temperature": 5.0}
+    assert env.reset()[1]["hidden_params"] == {"payload_mass": 0.1, "ambient_temperature": 5.0}
+    with pytest.raises(ValueError, match=r"\['payload_mass'\].*limits"):
+        env.reset(options={"hidden_params": {"payload_mass": 3.0}})
+    # the initial state: 13 entries, all the state; the parameters from the prior or the option
+    obs, _ = env.reset(seed=1)
+    for _ in range(5):
+        obs, *_ = env.step(np.full(4, 0.2))
+    start, info = env.reset(seed=2, options={"initial_state": obs, **fixed(0.3, 0.0)})
+    assert start.tobytes() == obs.tobytes()
+    assert info["hidden_params"] == {"payload_mass": 0.3, "ambient_temperature": 0.0}
+    np.testing.assert_array_equal(env.unwrapped.state, obs.astype(np.float64))
+    with pytest.raises(ValueError, match=r"options\['initial_state'\].*\(13,\).*got shape \(14,\)"):
+        env.reset(options={"initial_state": np.r_[obs, 0.25]})
+    envs = HPUAVVectorEnv(
+        num_envs=3, hidden=BOTH, hidden_param_values={"ambient_temperature": [5.0]}
+    )
+    given = np.array([0.0, 0.2, 0.5])
+    starts, info = envs.reset(
+        seed=0, options={"initial_state": obs, "hidden_params": {"payload_mass": given}}
+    )
+    np.testing.assert_array_equal(starts, np.stack([obs] * 3))
+    np.testing.assert_array_equal(info["hidden_params"]["payload_mass"], given)
+    np.testing.assert_array_equal(info["hidden_params"]["ambient_temperature"], np.full(3, 5.0))
+    starts, _ = envs.reset(options={"initial_state": np.stack([obs] * 3)})
+    np.testing.assert_array_equal(starts, np.stack([obs] * 3))
+    with pytest.raises(ValueError, match=r"options\['initial_state'\]"):
+        envs.reset(options={"initial_state": np.zeros((3, 14))})
+
+
+def test_both_hidden_pickles_and_continues_identically():
+    env = gym.make(ENV_ID, hidden=BOTH, max_episode_steps=12)
+    env.reset(seed=3)
+    for _ in range(5):
+        env.step(np.full(4, 0.1))
+    clone = pickle.loads(pickle.dumps(env))
+    assert clone.unwrapped.hidden_param_names == BOTH
+    steps = np.random.default_rng(0).uniform(-1, 1, size=(30, 4))
+    for action in steps:  # through the end of the episode, and the next reset
+        out_a, out_b = env.step(action), clone.step(action)
+        assert out_a[0].tobytes() == out_b[0].tobytes() and out_a[1:] == out_b[1:]
+        if out_a[2] or out_a[3]:
+            assert env.reset()[1] == clone.reset()[1]
+    envs = HPUAVVectorEnv(num_envs=3, max_episode_steps=6, hidden=BOTH)
+    envs.reset(seed=0)
+    clone = pickle.loads(pickle.dumps(envs))
+    for action in np.random.default_rng(1).uniform(-1, 1, size=(15, 3, 4)):  # across autoresets
+        out_a, out_b = envs.step(action), clone.step(action)
+        for x, y in zip(out_a[:4], out_b[:4], strict=True):
+            np.testing.assert_array_equal(x, y)
+        for name in BOTH:
+            np.testing.assert_array_equal(
+                out_a[4]["hidden_params"][name], out_b[4]["hidden_params"][name]
+            )
+
+
+def test_a_tuple_of_one_name_is_that_name():
+    steps = np.random.default_rng(0).uniform(-1, 1, size=(50, 4))
+    for name in HIDDEN:
+        runs = []
+        for hidden in (name, (name,), [name]):
+            env = HPUAVEnv(hidden=hidden)
+            assert (env.hidden_param_names, env.hidden_param_name) == ((name,), name)
+            assert env.visible_param_name == VISIBLE[name]
+            obs, info = env.reset(seed=0)
+            runs.append((obs.tobytes(), info, [env.step(a)[0].tobytes() for a in steps]))
+        assert runs[0] == runs[1] == runs[2]
+
+
+ALLOWED = r"\['payload_mass', 'ambient_temperature'\]"  # the message lists what is allowed
+
+
+@pytest.mark.parametrize(
+    ("hidden", "match"),
+    [
+        ((), rf"hidden must name at least one of {ALLOWED}, got an empty tuple \(\)"),
+        ([], rf"hidden must name at least one of {ALLOWED}, got an empty list \[\]"),
+        (
+            ("payload_mass", "mass"),
+            rf"hidden has unknown parameter name\(s\) \['mass'\]; allowed: {ALLOWED}, "
+            r"got \('payload_mass', 'mass'\)",
+        ),
+        (("payload_mass", 3), r"unknown parameter name\(s\) \[3\]"),
+        (
+            ("payload_mass", "payload_mass"),
+            rf"hidden names 'payload_mass' more than once; give each of {ALLOWED} at most once, "
+            r"got \('payload_mass', 'payload_mass'\)",
+        ),
+        (set(BOTH), rf"hidden must be one of {ALLOWED}, or a tuple of one or both .*got \{{"),
+        (",".join(BOTH), r"hidden must be one of .*got 'payload_mass,ambient_temperature'"),
+    ],
+)
+def test_bad_hidden_tuples(hidden, match):
+    with pytest.raises(ValueError, match=match):
+        gym.make(ENV_ID, hidden=hidden)
+    with pytest.raises(ValueError, match=match):
+        gym.make_vec(ENV_ID, num_envs=2, hidden=hidden)
+    with pytest.raises(ValueError, match=match):
+        gym.make("HP-UAVHover-v0", hidden=hidden)

@@ -174,3 +174,17 @@ def test_dynamics_are_hp_uav_v0s(payload):
         obs_h, *_ = hover.step(action)
         obs_m, *_ = mission.step(action)
         np.testing.assert_array_equal(obs_h, obs_m)
+
+
+def test_both_hidden_flies_as_one_hidden_without_observation_13():
+    both = gym.make("HP-UAVHover-v0", hidden=("payload_mass", "ambient_temperature"))
+    one = gym.make("HP-UAVHover-v0")
+    params = {"payload_mass": 0.4, "ambient_temperature": 5.0}
+    obs_b, info = both.reset(seed=2, options={"hidden_params": params})
+    obs_o, _ = one.reset(seed=2, options={"hidden_params": params})
+    assert obs_b.shape == (13,) and info["hidden_params"] == params
+    assert obs_b.tobytes() == obs_o[:13].tobytes()
+    for action in np.random.default_rng(0).uniform(-0.3, 0.3, size=(50, 4)):
+        obs_b, reward_b, *_ = both.step(action)
+        obs_o, reward_o, *_ = one.step(action)
+        assert obs_b.tobytes() == obs_o[:13].tobytes() and reward_b == reward_o

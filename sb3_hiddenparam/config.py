@@ -145,10 +145,20 @@ class PipelineConfig:
         return cls(**values)
 
     def to_dict(self) -> dict[str, Any]:
-        """The settings as JSON-serialisable data."""
+        """The settings as JSON-serialisable data, as JSON reads them back: the tuples in
+        ``env_kwargs`` (``hidden=("payload_mass", "ambient_temperature")``, a ``(low, high)``
+        range) as lists, so that the settings of a ``config.json`` compare equal to these."""
         data = dataclasses.asdict(self)
         data["decoder_sizes"] = [int(size) for size in self.decoder_sizes]
+        data["env_kwargs"] = _as_json_reads_it(self.env_kwargs)
         return data
+
+    def __eq__(self, other: object) -> bool:
+        """Equal settings, as :meth:`to_dict` gives them: a tuple in ``env_kwargs`` equals the
+        list that JSON reads back, so a config equals itself read back from ``config.json``."""
+        if not isinstance(other, PipelineConfig):
+            return NotImplemented
+        return self.to_dict() == other.to_dict()
 
     def collection_kwargs(self) -> dict[str, Any]:
         """Keyword arguments of ``collect_trajectories`` for the training data."""
@@ -259,6 +269,16 @@ def default_config(
         settings.update(QUICK_OVERRIDES)
     settings.update(env_id=env_id, env_kwargs=env_kwargs or {}, seed=seed)
     return PipelineConfig.from_dict({**settings, **_current_names(overrides or {})})
+
+
+def _as_json_reads_it(value: Any) -> Any:
+    """``value`` with its tuples as lists, in its dicts too (what JSON gives back); the rest
+    as is."""
+    if isinstance(value, Mapping):
+        return {key: _as_json_reads_it(item) for key, item in value.items()}
+    if isinstance(value, tuple | list):
+        return [_as_json_reads_it(item) for item in value]
+    return value
 
 
 def _current_names(settings: Mapping[str, Any]) -> dict[str, Any]:

@@ -24,6 +24,7 @@ from sb3_hiddenparam.io import load_archive
 from sb3_hiddenparam.pipeline import (
     CHECKPOINT_DIR,
     WORLD_MODELS,
+    PipelineConfig,
     RunFolder,
     default_config,
     run_pipeline,
@@ -195,6 +196,28 @@ def test_resume_without_an_unfinished_run_starts_one(tmp_path):
     result = run_pipeline(quick_config(), tmp_path, progress_bar=False, resume=True)
     assert result.stages["collect"] == "collected"
     assert set(result.stages.values()) == {"collected", "fitted"}
+
+
+@pytest.mark.parametrize(
+    ("env_id", "env_kwargs"),
+    [
+        ("HP-UAV-v0", {"hidden": ("payload_mass", "ambient_temperature")}),
+        (ENV_ID, {"hidden_param_range": {"gravity_scale": (0.5, 1.5)}}),
+    ],
+)
+def test_tuples_in_env_kwargs_resume(tmp_path, env_id, env_kwargs):
+    """``config.json`` holds the tuples of ``env_kwargs`` as lists: the settings read back
+    are the same settings (the resume check compares them)."""
+    config = default_config(env_id, quick=True, env_kwargs=env_kwargs)
+    folder = RunFolder(tmp_path)
+    folder.root.mkdir(parents=True)
+    folder.start(config)
+    assert folder.prepare(config, resume=True)
+    saved = json.loads(folder.config.read_text())
+    assert saved == config.to_dict()
+    assert PipelineConfig.from_dict(saved) == config
+    assert config.env_kwargs == env_kwargs  # what the env gets is left as given
+    assert default_config(env_id, quick=True) != config
 
 
 def test_a_new_run_removes_what_an_unfinished_one_left(tmp_path):

@@ -304,6 +304,31 @@ def test_observation_names_come_from_the_env(env_id, env_kwargs, names):
     assert data.observation_names == names
 
 
+@pytest.mark.parametrize(
+    "hidden",
+    [("payload_mass", "ambient_temperature"), ["ambient_temperature", "payload_mass"]],
+    ids=["tuple", "list"],
+)
+def test_both_uav_parameters_hidden(hidden):
+    """Both hidden: two columns, both priors, 13 observation entries; the env kwargs recorded
+    as JSON has them (a list) make the same data again."""
+    data = collect("HP-UAV-v0", n=20, horizon=10, env_kwargs={"hidden": hidden}, seed=0)
+    both = ["payload_mass", "ambient_temperature"]
+    assert list(data.hidden_params.columns) == both
+    assert list(data.metadata["hidden_param_prior"]) == both
+    assert data.metadata["hidden_param_prior"]["payload_mass"] == {
+        "kind": "uniform",
+        "low": 0.0,
+        "high": 0.5,
+    }
+    assert data.metadata["env_kwargs"] == {"hidden": list(hidden)}
+    assert data.obs_dim == 13 and data.observation_names[-1] == "battery"
+    assert data.hidden_params.nunique().tolist() == [20, 20]
+    again = collect("HP-UAV-v0", n=20, horizon=10, env_kwargs=data.metadata["env_kwargs"], seed=0)
+    np.testing.assert_array_equal(again.observations, data.observations)
+    pd.testing.assert_frame_equal(again.hidden_params, data.hidden_params)
+
+
 def test_badly_named_observations_are_refused_before_collecting():
     with pytest.raises(ValueError, match=r"TestBadlyNamed-CartPole-v1: .* expected 4 .* got 2"):
         collect(BADLY_NAMED_ID, n=3, horizon=2)

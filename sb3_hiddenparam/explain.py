@@ -15,13 +15,15 @@ from typing import Any
 
 import pandas as pd
 
+from sb3_hiddenparam.analysis.count import count_for_models
+from sb3_hiddenparam.analysis.disentanglement import disentanglement_scores
 from sb3_hiddenparam.analysis.imagine import (
     check_imagination,
     imagine_for_values,
     plot_imagined_trajectories,
 )
 from sb3_hiddenparam.analysis.maps import maps_for_models, plot_feature_maps
-from sb3_hiddenparam.analysis.probe import FEATURE_SETS, parameter_task
+from sb3_hiddenparam.analysis.probe import FEATURE_SETS, feature_sets, parameter_task
 from sb3_hiddenparam.analysis.state_effects import (
     check_same_training_data,
     convergence,
@@ -54,6 +56,11 @@ EXPLAIN_FILES = (
     "maps.png",
     "maps_scores.csv",
 )
+#: The files the structure stage (count and disentanglement) writes into the report folder.
+STRUCTURE_FILES = ("count.csv", "disentanglement.csv")
+#: Labelled trajectories of the disentanglement scores: collected with seed
+#: ``seed + DISENTANGLEMENT_SEED_OFFSET``.
+DISENTANGLEMENT_SEED_OFFSET = 60_000
 #: Labelled trajectories for the imagined trajectories' memories: this many per value (a
 #: discrete prior) or in all (continuous), collected with seed ``seed + IMAGINE_SEED_OFFSET``.
 IMAGINE_PER_VALUE = 30
@@ -261,6 +268,126 @@ def explain_models(
     return ExplainResult(summary, per_seed, conv, imagination, scores, timings, sections)
 
 
+@dataclass
+class StructureResult:
+    """
+    What :func:`structure_models` produced.
+
+    :param count: :func:`~sb3_hiddenparam.analysis.count.count_for_models`' table
+    :param disentanglement: the scores per feature set (empty for an env with no varying
+        parameter)
+    :param timings: seconds per part
+    :param sections: Markdown lines for the report
+    """
+
+    count: pd.DataFrame
+    disentanglement: pd.DataFrame
+    timings: dict[str, float] = field(default_factory=dict)
+    sections: list[str] = field(default_factory=list)
+
+
+def structure_trajectories(config: PipelineConfig) -> int:
+    """Trajectories of the count and of the disentanglement scores: ``n_train / 5``, within
+    [100, 1000]."""
+    return min(1000, max(100, config.n_train // 5))
+
+
+def structure_models(
+    out_dir: PathLike,
+    config: PipelineConfig,
+    baseline: TimeInvariantWorldModel,
+    time_invariant: TimeInvariantWorldModel,
+    embedder: LatentBisimEmbedder,
+) -> StructureResult:
+    """
+    How many hidden parameters the features show (from no label), and how disentangled they
+    are (against the true values): ``count.csv`` and ``disentanglement.csv`` (the scores of
+    the three feature sets at the last step of fresh labelled trajectories) into ``out_dir``.
+
+    :param out_dir: the report folder
+    :param config: the run's settings
+    :param baseline: the baseline world model
+    :param time_invariant: the time-invariant world model
+    :param embedder: the embedder
+    :return: the tables, timings and the report's Markdown lines
+    """
+    out = Path(out_dir)
+    n = structure_trajectories(config)
+    start = time.perf_counter()
+    count = count_for_models(
+        config.env_id,
+        baseline,
+        time_invariant,
+        embedder,
+        window=max(1, config.horizon // 2),
+        n_trajectories=n,
+        seed=config.seed,
+        env_kwargs=config.env_kwargs,
+    )
+    atomic_write_text(out / "count.csv", count.to_csv(index=False))
+    timings = {"count": time.perf_counter() - start}
+    start = time.perf_counter()
+    collection = {
+        **config.collection_kwargs(),
+        "n_trajectories": n,
+        "seed": config.seed + DISENTANGLEMENT_SEED_OFFSET,
+    }
+    labelled = collect_trajectories(config.env_id, **collection, progress_bar=False)
+    scores = pd.DataFrame()
+    if len(labelled.hidden_params.columns):
+        last = labelled.lengths == labelled.horizon  # the features after every transition
+        features = {
+            name: array[last, -1]
+            for name, array in feature_sets(labelled, baseline, time_invariant, embedder).items()
+        }
+        params = labelled.hidden_params[last].reset_index(drop=True)
+        scores = disentanglement_scores(features, params, seed=config.seed).reset_index()
+    atomic_write_text(out / "disentanglement.csv", scores.to_csv(index=False))
+    timings["disentanglement"] = time.perf_counter() - start
+    sections = _count_lines(count, len(labelled.hidden_params.columns))
+    sections += _disentanglement_lines(scores, list(labelled.hidden_params.columns))
+    return StructureResult(count, scores, timings, sections)
+
+
+def _count_lines(count: pd.DataFrame, n_true: int) -> list[str]:
+    table = count.set_index("features")
+    ours = int(table.loc["Time-Invariant + Embedding", "count"])
+    return [
+        "## How many hidden parameters",
+        "",
+        f"Estimated from the features alone (no label): **{ours}** with Time-Invariant + "
+        f"Embedding (the env reports {n_true}). Two views of each of "
+        f"{int(count['n_trajectories'].iloc[0])} fresh trajectories (the first part and a "
+        "later part, the memory started afresh) share what the hidden parameters set; the "
+        "count is the number of nonlinear coordinates that explain what they share, beyond "
+        "the observation entries that are constant within a trajectory (see the docs' How "
+        "many hidden parameters). TwoNN is scikit-dimension's intrinsic dimension of the "
+        "features at the last step, the naive estimate, for comparison.",
+        "",
+        table.round(2).to_markdown(),
+        "",
+    ]
+
+
+def _disentanglement_lines(scores: pd.DataFrame, parameters: Sequence[str]) -> list[str]:
+    if scores.empty:
+        return []
+    several = len(parameters) > 1
+    return [
+        "## Disentanglement",
+        "",
+        "The three feature sets at the last step of fresh labelled trajectories against the "
+        f"true {', '.join(parameters)} (1 is best): DCI disentanglement, completeness and "
+        "informativeness (held-out R²; gradient-boosted trees), MIG, and how well the axes "
+        "of an unsupervised ICA (or PCA) with one axis per parameter each track one "
+        "parameter (|Spearman| of the matched pairs, and the largest of the others)."
+        + ("" if several else " With one parameter, DCI disentanglement is not defined."),
+        "",
+        scores.set_index("features").round(3).to_markdown(),
+        "",
+    ]
+
+
 def _imagination(
     out: Path,
     config: PipelineConfig,
@@ -314,8 +441,9 @@ def _imagination(
 
 def explain_run(run_dir: PathLike, *, progress_bar: bool = True) -> ExplainResult:
     """
-    ``hp-analyze explain RUN_DIR``: the understanding stage from a finished run's saved models,
-    fitting only what is missing (the stateless models, saved into ``models/``), then
+    ``hp-analyze explain RUN_DIR``: the structure and understanding stages from a finished
+    run's saved models, fitting only what is missing (the stateless models, saved into
+    ``models/``), then
     ``report.md`` and ``report.html`` written again with its sections.
 
     :param run_dir: the report folder of a finished ``hp-analyze run``
@@ -340,10 +468,12 @@ def explain_run(run_dir: PathLike, *, progress_bar: bool = True) -> ExplainResul
     start = time.perf_counter()
     stateless = stateless_models(run, config, baseline, progress_bar=progress_bar)
     fit_s = time.perf_counter() - start
+    structure = structure_models(run, config, baseline, time_invariant, embedder)
     result = explain_models(
         run, config, baseline, time_invariant, embedder, stateless, progress_bar=progress_bar
     )
     result.timings = {"fit_stateless": fit_s, **result.timings}
+    meta["structure_timings_s"] = structure.timings
     meta.setdefault("timings_s", {})
     meta["explain_timings_s"] = result.timings
     atomic_write_text(run / "config.json", json.dumps(meta, indent=2))
@@ -351,7 +481,8 @@ def explain_run(run_dir: PathLike, *, progress_bar: bool = True) -> ExplainResul
     history = pd.read_csv(run / "training_history.csv")
     tasks = report_tasks(meta)
     figure = meta.get("figure", estimation_figure_name(tasks) if tasks else "")
-    write_report(run / "report.md", summary, meta, history, figure, extra=result.sections)
+    sections = structure.sections + result.sections
+    write_report(run / "report.md", summary, meta, history, figure, extra=sections)
     write_html_report(run / "report.md", run / "report.html")
     return result
 

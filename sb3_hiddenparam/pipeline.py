@@ -29,7 +29,13 @@ from sb3_hiddenparam.config import (
 )
 from sb3_hiddenparam.data import TrajectoryDataset
 from sb3_hiddenparam.embedding import LatentBisimEmbedder
-from sb3_hiddenparam.explain import STATELESS_MODEL, ExplainResult, explain_models
+from sb3_hiddenparam.explain import (
+    STATELESS_MODEL,
+    ExplainResult,
+    StructureResult,
+    explain_models,
+    structure_models,
+)
 from sb3_hiddenparam.io import atomic_write_text
 from sb3_hiddenparam.mlp_world_model import MLPWorldModel
 from sb3_hiddenparam.report import (
@@ -193,6 +199,7 @@ class PipelineResult:
     stages: dict[str, str] = field(default_factory=dict)
     stateless: list[MLPWorldModel] = field(default_factory=list)
     understanding: ExplainResult | None = None
+    structure: StructureResult | None = None
 
 
 def run_pipeline(
@@ -211,7 +218,9 @@ def run_pipeline(
     probe. ``out_dir`` receives ``results.csv`` (mean and spread per parameter, feature set
     and step), ``results_per_seed.csv``, ``accuracy.png`` (or ``error.png`` for a continuous
     parameter; ``estimation.png``, a panel per parameter, for several),
-    ``report.md``, ``config.json``, ``training_history.csv`` and ``models/`` (the fitted
+    ``count.csv`` (how many hidden parameters the features show, from no label),
+    ``disentanglement.csv``, ``report.md``, ``config.json``, ``training_history.csv`` and
+    ``models/`` (the fitted
     world models and embedder as safetensors files). While the run goes on, ``checkpoints/``
     holds what it has finished (see :class:`RunFolder`), so that ``resume=True`` continues an
     interrupted (even killed) run with the same settings: it reuses the data and the fitted
@@ -267,6 +276,10 @@ def run_pipeline(
     )
     summary = summarize_estimation(results)
     out.mkdir(parents=True, exist_ok=True)
+    structure = timed(
+        "structure",
+        lambda: structure_models(out, config, baseline, time_invariant, embedder),
+    )
     understanding = None
     if stateless:
         understanding = timed(
@@ -313,10 +326,11 @@ def run_pipeline(
     }
     if len(tasks) == 1:  # as in runs of 0.1, which had one parameter
         meta["parameter"], meta["task"] = next(iter(tasks.items()))
+    meta["structure_timings_s"] = structure.timings
     if understanding is not None:
         meta["explain_timings_s"] = understanding.timings
     atomic_write_text(out / "config.json", json.dumps(meta, indent=2))
-    sections = understanding.sections if understanding is not None else []
+    sections = structure.sections + (understanding.sections if understanding is not None else [])
     write_report(out / "report.md", summary, meta, history, figure, extra=sections)
     write_html_report(out / "report.md", out / "report.html")
     folder.finish()
@@ -332,6 +346,7 @@ def run_pipeline(
         stages,
         stateless,
         understanding,
+        structure,
     )
 
 

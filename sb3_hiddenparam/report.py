@@ -178,6 +178,7 @@ def write_report(
     last_epochs = history.groupby("model").tail(1).set_index("model")
     lines += [*extra]
     timings = dict(meta["timings_s"])
+    timings.update({f"structure: {k}": v for k, v in meta.get("structure_timings_s", {}).items()})
     timings.update({f"explain: {k}": v for k, v in meta.get("explain_timings_s", {}).items()})
     lines += [
         "## Training",

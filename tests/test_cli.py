@@ -344,6 +344,36 @@ def test_quick_run_on_the_other_envs(tmp_path, env_id, env_kwargs, figure, metri
         assert (tmp_path / "models" / f"{name}.safetensors").is_file()
 
 
+def test_quick_run_with_two_hidden_parameters(tmp_path):
+    """HP-UAV-v0 with both parameters hidden: one pair of world models and one embedder,
+    each parameter scored, a panel each, the count and the disentanglement scores."""
+    hidden = '["payload_mass", "ambient_temperature"]'
+    argv = ["run", "--env", "HP-UAV-v0", "--out", str(tmp_path), "--quick", "--no-progress"]
+    code, _, result = run_cli([*argv, "--env-kwargs", f"hidden={hidden}"])
+    assert code == 0
+    names = ["payload_mass", "ambient_temperature"]
+    assert list(dict.fromkeys(result.results["parameter"])) == names
+    summary = pd.read_csv(tmp_path / "results.csv")
+    assert list(dict.fromkeys(summary["parameter"])) == names
+    assert len(summary) == 2 * 3 * (QUICK_OVERRIDES["horizon"] + 1)
+    assert (tmp_path / "estimation.png").read_bytes()[:8] == PNG_MAGIC
+    meta = json.loads((tmp_path / "config.json").read_text())
+    assert list(meta["tasks"]) == names and "parameter" not in meta
+    report = (tmp_path / "report.md").read_text()
+    for name in names:
+        assert f"## Results: {name}" in report and f"## Maps: {name}" in report
+        assert (tmp_path / f"maps_{name}.png").is_file()
+    assert "## How many hidden parameters" in report and "## Disentanglement" in report
+    count = pd.read_csv(tmp_path / "count.csv")
+    assert list(count["features"]) == list(FEATURE_SETS)
+    scores = pd.read_csv(tmp_path / "disentanglement.csv")
+    assert scores["dci_disentanglement"].notna().all()  # defined for two parameters
+    effects = pd.read_csv(tmp_path / "state_effects.csv")
+    assert {"all"} < set(effects["group"])
+    assert any(g.startswith("payload_mass ") for g in effects["group"])
+    assert any(g.startswith("ambient_temperature ") for g in effects["group"])
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize(
     ("env_id", "env_kwargs"),

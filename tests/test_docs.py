@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from sb3_hiddenparam.explain import EXPLAIN_FILES
+from sb3_hiddenparam.explain import EXPLAIN_FILES, STRUCTURE_FILES
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
@@ -26,6 +26,7 @@ REPORT_OUTPUTS = {
     "results_per_seed.csv",
     "accuracy.png",
     "error.png",
+    "estimation.png",
     "report.md",
     "config.json",
     "training_history.csv",
@@ -36,6 +37,7 @@ REPORT_OUTPUTS = {
     "mlp_world_model_seed0.safetensors",
     "mlp_world_model_seed1.safetensors",
     *EXPLAIN_FILES,
+    *STRUCTURE_FILES,
 }
 #: Paths in other projects' repositories that the docs cite (e.g. "like Gymnasium's
 #: `box2d/car_dynamics.py`"); add one here only if it is not meant to be a path of ours.
@@ -221,7 +223,9 @@ def test_report_page_lists_every_file_the_pipeline_writes(tmp_path):
             inner = re.findall(r"`(\w+\.\w+)`", row[1])
             documented.update(folder + name for name in inner)
     assert written - documented == set(), "docs/report.md does not list these files"
-    assert documented - written <= {"error.png"}, "docs/report.md lists files not written"
+    # the other figure names: a continuous parameter's, several parameters' (not this run's)
+    others = {"error.png", "estimation.png", "maps_<parameter>.png"}
+    assert documented - written <= others, "docs/report.md lists files not written"
 
 
 def test_env_pages_cover_every_registered_env(tmp_path):

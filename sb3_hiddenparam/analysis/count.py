@@ -1,0 +1,309 @@
+"""
+How many hidden parameters: an estimate from unlabelled trajectory features alone.
+
+A hidden parameter is constant within a trajectory and varies between trajectories. So the
+features of the *first* part of a trajectory and of a *later* part (with a gap between them,
+the memory started afresh) share what the parameters set, and differ by what the states
+visited set (the noise of the estimate). The count works on those two views of each
+trajectory:
+
+1. **Signal directions.** With ``m`` the mean of the two views and ``d`` half their
+   difference, the generalised eigenvalues of ``Cov(m)`` against ``Cov(d)`` are
+   signal-to-noise ratios, one per direction (1 where the two views share nothing). The
+   directions with a ratio above ``snr_threshold`` hold the trajectory constants; an env with
+   no varying parameter has none, and the count is 0. The coordinates ``y`` of ``m`` on them
+   have unit noise variance.
+2. **Observed constants** (observation entries that never change within any trajectory,
+   e.g. a visible parameter or a target position) are trajectory constants too, but not
+   hidden ones: the features may encode them. Their part of ``y`` is taken as given.
+3. **Nonlinear count.** One parameter traces a curve through several directions, so the
+   directions are not the count. The principal directions ``u`` of what the observed
+   constants leave of ``y`` are added one at a time as regressors (with the constants) of a
+   k-nearest-neighbour regression of ``y`` (cross-validated); the count is the smallest ``k``
+   after which no direction of ``y`` keeps a residual variance above both
+   ``snr_threshold`` (noise units) and ``relative_threshold`` times the residual before the
+   first one (what a one-parameter curve leaves is a small fraction: the noise of the
+   regressors carried through the curve).
+
+The obvious alternative, an intrinsic-dimension estimator (scikit-dimension's TwoNN) on the
+features at the last step, is reported beside it: at the scale of nearest neighbours it
+measures the noise, not the parameters (see the docs' "How many hidden parameters").
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from scipy.linalg import eigh
+from sklearn.model_selection import KFold, cross_val_predict
+from sklearn.neighbors import KNeighborsRegressor
+
+from sb3_hiddenparam.analysis.probe import feature_sets, training_policy
+from sb3_hiddenparam.collect import collect_trajectories
+from sb3_hiddenparam.common import check_int
+from sb3_hiddenparam.data import TrajectoryDataset
+from sb3_hiddenparam.embedding import LatentBisimEmbedder
+from sb3_hiddenparam.world_model import TimeInvariantWorldModel
+
+__all__ = [
+    "COUNT_COLUMNS",
+    "ParameterCount",
+    "count_for_models",
+    "count_hidden_parameters",
+    "observed_constants",
+    "split_views",
+    "twonn_dimension",
+]
+
+#: The trajectories of the count are collected with seed ``seed + COUNT_SEED_OFFSET``.
+COUNT_SEED_OFFSET = 50_000
+#: Columns of :func:`count_for_models`' table.
+COUNT_COLUMNS = (
+    "features",
+    "count",
+    "n_signal_directions",
+    "top_snr",
+    "n_observed_constants",
+    "twonn_dimension",
+    "n_trajectories",
+)
+
+
+@dataclass
+class ParameterCount:
+    """
+    What :func:`count_hidden_parameters` found.
+
+    :param count: the estimated number of hidden parameters
+    :param snr: signal-to-noise ratio per direction of the features, largest first
+    :param n_signal_directions: directions with a ratio above the threshold
+    :param residual_variance: per ``k`` tried (0, 1, ...), the largest residual variance of a
+        signal direction (noise units) after regressing on the observed constants and ``k``
+        coordinates
+    :param n_observed_constants: observation entries constant within every trajectory
+    """
+
+    count: int
+    snr: np.ndarray
+    n_signal_directions: int
+    residual_variance: list[float]
+    n_observed_constants: int
+
+
+def split_views(
+    data: TrajectoryDataset, window: int, gap: int
+) -> tuple[TrajectoryDataset, TrajectoryDataset, np.ndarray]:
+    """
+    The two views of each trajectory that lasts ``2 * window + gap`` transitions: transitions
+    ``[0, window)`` and ``[window + gap, 2 * window + gap)``, each a trajectory of its own.
+
+    :param data: trajectories of at least ``2 * window + gap`` transitions (shorter ones,
+        e.g. ended by a crash, are left out)
+    :param window: transitions per view
+    :param gap: transitions between the views (so that the second does not start where the
+        first ended)
+    :return: ``(first, second, kept)``: the views, and the indices of the trajectories kept
+    :raises ValueError: if fewer than 20 trajectories last long enough
+    """
+    window = check_int(window, "window", low=1)
+    gap = check_int(gap, "gap", low=0)
+    total = 2 * window + gap
+    kept = np.flatnonzero(data.lengths >= total)
+    if len(kept) < 20:
+        raise ValueError(
+            f"the count needs at least 20 trajectories of {total} transitions (2 * window + "
+            f"gap), got {len(kept)} of {len(data)} (horizon {data.horizon})"
+        )
+
+    def view(start: int) -> TrajectoryDataset:
+        return TrajectoryDataset(
+            data.observations[kept, start : start + window + 1],
+            data.actions[kept, start : start + window],
+            data.hidden_params.iloc[kept].reset_index(drop=True),
+            np.full(len(kept), window),
+            observation_space=data.observation_space,
+            action_space=data.action_space,
+            metadata=data.metadata,
+            observation_names=data.observation_names,
+        )
+
+    return view(0), view(window + gap), kept
+
+
+def observed_constants(data: TrajectoryDataset) -> np.ndarray:
+    """
+    The observation entries that never change within a trajectory but differ between
+    trajectories (a visible parameter, a target), one row per trajectory.
+
+    :param data: the trajectories
+    :return: ``(N, C)`` their values at the first step (``C`` may be 0)
+    """
+    change = np.abs(np.diff(data.observations, axis=1))
+    change[~data.transition_mask] = 0
+    first = data.observations[:, 0]
+    constant = (change.max(axis=(0, 1)) == 0) & (first.std(axis=0) > 0)
+    return first[:, constant].astype(np.float64)
+
+
+def count_hidden_parameters(
+    first: Any,
+    second: Any,
+    constants: Any | None = None,
+    *,
+    snr_threshold: float = 20.0,
+    relative_threshold: float = 0.1,
+    n_neighbors: int = 15,
+    seed: int = 0,
+) -> ParameterCount:
+    """
+    The number of hidden parameters that two views of the same trajectories share (see the
+    module docstring for the method).
+
+    :param first: ``(N, D)`` features of the first view of each trajectory
+    :param second: ``(N, D)`` features of the second view (same trajectories, same order)
+    :param constants: ``(N, C)`` observed trajectory constants (:func:`observed_constants`)
+    :param snr_threshold: signal-to-noise ratio above which a direction holds a trajectory
+        constant, and residual variance (noise units) above which one is left unexplained
+    :param relative_threshold: a residual counts only above this fraction of the residual
+        with no hidden coordinate
+    :param n_neighbors: k of the nearest-neighbour regressions
+    :param seed: the folds of the cross-validation
+    :return: the count and what it was read from
+    """
+    a = _matrix(first, "first")
+    b = _matrix(second, "second")
+    if a.shape != b.shape:
+        raise ValueError(
+            f"first and second must be the same trajectories' features, shapes {a.shape} and "
+            f"{b.shape}"
+        )
+    c = np.zeros((len(a), 0)) if constants is None else _matrix(constants, "constants", 0)
+    if len(c) != len(a):
+        raise ValueError(f"constants must have one row per trajectory ({len(a)}), got {len(c)}")
+    n_neighbors = check_int(n_neighbors, "n_neighbors", low=1, high=len(a) // 5)
+    if not (snr_threshold > 1 and 0 <= relative_threshold < 1):
+        raise ValueError(
+            "snr_threshold must be > 1 and relative_threshold in [0, 1), got "
+            f"{snr_threshold!r} and {relative_threshold!r}"
+        )
+    mean, half_difference = (a + b) / 2, (a - b) / 2
+    noise = np.cov(half_difference, rowvar=False).reshape(a.shape[1], a.shape[1])
+    noise += 1e-6 * max(np.trace(noise), 1e-12) / len(noise) * np.eye(len(noise))
+    signal = np.cov(mean, rowvar=False).reshape(a.shape[1], a.shape[1])
+    snr, vectors = eigh(signal, noise)  # vectors.T @ noise @ vectors = identity
+    order = np.argsort(snr)[::-1]
+    snr, vectors = snr[order], vectors[:, order]
+    strong = snr > snr_threshold
+    y = (mean - mean.mean(axis=0)) @ vectors[:, strong]
+    if not strong.any():
+        return ParameterCount(0, snr, 0, [], c.shape[1])
+    folds = KFold(5, shuffle=True, random_state=seed)
+
+    def residual(regressors: np.ndarray) -> np.ndarray:
+        if regressors.shape[1] == 0:
+            return y - y.mean(axis=0)
+        x = (regressors - regressors.mean(axis=0)) / (regressors.std(axis=0) + 1e-12)
+        model = KNeighborsRegressor(n_neighbors=n_neighbors)
+        return y - cross_val_predict(model, x, y, cv=folds)
+
+    left = residual(c)
+    variances, directions = np.linalg.eigh(np.atleast_2d(np.cov(left, rowvar=False)))
+    keep = np.argsort(variances)[::-1]
+    u = left @ directions[:, keep[variances[keep] > snr_threshold]]
+    tried: list[float] = []
+    for k in range(u.shape[1] + 1):
+        worst = float(residual(np.c_[c, u[:, :k]]).var(axis=0).max()) if k < u.shape[1] else 0.0
+        tried.append(worst)
+        if worst <= max(snr_threshold, relative_threshold * tried[0]):
+            break
+    return ParameterCount(k, snr, int(strong.sum()), tried, c.shape[1])
+
+
+def twonn_dimension(features: Any) -> float:
+    """
+    The intrinsic dimension of ``(N, D)`` features by scikit-dimension's TwoNN: the naive
+    alternative to :func:`count_hidden_parameters` (it sees the noise as dimensions).
+    """
+    import skdim
+
+    return float(skdim.id.TwoNN().fit(_matrix(features, "features")).dimension_)
+
+
+def _matrix(value: Any, name: str, min_columns: int = 1) -> np.ndarray:
+    array = np.asarray(value, dtype=np.float64)
+    if array.ndim != 2 or array.shape[1] < min_columns or len(array) < 20:
+        raise ValueError(
+            f"{name} must be an (N, D) array with N >= 20 trajectories and D >= {min_columns}, "
+            f"got shape {array.shape}"
+        )
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{name} must hold finite numbers")
+    return array
+
+
+def count_for_models(
+    env_id: str,
+    baseline: TimeInvariantWorldModel,
+    time_invariant: TimeInvariantWorldModel,
+    embedder: LatentBisimEmbedder,
+    *,
+    window: int,
+    gap: int | None = None,
+    n_trajectories: int = 1000,
+    seed: int = 0,
+    env_kwargs: dict[str, Any] | None = None,
+    **count_kwargs: Any,
+) -> pd.DataFrame:
+    """
+    The count of hidden parameters from each of the three feature sets, on fresh
+    trajectories of ``2 * window + gap`` transitions collected as the world models' training
+    data was (policy; seed ``seed + COUNT_SEED_OFFSET``). No label is read.
+
+    :param env_id: the env
+    :param baseline: the baseline world model
+    :param time_invariant: the time-invariant world model
+    :param embedder: its embedder
+    :param window: transitions per view (e.g. half the training horizon)
+    :param gap: transitions between the views (default: ``window``)
+    :param n_trajectories: trajectories to collect
+    :param seed: the seed (offset as above)
+    :param env_kwargs: env keyword arguments (default: the training data's)
+    :param count_kwargs: settings of :func:`count_hidden_parameters`
+    :return: one row per feature set, :data:`COUNT_COLUMNS`
+    """
+    window = check_int(window, "window", low=1)
+    gap = window if gap is None else check_int(gap, "gap", low=0)
+    facts = baseline.data_metadata_ or {}
+    policy, hold = training_policy(baseline, time_invariant)
+    data = collect_trajectories(
+        env_id,
+        check_int(n_trajectories, "n_trajectories", low=20),
+        2 * window + gap,
+        policy=policy,
+        seed=check_int(seed, "seed", low=0) + COUNT_SEED_OFFSET,
+        env_kwargs=env_kwargs if env_kwargs is not None else facts.get("env_kwargs"),
+        hold_probability=hold,
+        progress_bar=False,
+    )
+    first, second, kept = split_views(data, window, gap)
+    constants = observed_constants(data)[kept]
+    views = [feature_sets(view, baseline, time_invariant, embedder) for view in (first, second)]
+    rows = []
+    for name in views[0]:
+        a, b = views[0][name][:, -1], views[1][name][:, -1]
+        found = count_hidden_parameters(a, b, constants, seed=seed, **count_kwargs)
+        rows.append(
+            {
+                "features": name,
+                "count": found.count,
+                "n_signal_directions": found.n_signal_directions,
+                "top_snr": float(found.snr[0]),
+                "n_observed_constants": found.n_observed_constants,
+                "twonn_dimension": twonn_dimension(a),
+                "n_trajectories": len(kept),
+            }
+        )
+    return pd.DataFrame(rows, columns=list(COUNT_COLUMNS))

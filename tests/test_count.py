@@ -1,0 +1,131 @@
+"""The count of hidden parameters (``sb3_hiddenparam.analysis.count``) on features whose
+answer is known, and its data plumbing."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from sb3_hiddenparam.analysis.count import (
+    count_hidden_parameters,
+    observed_constants,
+    split_views,
+)
+from sb3_hiddenparam.data import TrajectoryDataset
+
+N, D = 800, 10
+
+
+def views(signal, noise=0.3, seed=0, strength=None):
+    """Two views: the same ``signal`` (N, k) through a fixed nonlinear map into D
+    dimensions, each view with its own noise; each parameter's weights have norm 2 (times
+    ``strength[i]``)."""
+    rng = np.random.default_rng(seed)
+    k = signal.shape[1]
+    weights = rng.normal(size=(k, D))
+    weights *= 2 / np.linalg.norm(weights, axis=1, keepdims=True)
+    if strength is not None:
+        weights *= np.asarray(strength, dtype=float)[:, None]
+    shift = rng.normal(size=D)
+
+    def embed(s):
+        z = s @ weights
+        return np.tanh(z + shift) * 3 + 0.3 * z**2
+
+    clean = embed(signal) if k else np.zeros((len(signal), D))
+    return (
+        clean + noise * rng.normal(size=(len(signal), D)),
+        clean + noise * rng.normal(size=(len(signal), D)),
+    )
+
+
+def test_no_shared_signal_counts_zero():
+    a, b = views(np.zeros((N, 0)))
+    found = count_hidden_parameters(a, b)
+    assert found.count == 0 and found.n_signal_directions == 0
+    assert found.snr.max() < 2  # independent views: ratios near 1
+
+
+@pytest.mark.parametrize("k", [1, 2, 3])
+def test_continuous_parameters_through_a_curved_map(k):
+    rng = np.random.default_rng(k)
+    a, b = views(rng.uniform(-1, 1, size=(N, k)), seed=k)
+    found = count_hidden_parameters(a, b)
+    assert found.count == k, found
+    # a curved map of one parameter holds more than one signal direction: the count is not
+    # the number of directions
+    if k == 1:
+        assert found.n_signal_directions >= 1
+
+
+def test_a_parameter_with_a_small_effect_is_not_counted():
+    """The documented limit: a second parameter counts only where its effect exceeds
+    snr_threshold noise units (and relative_threshold of the first's)."""
+    rng = np.random.default_rng(6)
+    a, b = views(rng.uniform(-1, 1, size=(N, 2)), seed=6, strength=[1.0, 0.2])
+    assert count_hidden_parameters(a, b).count == 1
+    assert count_hidden_parameters(a, b, relative_threshold=0.0, snr_threshold=3).count == 2
+
+
+def test_a_discrete_parameter_counts_one():
+    values = np.random.default_rng(3).choice([0.5, 0.75, 1.0], size=(N, 1))
+    a, b = views(values, seed=3, noise=0.1)
+    assert count_hidden_parameters(a, b).count == 1
+
+
+def test_observed_constants_are_not_counted():
+    """Features that encode a visible trajectory constant besides one hidden parameter:
+    two without the constant, one with it."""
+    rng = np.random.default_rng(4)
+    hidden, visible = rng.uniform(-1, 1, size=(N, 1)), rng.uniform(-1, 1, size=(N, 1))
+    a, b = views(np.c_[hidden, visible], seed=4)
+    assert count_hidden_parameters(a, b).count == 2
+    assert count_hidden_parameters(a, b, visible).count == 1
+
+
+def test_the_count_is_seeded():
+    a, b = views(np.random.default_rng(5).uniform(size=(N, 2)), seed=5)
+    first = count_hidden_parameters(a, b, seed=1)
+    again = count_hidden_parameters(a, b, seed=1)
+    assert first.residual_variance == again.residual_variance
+
+
+@pytest.mark.parametrize(
+    ("call", "match"),
+    [
+        (lambda a, b: count_hidden_parameters(a, b[:-1]), "the same trajectories"),
+        (lambda a, b: count_hidden_parameters(a[:, 0], b), r"first must be an \(N, D\) array"),
+        (lambda a, b: count_hidden_parameters(a[:5], b[:5]), "N >= 20"),
+        (lambda a, b: count_hidden_parameters(a, b, np.zeros((30, 1))), "one row per"),
+        (lambda a, b: count_hidden_parameters(a, b, snr_threshold=1), "snr_threshold"),
+        (lambda a, b: count_hidden_parameters(a * np.nan, b), "finite"),
+    ],
+)
+def test_bad_input(call, match):
+    a, b = views(np.zeros((N, 0)))
+    with pytest.raises(ValueError, match=match):
+        call(a, b)
+
+
+def test_split_views_and_observed_constants():
+    rng = np.random.default_rng(0)
+    observations = rng.normal(size=(30, 13, 3)).astype(np.float32)
+    observations[:, :, 2] = np.arange(30)[:, None]  # constant within each trajectory
+    lengths = np.full(30, 12)
+    lengths[0] = 5  # too short for two views: left out
+    observations[0, 6:] = observations[0, 5]  # padding repeats the last observation
+    data = TrajectoryDataset(
+        observations,
+        rng.normal(size=(30, 12, 2)).astype(np.float32),
+        pd.DataFrame({"p": rng.uniform(size=30)}),
+        lengths,
+    )
+    first, second, kept = split_views(data, window=4, gap=2)
+    assert list(kept) == list(range(1, 30))
+    assert first.observations.shape == (29, 5, 3) and second.observations.shape == (29, 5, 3)
+    np.testing.assert_array_equal(second.observations, data.observations[1:, 6:11])
+    np.testing.assert_array_equal(second.actions, data.actions[1:, 6:10])
+    constants = observed_constants(data)
+    assert constants.shape == (30, 1)
+    np.testing.assert_array_equal(constants[:, 0], np.arange(30))
+    with pytest.raises(ValueError, match="at least 20 trajectories of 13 transitions"):
+        split_views(data, window=6, gap=1)

@@ -223,6 +223,18 @@ case(
     "the data carry no prior for hidden parameter 'gravity_scale'",
 )
 case(
+    "parameter_task.one-value",
+    lambda e: parameter_task({"g": {"kind": "discrete", "values": [1.0]}}, "g"),
+    ValueError,
+    r"hidden parameter 'g' has a prior with one value only .* it does not vary",
+)
+case(
+    "parameter_task.empty-range",
+    lambda e: parameter_task({"g": {"kind": "uniform", "low": 2.0, "high": 2.0}}, "g"),
+    ValueError,
+    "hidden parameter 'g' has a prior with one value only",
+)
+case(
     "parameter_task.unknown-kind",
     lambda e: parameter_task({"g": {"kind": "beta"}}, "g"),
     ValueError,

@@ -409,3 +409,38 @@ def test_default_num_envs_follows_the_vector_env():
         "HP-Pusher-v0", 300, 3, seed=0, num_envs=256, progress_bar=False
     )
     np.testing.assert_array_equal(data.observations, explicit.observations)
+
+
+class _DriftingParams(gym.Wrapper):
+    """HP-MountainCar-v0 whose info['hidden_params'] changes at step 3 (breaks the contract)."""
+
+    def __init__(self, drop: bool = False):
+        super().__init__(gym.make("HP-MountainCar-v0"))
+        self.drop, self.t = drop, 0
+        self.hidden_param_prior = self.env.unwrapped.hidden_param_prior
+
+    def reset(self, **kwargs):
+        self.t = 0
+        return self.env.reset(**kwargs)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self.t += 1
+        if self.t == 3:
+            info = {"hidden_params": {}} if self.drop else {"hidden_params": {"gravity_scale": 9.0}}
+        return obs, reward, terminated, truncated, info
+
+
+@pytest.mark.parametrize(
+    ("drop", "match"),
+    [
+        (False, r"changed hidden parameter 'gravity_scale' within an episode: .* at step 3"),
+        (True, r"reports hidden parameters \['gravity_scale'\] at reset but \[\] at step 3"),
+    ],
+)
+def test_hidden_params_that_change_within_an_episode_are_refused(drop, match):
+    env_id = f"test/DriftingParams{int(drop)}-v0"
+    if env_id not in registry:
+        register(id=env_id, entry_point=lambda drop=drop: _DriftingParams(drop))
+    with pytest.raises(ValueError, match=match):
+        collect_trajectories(env_id, 4, 5, seed=0, num_envs=2, progress_bar=False)

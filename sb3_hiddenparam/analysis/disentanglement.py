@@ -594,7 +594,8 @@ def _regressor(regressor: str | Any, seed: int) -> Any:
 
 def _importances(model: Any) -> np.ndarray:
     if hasattr(model, "feature_importances_"):
-        return np.asarray(model.feature_importances_, dtype=np.float64)
+        # trees' importances are sums of impurity decreases: rounding can leave -1e-17
+        return np.clip(np.asarray(model.feature_importances_, dtype=np.float64), 0, None)
     if hasattr(model, "coef_"):
         return np.abs(np.asarray(model.coef_, dtype=np.float64)).ravel()
     raise TypeError(

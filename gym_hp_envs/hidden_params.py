@@ -191,6 +191,37 @@ class HiddenParamPrior:
         :return: the prior.
         :raises ValueError: on an unknown name, a name given in both kwargs, or invalid values.
         """
+        return cls._from_kwargs(defaults, _check_discrete, hidden_param_values, hidden_param_range)
+
+    @classmethod
+    def from_range_kwargs(
+        cls,
+        default_ranges: Mapping[str, tuple[float, float]],
+        hidden_param_values: Mapping[str, Sequence[float]] | None = None,
+        hidden_param_range: Mapping[str, tuple[float, float]] | None = None,
+    ) -> HiddenParamPrior:
+        """As :meth:`from_kwargs`, for an environment whose defaults are continuous ranges.
+
+        :param default_ranges: the default ``(low, high)`` ranges; its keys are the known
+            parameter names, in draw order (none: an empty prior).
+        :param hidden_param_values: discrete sets that replace the defaults, by name.
+        :param hidden_param_range: continuous ranges that replace the defaults, by name.
+        :return: the prior.
+        :raises ValueError: as :meth:`from_kwargs`.
+        """
+        return cls._from_kwargs(
+            default_ranges, _check_range, hidden_param_values, hidden_param_range
+        )
+
+    @classmethod
+    def _from_kwargs(
+        cls,
+        defaults: Mapping[str, Any],
+        check_default: Callable[[str, Any], _Param],
+        hidden_param_values: Mapping[str, Sequence[float]] | None,
+        hidden_param_range: Mapping[str, tuple[float, float]] | None,
+    ) -> HiddenParamPrior:
+        """:meth:`from_kwargs` with ``check_default`` validating each default."""
         defaults = _check_mapping("defaults", defaults)
         values = _check_mapping(
             "hidden_param_values", {} if hidden_param_values is None else hidden_param_values
@@ -219,7 +250,7 @@ class HiddenParamPrior:
             elif name in ranges:
                 params[name] = _check_range(f"hidden_param_range[{name!r}]", ranges[name])
             else:
-                params[name] = _check_discrete(f"defaults[{name!r}]", defaults[name])
+                params[name] = check_default(f"defaults[{name!r}]", defaults[name])
         return cls._from_params(params, known)
 
     @property

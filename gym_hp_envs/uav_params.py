@@ -97,18 +97,9 @@ def build_priors(
         the full prior and the visible prior is empty (``HiddenParamPrior()``).
     """
     hidden_names, visible_name = check_hidden(hidden)
-    values = {} if hidden_param_values is None else hidden_param_values
-    ranges = {} if hidden_param_range is None else hidden_param_range
-    if isinstance(values, Mapping) and isinstance(ranges, Mapping):
-        # the defaults are ranges, which HiddenParamPrior.from_kwargs cannot take as defaults
-        defaults = {
-            name: bounds
-            for name, bounds in default_ranges.items()
-            if name not in values and name not in ranges
-        }
-        ranges = {**defaults, **ranges}
-    placeholder = {name: [bounds[0]] for name, bounds in default_ranges.items()}
-    full = HiddenParamPrior.from_kwargs(placeholder, values, ranges)
+    full = HiddenParamPrior.from_range_kwargs(
+        default_ranges, hidden_param_values, hidden_param_range
+    )
     for name in PARAM_NAMES:
         kind = "hidden_param_values" if full.kind(name) == "discrete" else "hidden_param_range"
         _check_limits(name, f"{kind}[{name!r}]", *full.bounds(name))

@@ -372,3 +372,36 @@ def test_next_step_autoreset_bookkeeping():
     reward, terminated, truncated = envs.step([False, False, False])  # 1 and 2 restart
     assert reward.tolist() == [1, 0, 0] and not truncated.any()
     assert envs.steps.tolist() == [1, 0, 0] and np.all(envs.mass <= 1)
+
+
+def test_range_defaults():
+    ranges = {"mass": (0.2, 1.0), "friction": (0.05, 0.4)}
+    prior = HiddenParamPrior.from_range_kwargs(ranges)
+    assert prior.names == ("mass", "friction") and not prior.is_discrete
+    assert prior.bounds("friction") == (0.05, 0.4)
+    prior = HiddenParamPrior.from_range_kwargs(
+        ranges, hidden_param_values={"mass": [0.5]}, hidden_param_range={"friction": (0, 1)}
+    )
+    assert prior.kind("mass") == "discrete" and prior.bounds("friction") == (0.0, 1.0)
+    assert prior.names == ("mass", "friction")  # the defaults' order
+    with pytest.raises(ValueError, match=r"hidden_param_range has unknown.*'volume'"):
+        HiddenParamPrior.from_range_kwargs(ranges, hidden_param_range={"volume": (0, 1)})
+    with pytest.raises(ValueError, match="in both"):
+        HiddenParamPrior.from_range_kwargs(
+            ranges, hidden_param_values={"mass": [1.0]}, hidden_param_range={"mass": (0, 1)}
+        )
+    with pytest.raises(ValueError, match=r"defaults\['mass'\].*low <= high"):
+        HiddenParamPrior.from_range_kwargs({"mass": (1.0, 0.0)})
+
+
+def test_empty_prior():
+    """An env whose parameters are all fixed (e.g. HP-PuckPush-v0 with hidden=())."""
+    rng = np.random.default_rng(0)
+    for prior in (HiddenParamPrior(), HiddenParamPrior.from_range_kwargs({})):
+        assert prior.names == () and prior.is_discrete and prior.to_dict() == {}
+        assert prior.sample(rng) == {} and prior.sample_batch(rng, 3) == {}
+        assert prior.draw(rng, {"hidden_params": {}}) == {} and prior.draw_batch(rng, 2) == {}
+        assert HiddenParamPrior.from_dict(prior.to_dict()) == prior
+        assert repr(prior) == "HiddenParamPrior()"
+        with pytest.raises(ValueError, match=r"unknown hidden parameter\(s\) \['mass'\]"):
+            prior.draw(rng, {"hidden_params": {"mass": 1.0}})

@@ -474,12 +474,7 @@ class HPUAVEnv(_UAVSetup, Env):
             return None
         if self._state is None:
             raise ResetNeeded("Cannot call render() before reset(); call env.reset() first.")
-        frame = self._draw(self._state, self._target, 0)
-        if self.render_mode == "human":
-            assert self._renderer is not None
-            self._renderer.show()
-            return None
-        return frame
+        return self._present(self._draw(self._state, self._target, 0))
 
     def close(self) -> None:
         """Close the render window, if any."""

@@ -24,8 +24,9 @@ from collections.abc import Collection, Mapping
 from typing import Any
 
 import numpy as np
-from gymnasium.error import DependencyNotInstalled
 
+from gym_hp_envs.pygame_canvas import CanvasRenderingMixin, PygameCanvas
+from gym_hp_envs.pygame_canvas import import_pygame as _pygame
 from gym_hp_envs.uav_dynamics import AREA_RADIUS, DATA_BAND, Z_LIMIT
 
 __all__ = ["FRAME_SHAPE", "TRAIL_LENGTH", "UAVRenderer", "UAVRenderingMixin"]
@@ -57,17 +58,6 @@ _TOP_HALF = 80.0  # m: the top view shows [-80, 80] m around the target centre
 _SIDE_RANGE = 110.0  # m of horizontal distance shown in the side view
 
 
-def _pygame() -> Any:
-    """Import pygame, or raise Gymnasium's error saying how to install it."""
-    try:
-        import pygame
-    except ImportError as e:  # pragma: no cover - pygame is a dependency
-        raise DependencyNotInstalled(
-            'pygame is not installed, run `pip install "gymnasium[classic_control]"`'
-        ) from e
-    return pygame
-
-
 def _collecting(state: np.ndarray) -> bool:
     """Whether the vehicle is in the collection zone (as the env's reward)."""
     x, y, z = state[:3]
@@ -79,7 +69,7 @@ def _format(name: str, value: float) -> str:
     return f"{name} = {value:.3f} {unit}" if unit == "kg" else f"{name} = {value:.1f} {unit}"
 
 
-class UAVRenderer:
+class UAVRenderer(PygameCanvas):
     """Draws HP-UAV-v0 frames; a window for ``"human"``, an offscreen surface otherwise.
 
     :param render_mode: ``"human"`` or ``"rgb_array"``.
@@ -87,20 +77,11 @@ class UAVRenderer:
     """
 
     def __init__(self, render_mode: str, fps: int) -> None:
+        super().__init__(render_mode, (WIDTH, HEIGHT), "HP-UAV-v0", fps)
         pygame = _pygame()
         pygame.font.init()
-        self.render_mode = render_mode
-        self.fps = fps
         self._font = pygame.font.Font(None, 20)
         self._small = pygame.font.Font(None, 17)
-        self._surface = pygame.Surface((WIDTH, HEIGHT))
-        self._window: Any = None
-        self._clock: Any = None
-        if render_mode == "human":
-            pygame.display.init()
-            pygame.display.set_caption("HP-UAV-v0")
-            self._window = pygame.display.set_mode((WIDTH, HEIGHT))
-            self._clock = pygame.time.Clock()
 
     # ------------------------------------------------------------------ drawing
     def draw(
@@ -129,7 +110,7 @@ class UAVRenderer:
         self._draw_top(surface, state, launch, trail)
         self._draw_side(surface, state, trail)
         self._draw_info(surface, state, params, hidden)
-        return np.transpose(np.array(pygame.surfarray.pixels3d(surface)), axes=(1, 0, 2))
+        return self.pixels()
 
     def _text(
         self,
@@ -239,24 +220,8 @@ class UAVRenderer:
             speed = float(np.linalg.norm(state[6:9]))
             self._text(surface, f"speed {speed:.1f} m/s", (left + 8, row))
 
-    # ------------------------------------------------------------------ output
-    def show(self) -> None:
-        """Show the last drawn picture in the window, at ``fps``."""
-        pygame = _pygame()
-        assert self._window is not None, "show() needs render_mode='human'"
-        pygame.event.pump()
-        self._window.blit(self._surface, (0, 0))
-        pygame.display.flip()
-        self._clock.tick(self.fps)
 
-    def close(self) -> None:
-        """Close the window, if any."""
-        if self._window is not None:
-            _pygame().display.quit()
-            self._window = None
-
-
-class UAVRenderingMixin:
+class UAVRenderingMixin(CanvasRenderingMixin):
     """The env side of the rendering, for a batch of ``n`` vehicles (a single env: one).
 
     Keeps each vehicle's recent track (only when rendering) and a lazily built
@@ -300,22 +265,13 @@ class UAVRenderingMixin:
         :param target: the target centres in the world frame ``(2, n)``.
         :param i: the vehicle.
         """
-        if self._renderer is None:
-            assert self.render_mode is not None
-            self._renderer = UAVRenderer(self.render_mode, self.metadata["render_fps"])
         trail = np.array(self._trails[i]).reshape(-1, 3)
         params = {name: float(values[i]) for name, values in self._params.items()}
         # the launch point is the world origin: -target in the mission frame
-        return self._renderer.draw(
+        return self._canvas().draw(
             state[:, i], -target[:, i], trail, params, self.hidden_param_names
         )
 
-    def _close_renderer(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
-
-    def __getstate__(self) -> dict[str, Any]:
-        state = self.__dict__.copy()
-        state["_renderer"] = None  # pygame surfaces: rebuilt at the next render()
-        return state
+    def _make_renderer(self) -> UAVRenderer:
+        assert self.render_mode is not None
+        return UAVRenderer(self.render_mode, self.metadata["render_fps"])

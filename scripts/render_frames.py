@@ -26,6 +26,7 @@ import gym_hp_envs  # noqa: F401  (registers the HP-* ids)
 FRAMES = [
     ("HP-MountainCar-v0", 60, 1),
     ("HP-Pusher-v0", 25, 2),
+    ("HP-PuckPush-v0", 3, 1),
     ("HP-UAV-v0", 180, 4),
     ("HP-UAVHover-v0", 150, 4),
 ]

@@ -43,6 +43,7 @@ ENV_IDS = registered_env_ids()
 #: Env-specific constructor kwargs, each tested like the defaults (an env not listed: none).
 EXTRA_KWARGS = {
     "HP-MountainCar-v0": [{"start_distribution": "classic"}],
+    "HP-PuckPush-v0": [{"hidden": ("puck_mass",)}],
     "HP-UAV-v0": [
         {"hidden": "ambient_temperature"},
         {"hidden": ("payload_mass", "ambient_temperature")},
@@ -86,6 +87,15 @@ def kwargs_variants(env_id):
 def variant_cases():
     """``(env_id, kwargs)`` pairs of every env and variant, for ``pytest.mark.parametrize``."""
     return [(env_id, kwargs) for env_id in ENV_IDS for kwargs in kwargs_variants(env_id)]
+
+
+def assert_make_raises(env_id, match, **kwargs):
+    """``gym.make`` and ``gym.make_vec`` (the native vector env) both raise a ``ValueError``
+    matching ``match`` with ``kwargs``."""
+    with pytest.raises(ValueError, match=match):
+        gym.make(env_id, **kwargs)
+    with pytest.raises(ValueError, match=match):
+        gym.make_vec(env_id, num_envs=2, **kwargs)
 
 
 def fixed_value(prior, name):

@@ -1,0 +1,688 @@
+"""A pymunk pusher that pushes a puck to a goal, with a hidden puck mass and table friction."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any, Final
+
+import numpy as np
+from gymnasium import Env, spaces
+from gymnasium.error import ResetNeeded
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from gym_hp_envs.checks import check_positive_int, check_render_mode, warn_no_render_mode
+from gym_hp_envs.hidden_params import HiddenParamPrior, NextStepAutoreset, hidden_params_option
+from gym_hp_envs.initial_state import initial_state_option
+from gym_hp_envs.observation_metadata import OBSERVATION_NAMES_KEY, OBSERVATION_UNITS_KEY
+from gym_hp_envs.puck_push_physics import (
+    DT,
+    OBS_DIM,
+    PUCK_RADIUS,
+    PUSHER_RADIUS,
+    STATE_DIM,
+    TABLE_HALF,
+    PuckTables,
+    observations,
+    reward_terms,
+    sample_starts,
+)
+from gym_hp_envs.pygame_canvas import CanvasRenderingMixin, PygameCanvas, import_pygame
+
+__all__ = [
+    "DEFAULT_HIDDEN_PARAM_RANGES",
+    "NOMINAL_PARAMS",
+    "OBSERVATION_NAMES",
+    "OBSERVATION_UNITS",
+    "PARAM_NAMES",
+    "HPPuckPushEnv",
+    "HPPuckPushVectorEnv",
+]
+
+ENV_ID: Final = "HP-PuckPush-v0"
+#: The two parameters, in draw order; ``hidden=`` names those that vary.
+PARAM_NAMES: Final[tuple[str, ...]] = ("puck_mass", "table_friction")
+#: The value of a parameter that does not vary (not in ``hidden``): kg, and the coefficient.
+NOMINAL_PARAMS: Final[Mapping[str, float]] = {"puck_mass": 0.5, "table_friction": 0.2}
+#: The default priors of the varying parameters: continuous uniform ranges.
+DEFAULT_HIDDEN_PARAM_RANGES: Final[Mapping[str, tuple[float, float]]] = {
+    "puck_mass": (0.2, 1.0),
+    "table_friction": (0.05, 0.4),
+}
+_LIMITS = {"puck_mass": "> 0 (kg)", "table_friction": ">= 0"}
+
+#: The names and units of the observation entries (``metadata["observation_names"]`` and
+#: ``metadata["observation_units"]``, as the docstring's Observation Space table).
+OBSERVATION_NAMES: Final[tuple[str, ...]] = (
+    "pusher x",
+    "pusher y",
+    "pusher velocity x",
+    "pusher velocity y",
+    "puck x",
+    "puck y",
+    "puck velocity x",
+    "puck velocity y",
+    "goal x",
+    "goal y",
+)
+OBSERVATION_UNITS: Final[tuple[str, ...]] = ("m", "m", "m/s", "m/s") * 2 + ("m", "m")
+_OBSERVATION_METADATA = {
+    OBSERVATION_NAMES_KEY: OBSERVATION_NAMES,
+    OBSERVATION_UNITS_KEY: OBSERVATION_UNITS,
+}
+_RENDER_FPS: Final = round(1 / DT)
+
+
+def check_hidden(hidden: Any) -> tuple[str, ...]:
+    """The names of the varying parameters, in draw order, or a ``ValueError``.
+
+    :param hidden: a tuple, list or set of names from ``PARAM_NAMES`` (one name may be given
+        as a string).
+    """
+    names = (hidden,) if isinstance(hidden, str) else hidden
+    if not isinstance(names, tuple | list | set | frozenset):
+        raise ValueError(
+            f"hidden must be a tuple of parameter names from {list(PARAM_NAMES)}, e.g. "
+            f"('puck_mass',) or (), got {hidden!r} ({type(hidden).__name__})"
+        )
+    for name in names:
+        if not isinstance(name, str) or name not in PARAM_NAMES:
+            raise ValueError(
+                f"hidden names an unknown parameter {name!r}: the parameters of {ENV_ID} are "
+                f"{list(PARAM_NAMES)}, got hidden={hidden!r}"
+            )
+    if len(set(names)) != len(names):
+        raise ValueError(f"hidden must name each parameter once, got {hidden!r}")
+    return tuple(name for name in PARAM_NAMES if name in names)
+
+
+def _check_not_fixed(field: str, given: Any, hidden: tuple[str, ...]) -> None:
+    """Refuse a prior or override for a parameter that ``hidden`` keeps at its nominal value."""
+    if not isinstance(given, Mapping):
+        return  # HiddenParamPrior's checks say what is wrong
+    fixed = [name for name in given if name in PARAM_NAMES and name not in hidden]
+    if fixed:
+        nominal = {name: NOMINAL_PARAMS[name] for name in fixed}
+        raise ValueError(
+            f"{field} names {fixed}, fixed at the nominal value {nominal} with "
+            f"hidden={hidden!r}; add the parameter to hidden to vary it"
+        )
+
+
+def _check_limits(field: str, name: str, low: float) -> None:
+    """Raise a ``ValueError`` if values down to ``low`` leave the physical limits of ``name``."""
+    if (name == "puck_mass" and low <= 0.0) or (name == "table_friction" and low < 0.0):
+        raise ValueError(f"{field} must be {_LIMITS[name]} for {name!r}, got {low!r}")
+
+
+def check_override_limits(override: Mapping[str, Any]) -> None:
+    """Raise a ``ValueError`` if a reset override leaves the physical limits."""
+    for name, value in override.items():
+        _check_limits(f"options['hidden_params'][{name!r}]", name, float(np.min(value)))
+
+
+def build_prior(
+    hidden: Any, hidden_param_values: Any, hidden_param_range: Any
+) -> tuple[tuple[str, ...], HiddenParamPrior]:
+    """Validate the constructor kwargs: ``(varying names, their prior)``."""
+    names = check_hidden(hidden)
+    _check_not_fixed("hidden_param_values", hidden_param_values, names)
+    _check_not_fixed("hidden_param_range", hidden_param_range, names)
+    prior = HiddenParamPrior.from_range_kwargs(
+        {name: DEFAULT_HIDDEN_PARAM_RANGES[name] for name in names},
+        hidden_param_values,
+        hidden_param_range,
+    )
+    for name in names:
+        kind = "hidden_param_values" if prior.kind(name) == "discrete" else "hidden_param_range"
+        _check_limits(f"{kind}[{name!r}] (its lowest value)", name, prior.bounds(name)[0])
+    return names, prior
+
+
+# ---------------------------------------------------------------------- rendering
+_SIZE = 400  # pixels; the picture shows the table and its walls
+_SCALE = _SIZE / (2 * (TABLE_HALF + 0.05))
+_BACKGROUND = (120, 120, 120)  # the walls
+_TABLE = (236, 236, 228)
+_GOAL = (40, 160, 60)
+_PUCK = (200, 50, 40)
+_PUSHER = (40, 70, 190)
+
+
+class PuckPushRenderer(PygameCanvas):
+    """Draws HP-PuckPush-v0 frames, top-down: the table inside its walls, the goal (a green
+    ring), the puck (red) and the pusher (blue), with their velocities as short lines.
+
+    :param render_mode: ``"human"`` (a pygame window at ``render_fps``) or ``"rgb_array"``
+        (an offscreen surface; no display needed).
+    """
+
+    def __init__(self, render_mode: str) -> None:
+        super().__init__(render_mode, (_SIZE, _SIZE), ENV_ID, _RENDER_FPS)
+
+    def draw(self, obs: np.ndarray) -> np.ndarray:
+        """Draw one table from its observation (10,); return the frame, uint8 (400, 400, 3)."""
+        pygame = import_pygame()
+        surface = self._surface
+        surface.fill(_BACKGROUND)
+        half = TABLE_HALF * _SCALE
+        pygame.draw.rect(surface, _TABLE, (_SIZE / 2 - half, _SIZE / 2 - half, 2 * half, 2 * half))
+
+        def screen(x: float, y: float) -> tuple[int, int]:
+            return round(_SIZE / 2 + x * _SCALE), round(_SIZE / 2 - y * _SCALE)
+
+        pygame.draw.circle(surface, _GOAL, screen(obs[8], obs[9]), PUCK_RADIUS * _SCALE, 3)
+        for start, color, radius in ((4, _PUCK, PUCK_RADIUS), (0, _PUSHER, PUSHER_RADIUS)):
+            x, y, vx, vy = (float(v) for v in obs[start : start + 4])
+            centre = screen(x, y)
+            pygame.draw.circle(surface, color, centre, radius * _SCALE)
+            pygame.draw.line(surface, (0, 0, 0), centre, screen(x + 0.2 * vx, y + 0.2 * vy), 2)
+        return self.pixels()
+
+
+# ---------------------------------------------------------------------- the envs
+class _PuckPushSetup(CanvasRenderingMixin):
+    """What both envs share: the kwargs, the prior, the spaces, the tables and the rendering.
+
+    Both hold a batch of tables (the single env one), with the parameters ``_params``
+    (float64 ``(n,)`` arrays, by name, every parameter, varying or not) and the goals
+    ``goal`` (float64 ``(n, 2)``).
+    """
+
+    metadata: dict[str, Any]
+    render_mode: str | None
+    hidden: tuple[str, ...]
+    hidden_param_prior: HiddenParamPrior
+    #: The prior that ``reset()`` draws from: the varying parameters' (as ``hidden_param_prior``).
+    param_prior: HiddenParamPrior
+    tables: PuckTables
+    goal: np.ndarray
+    _params: dict[str, np.ndarray]
+
+    def _configure(
+        self,
+        n: int,
+        render_mode: Any,
+        hidden: Any,
+        hidden_param_values: Any,
+        hidden_param_range: Any,
+        reward_weights: tuple[float, float, float],
+    ) -> tuple[spaces.Box, spaces.Box]:
+        """Validate the shared kwargs, build ``n`` tables; return the single-env spaces."""
+        check_render_mode(render_mode, self.metadata["render_modes"])
+        self.hidden, self.hidden_param_prior = build_prior(
+            hidden, hidden_param_values, hidden_param_range
+        )
+        self.param_prior = self.hidden_param_prior
+        self.render_mode = render_mode
+        self.reward_near_weight, self.reward_dist_weight, self.reward_control_weight = (
+            float(w) for w in reward_weights
+        )
+        self.tables = PuckTables(n)
+        self.goal = np.zeros((n, 2))
+        self._params = {name: np.full(n, NOMINAL_PARAMS[name]) for name in PARAM_NAMES}
+        self._set_params(np.arange(n), {})
+        self._renderer: PuckPushRenderer | None = None
+        low = np.full(OBS_DIM, -np.inf, dtype=np.float32)
+        high = np.full(OBS_DIM, np.inf, dtype=np.float32)
+        for first in (0, 4, 8):  # positions: on the table
+            low[first : first + 2], high[first : first + 2] = -TABLE_HALF, TABLE_HALF
+        #: The single env's observation space (also as a ``Box`` for the type checker).
+        self._observation_box = spaces.Box(low, high, dtype=np.float32)
+        return self._observation_box, spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+
+    def _check_options(self, options: Mapping[str, Any] | None) -> None:
+        """Refuse an override of a parameter that does not vary (before the prior's checks)."""
+        _check_not_fixed(
+            "options['hidden_params']",
+            hidden_params_option(options, "{'puck_mass': 0.5}"),
+            self.hidden,
+        )
+
+    def _set_params(self, idx: np.ndarray, params: Mapping[str, np.ndarray]) -> None:
+        """Give tables ``idx`` the varying parameters ``params`` (the others: nominal)."""
+        for name, values in params.items():
+            self._params[name][idx] = values
+        self.tables.set_params(
+            idx, self._params["puck_mass"][idx], self._params["table_friction"][idx]
+        )
+
+    def _start(self, idx: np.ndarray, rng: np.random.Generator, initial: Any = None) -> None:
+        """Draw start states and goals for tables ``idx``; ``initial`` (float64 observations
+        ``(len(idx), 10)``) replaces them."""
+        state, goal = sample_starts(rng, idx.size)
+        if initial is not None:
+            state, goal = initial[:, :STATE_DIM], initial[:, STATE_DIM:]
+        self.tables.set_state(idx, state)
+        self.goal[idx] = goal
+
+    def _rewards(
+        self, state: np.ndarray, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(reward_near, reward_dist, reward_ctrl)``, float64 ``(n,)`` each."""
+        near, dist = reward_terms(state, self.goal)
+        ctrl = np.einsum("ij,ij->i", actions, actions)
+        return (
+            -self.reward_near_weight * near,
+            -self.reward_dist_weight * dist,
+            -self.reward_control_weight * ctrl,
+        )
+
+    def _make_renderer(self) -> PuckPushRenderer:
+        assert self.render_mode is not None
+        return PuckPushRenderer(self.render_mode)
+
+
+def _check_actions(actions: Any, shape: tuple[int, ...], field: str) -> np.ndarray:
+    """``actions`` as float64 of ``shape``, clipped to ``[-1, 1]``, or a ``ValueError``."""
+    a = np.asarray(actions, dtype=np.float64)
+    if a.shape != shape:
+        raise ValueError(f"{field} must have shape {shape} (target velocity x, y), got {a.shape}")
+    if a.min() >= -1.0 and a.max() <= 1.0:  # the usual case (False for NaN)
+        return a
+    if not np.isfinite(a).all():
+        raise ValueError(f"{field} must be finite numbers, got {actions!r}")
+    return np.clip(a, -1.0, 1.0)
+
+
+class HPPuckPushEnv(_PuckPushSetup, Env):
+    """
+    ## Description
+
+    A top-down table with walls around it (1 m x 1 m), a round pusher that the agent drives
+    and a round puck that it must push to a goal, simulated with
+    [pymunk](https://www.pymunk.org). The puck slides on the table with Coulomb friction and
+    bounces off the pusher and the walls. Two *hidden parameters* change the motion: the
+    **puck's mass** `puck_mass`, which shows in the collisions with the pusher (how much
+    momentum it takes, how hard the pusher can push it), and the **table's friction
+    coefficient** `table_friction`, which sets how fast the sliding puck slows down (by
+    `table_friction * 9.81` m/s²). `hidden=` names those that vary from episode to episode;
+    each is fixed during an episode, drawn anew at every reset, and not observed.
+
+    Physics (`gym_hp_envs.puck_push_physics`): one step lasts `dt = 0.05` s, 10 pymunk
+    substeps of 5 ms. The pusher (radius 0.05 m, mass 0.5 kg) is driven by a velocity
+    command: at the start of each step its velocity change over the step is set to the
+    target velocity of the action less its velocity, at most 0.5 m/s long (an acceleration of
+    at most 10 m/s², a force of at most 5 N, held during the step; a contact adds to it). The
+    puck (radius 0.05 m) loses `table_friction * 9.81 * 0.005` m/s of speed per substep and
+    stops exactly when that would reverse it (the friction force `mu * m * g` of pymunk's
+    top-down `tank.py` example). Collisions are frictionless with elasticity 0.81
+    (puck-pusher, puck-wall, pusher-wall); the bodies do not rotate.
+
+    A native vector version, `HPPuckPushVectorEnv`, is used by `gymnasium.make_vec`: all its
+    tables are in one pymunk `Space`, stepped once per vector step. A sub-env gives exactly
+    the single env's bits (the single env is a batch of one). A step depends only on the
+    positions and velocities (those of the observation, in float64), the parameters and the
+    action: no contact impulse or solver state is carried from one step to the next, so an
+    env reset with a seed repeats a fresh env with that seed, and a pickled copy continues
+    exactly.
+
+    ## Action Space
+
+    The action is a `Box(-1, 1, (2,), float32)`: the pusher's target velocity, in units of
+    1 m/s (values outside `[-1, 1]` are clipped).
+
+    | Num | Action                      | Min | Max | Unit  |
+    |-----|-----------------------------|-----|-----|-------|
+    | 0   | target velocity x of pusher | -1  | 1   | m/s   |
+    | 1   | target velocity y of pusher | -1  | 1   | m/s   |
+
+    ## Observation Space
+
+    The observation is a `float32` `ndarray` with shape `(10,)`:
+
+    | Num | Observation                              | Min  | Max | Unit |
+    |-----|------------------------------------------|------|-----|------|
+    | 0   | pusher x                                 | -0.5 | 0.5 | m    |
+    | 1   | pusher y                                 | -0.5 | 0.5 | m    |
+    | 2   | pusher velocity x                        | -Inf | Inf | m/s  |
+    | 3   | pusher velocity y                        | -Inf | Inf | m/s  |
+    | 4   | puck x                                   | -0.5 | 0.5 | m    |
+    | 5   | puck y                                   | -0.5 | 0.5 | m    |
+    | 6   | puck velocity x                          | -Inf | Inf | m/s  |
+    | 7   | puck velocity y                          | -Inf | Inf | m/s  |
+    | 8   | goal x                                   | -0.5 | 0.5 | m    |
+    | 9   | goal y                                   | -0.5 | 0.5 | m    |
+
+    Positions are the centres', in the table's frame (origin at its centre, walls at
+    x, y = +-0.5 m). The names and the units are the env's `metadata["observation_names"]`
+    and `metadata["observation_units"]` (read them with `gym_hp_envs.observation_names(env)`
+    and `observation_units(env)`).
+
+    ## Rewards
+
+    As in Gymnasium's Pusher: *reward = reward_near + reward_dist + reward_ctrl*, with
+
+    - *reward_near* = `-reward_near_weight * |pusher - puck|` (default weight 0.5),
+    - *reward_dist* = `-reward_dist_weight * |puck - goal|` (default weight 1),
+    - *reward_ctrl* = `-reward_control_weight * |action|^2` (the clipped action; default
+      weight 0.1),
+
+    distances between centres (m). `info` holds the three terms.
+
+    ## Starting State
+
+    The puck is uniform in the square `[-0.3, 0.3]^2` m and slides towards the pusher, at a
+    speed uniform in `[0.3, 1)` m/s, its heading within 0.3 rad of the line to the pusher's
+    centre. The pusher is at rest beside it: the gap between them uniform in `[0.005, 0.05]`
+    m, on a uniform side (drawn again until the pusher is at least 0.01 m from the walls). The
+    goal is uniform in `[-0.4, 0.4]^2` m. So most episodes begin with a collision, whose
+    outcome depends on the mass (a light puck bounces back off the pusher, a heavy one pushes
+    it along), and with a free slide, whose deceleration is the friction; under the "sticky"
+    random policy of `sb3_hiddenparam` the pusher hits the puck in about 85 % of 50-step
+    episodes (the figures are in `docs/environments.md`).
+
+    `reset(options={"initial_state": obs})` starts from a given state instead: `obs` is an
+    observation of this env (shape `(10,)`, within the observation space), and the returned
+    observation equals it within float32 precision. The observation is the whole state (the
+    bodies do not rotate, and no contact impulse is carried from step to step), so nothing
+    else is taken. It combines with `"hidden_params"`; the parameters and the start are still
+    drawn from `np_random` (then replaced). A start where a body overlaps a wall or the other
+    body is the caller's (the contacts push them apart). The vector env takes an array
+    `(num_envs, 10)` (or `(10,)` for all).
+
+    ## Episode End
+
+    1. Termination: never (the task has no terminal state).
+    2. Truncation: the episode reaches 100 steps (the `TimeLimit` added by `gymnasium.make`).
+
+    ## Hidden Parameters
+
+    | Name             | Default prior                    | Nominal | Effect                       |
+    |------------------|----------------------------------|---------|------------------------------|
+    | `puck_mass`      | uniform over [0.2, 1.0] kg       | 0.5 kg  | the momentum the puck takes  |
+    |                  |                                  |         | in a collision, and how fast |
+    |                  |                                  |         | the pusher can push it       |
+    | `table_friction` | uniform over [0.05, 0.4]         | 0.2     | the sliding puck slows down  |
+    |                  |                                  |         | by `table_friction * 9.81`   |
+    |                  |                                  |         | m/s²                         |
+
+    - `hidden=("puck_mass", "table_friction")` (default) names the parameters that vary; the
+      others are fixed at their nominal value and are not in `info["hidden_params"]`:
+      `hidden=("puck_mass",)` varies only the mass (friction 0.2), `hidden=()` neither
+      (`info["hidden_params"] == {}`, an empty `hidden_param_prior`). A single name may be
+      given as a string. The parameters are drawn in the order of the table, at every
+      `reset()` from `self.np_random`, before the starting state.
+    - `hidden_param_values={name: [...]}` sets a discrete set and
+      `hidden_param_range={name: (low, high)}` a continuous uniform range, for a varying
+      parameter (a fixed one raises `ValueError`: name it in `hidden`). The puck's mass must
+      be positive and the friction coefficient non-negative.
+    - `reset(options={"hidden_params": {"puck_mass": 0.3}})` fixes the values of varying
+      parameters for one episode (any value within those limits, inside the prior or not);
+      the start state is the same as without the option.
+    - The true values are in `info["hidden_params"]` (`{name: float}`, the varying ones) on
+      reset and at every step, and in the attribute `hidden_params`; the prior is in
+      `hidden_param_prior` (and in `param_prior`, the prior that `reset()` draws from: the same
+      one here).
+
+    ## Rendering
+
+    `render_mode="rgb_array"` draws a 400 x 400 top-down picture on an offscreen pygame
+    surface (no display needed): the walls (grey), the table, the goal (a green ring), the
+    puck (red) and the pusher (blue), each with its velocity as a short line.
+    `render_mode="human"` shows it in a pygame window at 20 frames per second.
+
+    ## Arguments
+
+    | Argument                | Default                           | Description                 |
+    |-------------------------|-----------------------------------|-----------------------------|
+    | `render_mode`           | `None`                            | `None`, `"human"` or        |
+    |                         |                                   | `"rgb_array"`               |
+    | `hidden`                | `("puck_mass", "table_friction")` | the parameters that vary    |
+    | `hidden_param_values`   | `None`                            | discrete value sets that    |
+    |                         |                                   | replace the default prior,  |
+    |                         |                                   | by name                     |
+    | `hidden_param_range`    | `None`                            | continuous `(low, high)`    |
+    |                         |                                   | ranges that replace the     |
+    |                         |                                   | default prior, by name      |
+    | `reward_near_weight`    | `0.5`                             | see Rewards                 |
+    | `reward_dist_weight`    | `1.0`                             | see Rewards                 |
+    | `reward_control_weight` | `0.1`                             | see Rewards                 |
+
+    ```python
+    >>> import gymnasium as gym
+    >>> import gym_hp_envs
+    >>> env = gym.make("HP-PuckPush-v0")
+    >>> obs, info = env.reset(seed=0)
+    >>> obs.shape, sorted(info["hidden_params"])
+    ((10,), ['puck_mass', 'table_friction'])
+    >>> env = gym.make("HP-PuckPush-v0", hidden=("puck_mass",))
+    >>> obs, info = env.reset(options={"hidden_params": {"puck_mass": 0.3}})
+    >>> info["hidden_params"]
+    {'puck_mass': 0.3}
+
+    ```
+
+    ## Version History
+
+    * v0: Initial version.
+    """
+
+    metadata = {  # noqa: RUF012  (Gymnasium's convention: a plain class-level dict)
+        "render_modes": ["human", "rgb_array"],
+        "render_fps": _RENDER_FPS,
+        **_OBSERVATION_METADATA,
+    }
+
+    def __init__(
+        self,
+        render_mode: str | None = None,
+        *,
+        hidden: Sequence[str] = PARAM_NAMES,
+        hidden_param_values: Mapping[str, Sequence[float]] | None = None,
+        hidden_param_range: Mapping[str, tuple[float, float]] | None = None,
+        reward_near_weight: float = 0.5,
+        reward_dist_weight: float = 1.0,
+        reward_control_weight: float = 0.1,
+    ) -> None:
+        self.observation_space, self.action_space = self._configure(
+            1,
+            render_mode,
+            hidden,
+            hidden_param_values,
+            hidden_param_range,
+            (reward_near_weight, reward_dist_weight, reward_control_weight),
+        )
+        self.hidden_params: dict[str, float] = {}
+        self._obs: np.ndarray | None = None  # (1, 10); None until the first reset
+
+    def _info(self, terms: tuple[np.ndarray, ...] | None = None) -> dict[str, Any]:
+        info: dict[str, Any] = {"hidden_params": dict(self.hidden_params)}
+        if terms is not None:
+            for key, term in zip(("reward_near", "reward_dist", "reward_ctrl"), terms, strict=True):
+                info[key] = float(term[0])
+        return info
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if self._obs is None:
+            raise ResetNeeded("Cannot call step() before reset(); call env.reset() first.")
+        a = _check_actions(action, (2,), "action").reshape(1, 2)
+        state = self.tables.step(a)
+        self._obs = observations(state, self.goal)
+        terms = self._rewards(state, a)
+        if self.render_mode == "human":
+            self.render()
+        # truncated=False: the time limit is the TimeLimit wrapper added by gymnasium.make
+        reward = float(terms[0][0] + terms[1][0] + terms[2][0])
+        return self._obs[0].copy(), reward, False, False, self._info(terms)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset the table, drawing the varying parameters, a start and a goal from
+        ``np_random``.
+
+        :param seed: the seed of ``np_random``, as in ``gymnasium.Env.reset``.
+        :param options: ``{"hidden_params": {name: value}}`` fixes varying parameters for this
+            episode; ``{"initial_state": obs}`` starts from the observation ``obs`` (shape
+            ``(10,)``, see Starting State).
+        :return: the observation and ``{"hidden_params": {...}}``.
+        """
+        self._check_options(options)
+        initial = initial_state_option(options, self._observation_box)
+        super().reset(seed=seed)
+        params = self.param_prior.draw(self.np_random, options, check=check_override_limits)
+        idx = np.zeros(1, dtype=np.intp)
+        self._set_params(idx, {name: np.array([v]) for name, v in params.items()})
+        self.hidden_params = params
+        self._start(idx, self.np_random, None if initial is None else initial[None])
+        self._obs = observations(self.tables.state(), self.goal)
+        if self.render_mode == "human":
+            self.render()
+        return self._obs[0].copy(), self._info()
+
+    def render(self) -> np.ndarray | None:
+        """Draw the table (see Rendering).
+
+        :return: the RGB frame, uint8 ``(400, 400, 3)``, for ``"rgb_array"``; ``None`` for
+            ``"human"`` (shown in a window) or without a render mode.
+        """
+        if self.render_mode is None:
+            warn_no_render_mode(ENV_ID)
+            return None
+        if self._obs is None:
+            raise ResetNeeded("Cannot call render() before reset(); call env.reset() first.")
+        return self._present(self._canvas().draw(self._obs[0]))
+
+    def close(self) -> None:
+        """Close the render window, if any."""
+        self._close_renderer()
+
+
+class HPPuckPushVectorEnv(_PuckPushSetup, NextStepAutoreset, VectorEnv):
+    """A native vector version of :class:`HPPuckPushEnv`: every table in one pymunk ``Space``.
+
+    The sub-envs' tables are laid out on a grid in one ``pymunk.Space``, stepped once per
+    vector step (10 substeps), their bodies read and written with ``pymunk.batch``, the drive,
+    the friction, the observations and the rewards computed in NumPy for all at once. Each
+    sub-env gives exactly what the single env gives from the same state, parameters and
+    actions (bit for bit).
+
+    Every sub-env has its own values of the varying parameters, drawn from the vector env's
+    ``np_random`` at ``reset()`` and at each sub-env's autoreset (``AutoresetMode.NEXT_STEP``:
+    the step after an episode ends resets that sub-env, ignores its action and returns reward
+    0). ``info["hidden_params"]`` is ``{name: float64 array of shape (num_envs,)}`` (the
+    varying parameters) on reset and at every step; ``reset(options={"hidden_params": {name:
+    v}})`` with ``v`` a scalar or an array of shape ``(num_envs,)`` fixes the values for the
+    episodes that this reset starts. ``render()`` returns one frame per sub-env, and
+    ``metadata`` names the observation entries as the single env's.
+
+    :param num_envs: the number of sub-environments.
+    :param max_episode_steps: episodes are truncated after this many steps.
+    :param render_mode: ``None`` or ``"rgb_array"`` (one frame per sub-env; needs pygame).
+    :param hidden: the parameters that vary, as for :class:`HPPuckPushEnv`.
+    :param hidden_param_values: discrete value sets that replace the default priors, by name.
+    :param hidden_param_range: continuous ``(low, high)`` ranges that replace the default priors.
+    :param reward_near_weight: as for :class:`HPPuckPushEnv`.
+    :param reward_dist_weight: as for :class:`HPPuckPushEnv`.
+    :param reward_control_weight: as for :class:`HPPuckPushEnv`.
+    """
+
+    metadata = {  # noqa: RUF012  (Gymnasium's convention: a plain class-level dict)
+        "render_modes": ["rgb_array"],
+        "render_fps": _RENDER_FPS,
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+        **_OBSERVATION_METADATA,
+    }
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        max_episode_steps: int = 100,
+        render_mode: str | None = None,
+        *,
+        hidden: Sequence[str] = PARAM_NAMES,
+        hidden_param_values: Mapping[str, Sequence[float]] | None = None,
+        hidden_param_range: Mapping[str, tuple[float, float]] | None = None,
+        reward_near_weight: float = 0.5,
+        reward_dist_weight: float = 1.0,
+        reward_control_weight: float = 0.1,
+    ) -> None:
+        self.num_envs = check_positive_int("num_envs", num_envs)
+        self.max_episode_steps = check_positive_int("max_episode_steps", max_episode_steps)
+        self.single_observation_space, self.single_action_space = self._configure(
+            self.num_envs,
+            render_mode,
+            hidden,
+            hidden_param_values,
+            hidden_param_range,
+            (reward_near_weight, reward_dist_weight, reward_control_weight),
+        )
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.hidden_params: dict[str, np.ndarray] = {}
+        self._obs: np.ndarray | None = None
+        self._begin_episodes()
+
+    def _info(self) -> dict[str, Any]:
+        return {"hidden_params": {name: v.copy() for name, v in self.hidden_params.items()}}
+
+    def _start_episodes(self, idx: np.ndarray, params: dict[str, np.ndarray]) -> None:
+        """Start new episodes in the sub-envs ``idx`` (autoreset), with the parameters drawn."""
+        self._set_params(idx, params)
+        self._start(idx, self.np_random)
+
+    def step(
+        self, actions: Any
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        if self._obs is None:
+            raise ResetNeeded("Cannot call step() before reset(); call envs.reset() first.")
+        a = _check_actions(actions, (self.num_envs, 2), "actions")
+        state = self.tables.step(a)
+        near, dist, ctrl = self._rewards(state, a)
+        reward = near + dist + ctrl
+        terminated = np.zeros(self.num_envs, dtype=np.bool_)
+        truncated = self._end_step(reward, terminated)
+        if self._any_restarted:
+            state = self.tables.state()  # the restarted sub-envs' starts
+        self._obs = observations(state, self.goal)
+        return self._obs.copy(), reward, terminated, truncated, self._info()
+
+    def _end_step(self, reward: np.ndarray, terminated: np.ndarray) -> np.ndarray:
+        self._any_restarted = self._any_prev_done  # _start_episodes runs inside
+        return super()._end_step(reward, terminated)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset every sub-env, drawing parameters, starts and goals from ``np_random``.
+
+        :param seed: the seed of ``np_random``.
+        :param options: ``{"hidden_params": {name: v}}``, ``v`` a scalar or an array of shape
+            ``(num_envs,)``, fixes varying parameters for these episodes (later autoresets draw
+            from the prior again); ``{"initial_state": obs}``, shape ``(num_envs, 10)`` or
+            ``(10,)``, starts them from the observations ``obs`` (as the single env's option).
+        :return: the observations, shape ``(num_envs, 10)``, and ``{"hidden_params": {...}}``.
+        """
+        n = self.num_envs
+        self._check_options(options)
+        initial = initial_state_option(options, self._observation_box, n)
+        super().reset(seed=seed)
+        params = self.param_prior.draw_batch(
+            self.np_random, n, options, check=check_override_limits
+        )
+        idx = np.arange(n)
+        self._set_params(idx, params)
+        # views: autoresets update them in place
+        self.hidden_params = {name: self._params[name] for name in self.hidden}
+        self._start(idx, self.np_random, initial)
+        self._obs = observations(self.tables.state(), self.goal)
+        self._begin_episodes()
+        return self._obs.copy(), self._info()
+
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        """Draw every sub-env's table (see :class:`HPPuckPushEnv`'s Rendering).
+
+        :return: one RGB frame per sub-env, uint8 ``(400, 400, 3)``, or ``None`` without a
+            render mode.
+        """
+        if self.render_mode is None:
+            warn_no_render_mode(ENV_ID, "make_vec")
+            return None
+        if self._obs is None:
+            raise ResetNeeded("Cannot call render() before reset(); call envs.reset() first.")
+        return tuple(self._canvas().draw(obs) for obs in self._obs)
+
+    def close_extras(self, **kwargs: Any) -> None:
+        """Close the renderer, if any."""
+        self._close_renderer()

@@ -125,8 +125,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     elapsed = time.perf_counter() - start
     print()
-    print(f"{config.env_id}: {result.results['metric'].iloc[0]} (mean ± sd over seeds)")
-    print(summary_table(result.summary).to_string())
+    if len(result.results):
+        metrics = ", ".join(dict.fromkeys(result.results["metric"]))
+        print(f"{config.env_id}: {metrics} (mean ± sd over seeds)")
+        print(summary_table(result.summary).to_string())
+    else:
+        print(f"{config.env_id}: no varying hidden parameter, nothing to estimate")
+    if result.structure is not None:
+        counts = result.structure.count.set_index("features")["count"]
+        print(
+            "Hidden parameters counted from the features (no label): "
+            + ", ".join(f"{name} {int(n)}" for name, n in counts.items())
+        )
     resumed = {stage: how for stage, how in result.stages.items() if how in ("resumed", "reused")}
     if resumed:
         print("\nResumed: " + ", ".join(f"{stage} {how}" for stage, how in resumed.items()))

@@ -374,6 +374,30 @@ def test_quick_run_with_two_hidden_parameters(tmp_path):
     assert any(g.startswith("ambient_temperature ") for g in effects["group"])
 
 
+def test_quick_run_with_no_varying_parameter(tmp_path, capsys):
+    """HP-PuckPush-v0 with hidden=[]: the features are learnt and counted, nothing is
+    estimated, and the report says so."""
+    argv = ["run", "--env", "HP-PuckPush-v0", "--out", str(tmp_path), "--quick"]
+    code = main([*argv, "--no-progress", "--env-kwargs", "hidden=[]"])
+    assert code == 0
+    assert "no varying hidden parameter" in capsys.readouterr().out
+    assert pd.read_csv(tmp_path / "results.csv").empty
+    assert list(pd.read_csv(tmp_path / "results_per_seed.csv").columns) == [
+        "seed",
+        "parameter",
+        "features",
+        "step",
+        "metric",
+        "value",
+    ]
+    report = (tmp_path / "report.md").read_text()
+    assert "No hidden parameter varies in this env" in report
+    assert "## How many hidden parameters" in report and "## Disentanglement" not in report
+    assert {p.name for p in tmp_path.glob("*.png")} == {"state_effects.png"}  # no estimation
+    assert set(pd.read_csv(tmp_path / "state_effects.csv")["group"]) == {"all"}
+    assert len(pd.read_csv(tmp_path / "count.csv")) == 3
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize(
     ("env_id", "env_kwargs"),

@@ -43,11 +43,11 @@ ENV_ID: Final = "HP-PuckPush-v0"
 #: The two parameters, in draw order; ``hidden=`` names those that vary.
 PARAM_NAMES: Final[tuple[str, ...]] = ("puck_mass", "table_friction")
 #: The value of a parameter that does not vary (not in ``hidden``): kg, and the coefficient.
-NOMINAL_PARAMS: Final[Mapping[str, float]] = {"puck_mass": 0.5, "table_friction": 0.2}
+NOMINAL_PARAMS: Final[Mapping[str, float]] = {"puck_mass": 0.5, "table_friction": 0.05}
 #: The default priors of the varying parameters: continuous uniform ranges.
 DEFAULT_HIDDEN_PARAM_RANGES: Final[Mapping[str, tuple[float, float]]] = {
     "puck_mass": (0.2, 1.0),
-    "table_friction": (0.05, 0.4),
+    "table_friction": (0.02, 0.1),
 }
 _LIMITS = {"puck_mass": "> 0 (kg)", "table_friction": ">= 0"}
 
@@ -291,12 +291,14 @@ class HPPuckPushEnv(_PuckPushSetup, Env):
 
     A top-down table with walls around it (1 m x 1 m), a round pusher that the agent drives
     and a round puck that it must push to a goal, simulated with
-    [pymunk](https://www.pymunk.org). The puck slides on the table with Coulomb friction and
-    bounces off the pusher and the walls. Two *hidden parameters* change the motion: the
-    **puck's mass** `puck_mass`, which shows in the collisions with the pusher (how much
-    momentum it takes, how hard the pusher can push it), and the **table's friction
-    coefficient** `table_friction`, which sets how fast the sliding puck slows down (by
-    `table_friction * 9.81` m/s²). `hidden=` names those that vary from episode to episode;
+    [pymunk](https://www.pymunk.org). The puck slides on the table on a thin air film, with
+    the film's drag and Coulomb friction, and bounces off the pusher and the walls. Two
+    *hidden parameters* change the motion: the **puck's mass** `puck_mass`, which shows in
+    every slide (the film's drag, the same force for every puck, slows a light puck faster: its
+    speed decays at the rate `0.5 / puck_mass` per second) and in the collisions with the
+    pusher (how much momentum it takes), and the **table's friction coefficient**
+    `table_friction`, a constant deceleration of the sliding puck (`table_friction * 9.81`
+    m/s²) that stops it. `hidden=` names those that vary from episode to episode;
     each is fixed during an episode, drawn anew at every reset, and not observed.
 
     Physics (`gym_hp_envs.puck_push_physics`): one step lasts `dt = 0.05` s, 10 pymunk
@@ -304,10 +306,12 @@ class HPPuckPushEnv(_PuckPushSetup, Env):
     command: at the start of each step its velocity change over the step is set to the
     target velocity of the action less its velocity, at most 0.5 m/s long (an acceleration of
     at most 10 m/s², a force of at most 5 N, held during the step; a contact adds to it). The
-    puck (radius 0.05 m) loses `table_friction * 9.81 * 0.005` m/s of speed per substep and
-    stops exactly when that would reverse it (the friction force `mu * m * g` of pymunk's
-    top-down `tank.py` example). Collisions are frictionless with elasticity 0.81
-    (puck-pusher, puck-wall, pusher-wall); the bodies do not rotate.
+    puck (radius 0.05 m) is first slowed by the drag, its velocity times
+    `exp(-0.5 * 0.005 / puck_mass)` per substep (a force `-0.5 v` N), then loses
+    `table_friction * 9.81 * 0.005` m/s of speed per substep and stops exactly when that would
+    reverse it (the friction force `mu * m * g` of pymunk's top-down `tank.py` example).
+    Collisions are frictionless with elasticity 0.81 (puck-pusher, puck-wall, pusher-wall);
+    the bodies do not rotate.
 
     A native vector version, `HPPuckPushVectorEnv`, is used by `gymnasium.make_vec`: all its
     tables are in one pymunk `Space`, stepped once per vector step. A sub-env gives exactly
@@ -368,8 +372,9 @@ class HPPuckPushEnv(_PuckPushSetup, Env):
     m, on a uniform side (drawn again until the pusher is at least 0.01 m from the walls). The
     goal is uniform in `[-0.4, 0.4]^2` m. So most episodes begin with a collision, whose
     outcome depends on the mass (a light puck bounces back off the pusher, a heavy one pushes
-    it along), and with a free slide, whose deceleration is the friction; under the "sticky"
-    random policy of `sb3_hiddenparam` the pusher hits the puck in about 85 % of 50-step
+    it along), and with a free slide, whose deceleration reads both the friction (its
+    constant part) and the mass (its part in proportion to the speed); under the "sticky"
+    random policy of `sb3_hiddenparam` the pusher hits the puck in about 88 % of 50-step
     episodes (the figures are in `docs/environments.md`).
 
     `reset(options={"initial_state": obs})` starts from a given state instead: `obs` is an
@@ -390,16 +395,17 @@ class HPPuckPushEnv(_PuckPushSetup, Env):
 
     | Name             | Default prior                    | Nominal | Effect                       |
     |------------------|----------------------------------|---------|------------------------------|
-    | `puck_mass`      | uniform over [0.2, 1.0] kg       | 0.5 kg  | the momentum the puck takes  |
-    |                  |                                  |         | in a collision, and how fast |
-    |                  |                                  |         | the pusher can push it       |
-    | `table_friction` | uniform over [0.05, 0.4]         | 0.2     | the sliding puck slows down  |
+    | `puck_mass`      | uniform over [0.2, 1.0] kg       | 0.5 kg  | the drag's decay of the      |
+    |                  |                                  |         | puck's speed (`0.5 / m` per  |
+    |                  |                                  |         | s), the momentum it takes in |
+    |                  |                                  |         | a collision                  |
+    | `table_friction` | uniform over [0.02, 0.1]         | 0.05    | the sliding puck slows down  |
     |                  |                                  |         | by `table_friction * 9.81`   |
     |                  |                                  |         | m/s²                         |
 
     - `hidden=("puck_mass", "table_friction")` (default) names the parameters that vary; the
       others are fixed at their nominal value and are not in `info["hidden_params"]`:
-      `hidden=("puck_mass",)` varies only the mass (friction 0.2), `hidden=()` neither
+      `hidden=("puck_mass",)` varies only the mass (friction 0.05), `hidden=()` neither
       (`info["hidden_params"] == {}`, an empty `hidden_param_prior`). A single name may be
       given as a string. The parameters are drawn in the order of the table, at every
       `reset()` from `self.np_random`, before the starting state.

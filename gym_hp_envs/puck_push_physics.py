@@ -7,20 +7,24 @@ module's functions draw the start states and goals and make the observations and
 batched in NumPy; the two envs share all of it, so that a sub-env of the vector env and the
 single env give the same bits.
 
-**Top-down friction and the pusher's drive.** The table is horizontal and gravity points
-into it, so the space has no gravity. The puck's sliding friction (Coulomb, coefficient
-``mu``) decelerates it by ``mu * g`` against its velocity and stops it exactly when that would
-reverse it: before each substep its velocity ``v`` becomes ``v * max(0, 1 - mu * g * h / |v|)``
-(``h``: the substep), the force ``mu * m * g`` that pymunk's ``examples/tank.py`` applies with
-a pivot joint to a static body. The pusher is driven by a velocity command, like a motor
-whose controller runs once per step: at the start of each step its velocity change over the
-step is set to ``target - v`` (``target = action * MAX_SPEED``), at most
-``MAX_ACCELERATION * DT`` = 0.5 m/s long (a force of at most 5 N, held during the step), and
-added in equal parts before each substep. The force over a step is thus a function of the
-observation and the action, so a contact's impulse can be read from the observations (the
-pusher's velocity change less the command, times its mass). Both are applied in NumPy to
-every table at once; pymunk integrates the positions and resolves the collisions
-(frictionless, elastic, bodies that do not rotate).
+**Top-down friction, drag and the pusher's drive.** The table is horizontal and gravity
+points into it, so the space has no gravity. The puck slides on a thin air film, which drags
+it with the force ``-DRAG * v`` (the same for every puck, so that it slows a light puck
+faster: by ``exp(-DRAG * h / m)`` per substep ``h``), and where it touches the table it has
+sliding friction (Coulomb, coefficient ``mu``) that decelerates it by ``mu * g`` against its
+velocity and stops it exactly when that would reverse it: before each substep its velocity
+``v`` becomes ``v * exp(-DRAG * h / m)``, then ``v * max(0, 1 - mu * g * h / |v|)``, the
+force ``mu * m * g`` that pymunk's ``examples/tank.py`` applies with a pivot joint to a static
+body. So the mass shows in every slide (a decay in proportion to the speed) and the friction
+too (a constant deceleration), not only in the rare contacts. The pusher is driven by a
+velocity command, like a motor whose controller runs once per step: at the start of each
+step its velocity change over the step is set to ``target - v`` (``target = action *
+MAX_SPEED``), at most ``MAX_ACCELERATION * DT`` = 0.5 m/s long (a force of at most 5 N, held
+during the step), and added in equal parts before each substep. The force over a step is
+thus a function of the observation and the action, so a contact's impulse can be read from
+the observations (the pusher's velocity change less the command, times its mass). Both are
+applied in NumPy to every table at once; pymunk integrates the positions and resolves the
+collisions (frictionless, elastic, bodies that do not rotate).
 
 **Why every table gives the same bits, and pickles exactly.**
 
@@ -54,6 +58,7 @@ import pymunk.batch
 from pymunk._chipmunk_cffi import lib
 
 __all__ = [
+    "DRAG",
     "DT",
     "GRAVITY",
     "MAX_ACCELERATION",
@@ -82,6 +87,8 @@ MAX_SPEED: Final = 1.0
 MAX_ACCELERATION: Final = 10.0
 #: The gravity that presses the puck on the table (m/s^2).
 GRAVITY: Final = 9.81
+#: The air film's drag on the puck (N s/m): a decay rate DRAG / m of its speed (1/s).
+DRAG: Final = 0.5
 #: The elasticity of each shape; a collision's is the product of its two shapes' (0.81).
 ELASTICITY: Final = 0.9
 #: One env step (s) and the pymunk substeps in it.
@@ -185,6 +192,8 @@ class PuckTables:
                 bodies.append(body)
         #: The friction deceleration of each puck per substep, mu * g * h (m/s).
         self.friction_dv = np.zeros(n)
+        #: The drag's factor on each puck's velocity per substep, exp(-DRAG * h / m).
+        self.drag_factor = np.ones(n)
         self._index_bodies()
 
     # ------------------------------------------------------------------ batch I/O
@@ -234,18 +243,21 @@ class PuckTables:
         for i, mass in zip(idx.tolist(), puck_mass.tolist(), strict=True):
             self.pucks[i].mass = mass
         self.friction_dv[idx] = friction * (GRAVITY * self.h)
+        self.drag_factor[idx] = np.exp(-DRAG * self.h / np.asarray(puck_mass, dtype=np.float64))
 
     # ------------------------------------------------------------------ stepping
     def step(
         self, actions: np.ndarray, after_substep: Callable[[], None] | None = None
     ) -> np.ndarray:
-        """Advance every table by ``DT``: ``SUBSTEPS`` pymunk steps with the drive and friction.
+        """Advance every table by ``DT``: ``SUBSTEPS`` pymunk steps with the drive, the drag
+        and the friction.
 
         :param actions: float64 ``(n, 2)`` in ``[-1, 1]``.
         :param after_substep: called after each pymunk step (e.g. to look at the contacts).
         :return: the new states, float64 ``(n, 8)``.
         """
         friction_dv = self.friction_dv
+        drag = self.drag_factor[:, None]
         # 1 - dv / max(|v|, dv): 0 where friction stops the puck; 1e-300 keeps mu = 0 finite
         friction_floor = np.maximum(friction_dv, 1e-300)
         velocities = self._velocities
@@ -255,7 +267,7 @@ class PuckTables:
             if k == 0:  # the command, from the velocities at the start of the step
                 push = self.velocity_command(actions, velocities[self._pusher_rows]) / SUBSTEPS
             velocities[self._pusher_rows] += push
-            puck = velocities[self._puck_rows]
+            puck = velocities[self._puck_rows] * drag
             speed = np.sqrt(np.einsum("ij,ij->i", puck, puck))
             puck *= (1.0 - friction_dv / np.maximum(speed, friction_floor))[:, None]
             puck += 0.0  # a stopped puck's -0.0 becomes 0.0

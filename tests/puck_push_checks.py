@@ -8,15 +8,18 @@ of ``docs/environments.md`` (4000 episodes, about half a minute):
 
 - **Contacts**: the share of 50-step episodes in which the pusher touches the puck (centres
   at most 1 mm further apart than the radii, after any substep).
-- **Friction**: a free slide (no pusher contact, both bodies further from the walls than the
-  puck can travel in a step, the puck moving at both ends of the step) loses
-  ``table_friction * g * dt`` of speed: the episode's median of that deceleration.
-- **Mass**: over the steps with a pusher-puck contact (away from the walls), the contact's
-  impulse on the pusher is ``J = m_p (command - dv_pusher)`` (the drive's command is known
-  from the observation and the action), and the puck takes ``J = m (dv_puck + friction)``:
-  the least-squares ``m`` of the episode's contact steps (the friction taken from the
-  deceleration above).
-- **Identifiability**: a linear regression of each parameter on these two statistics, fitted
+- **Slides**: on a free slide (no pusher contact, both bodies further from the walls than
+  the puck can travel in a step, the puck moving at both ends of the step) the puck's speed
+  falls by ``(table_friction * g + DRAG / puck_mass * v) * dt`` (to first order in the
+  drag's decay per step, at most 0.125): a least-squares line of the episode's free-slide
+  decelerations against the mean speed has the friction's deceleration as its intercept and
+  ``DRAG / puck_mass`` as its slope, so each slide reads both parameters (``slide_fit``).
+- **Contacts** (mass): over the steps with a pusher-puck contact (away from the walls), the
+  contact's impulse on the pusher is ``J = m_p (command - dv_pusher)`` (the drive's command
+  is known from the observation and the action), and the puck takes ``J = m (dv_puck +
+  losses)``, the losses to friction and drag taken from the slide fit: the least-squares
+  ``m`` of the episode's contact steps.
+- **Identifiability**: a linear regression of each parameter on these statistics, fitted
   on half of the episodes, R² on the other half (over the episodes where the statistic
   exists), both parameters varying over the default prior.
 """
@@ -29,6 +32,7 @@ import numpy as np
 
 from gym_hp_envs.puck_push import HPPuckPushVectorEnv
 from gym_hp_envs.puck_push_physics import (
+    DRAG,
     DT,
     GRAVITY,
     PUCK_RADIUS,
@@ -88,24 +92,31 @@ def _away_from_walls(obs, margin=0.02):
     )
 
 
-def free_deceleration(obs, contacts):
-    """The median deceleration of each episode's free slides (m/s², NaN without one), ``(n,)``."""
+def slide_fit(obs, contacts):
+    """Each episode's free-slide line ``deceleration = a + c * speed``: ``(a / g, DRAG / c)``,
+    the friction coefficient and the puck mass it gives (NaN without two free-slide steps
+    whose speeds differ by 0.05 m/s), each ``(n,)``."""
     speed = np.hypot(obs[..., 6], obs[..., 7])
     away = _away_from_walls(obs)
     free = ~contacts & away[:-1] & away[1:] & (speed[:-1] > 0) & (speed[1:] > 0)
     decel = (speed[:-1] - speed[1:]) / DT
-    return np.array(
-        [
-            np.median(decel[free[:, i], i]) if free[:, i].any() else np.nan
-            for i in range(obs.shape[1])
-        ]
-    )
+    mean = (speed[:-1] + speed[1:]) / 2
+    friction, mass = np.full(obs.shape[1], np.nan), np.full(obs.shape[1], np.nan)
+    for i in range(obs.shape[1]):
+        v, d = mean[free[:, i], i], decel[free[:, i], i]
+        if len(v) < 2 or v.max() - v.min() < 0.05:
+            continue
+        slope, intercept = np.polyfit(v, d, 1)
+        friction[i] = intercept / GRAVITY
+        mass[i] = DRAG / slope if slope > 0 else np.nan
+    return friction, mass
 
 
-def contact_mass(obs, actions, contacts, friction):
+def contact_mass(obs, actions, contacts, friction, drag_rate):
     """Each episode's least-squares puck mass from its contact steps (kg, NaN without one).
 
     :param friction: the friction coefficient of each episode, ``(n,)`` (e.g. estimated).
+    :param drag_rate: the drag's decay rate ``DRAG / puck_mass`` of each episode (1/s).
     """
     vp, vq = obs[..., 2:4], obs[..., 6:8]
     command = np.stack(
@@ -118,6 +129,7 @@ def contact_mass(obs, actions, contacts, friction):
     dv = np.diff(vq, axis=0) + np.where(
         sliding, friction[None, :, None] * GRAVITY * DT * heading, 0
     )
+    dv += drag_rate[None, :, None] * DT * mean / 2
     away = _away_from_walls(obs)
     use = contacts & away[:-1] & away[1:]
     num = np.where(use, np.einsum("tnk,tnk->tn", impulse, dv), 0.0).sum(axis=0)
@@ -138,10 +150,12 @@ def heldout_r2(x, y):
 
 
 def statistics(obs, actions, contacts):
-    """``(free deceleration, contact mass)`` of each episode, the friction read from the first."""
-    decel = free_deceleration(obs, contacts)
-    friction = np.nan_to_num(decel / GRAVITY, nan=0.2)
-    return decel, contact_mass(obs, actions, contacts, friction)
+    """``(friction, slide mass, contact mass)`` of each episode: the slide fit's two, and the
+    contact mass with the losses from the slide fit (the prior's middle where it has none)."""
+    friction, slide_mass = slide_fit(obs, contacts)
+    mu = np.nan_to_num(friction, nan=0.06)
+    rate = DRAG / np.nan_to_num(slide_mass, nan=0.6)
+    return friction, slide_mass, contact_mass(obs, actions, contacts, mu, rate)
 
 
 def main(n=4000, steps=50):
@@ -157,32 +171,37 @@ def main(n=4000, steps=50):
         f"  contact steps per episode: {contacts.sum(axis=0).mean():.2f} (of those with one: "
         f"{contacts.sum(axis=0)[hit].mean():.2f})"
     )
-    decel, mass = statistics(obs, actions, contacts)
+    friction, slide_mass, mass = statistics(obs, actions, contacts)
     mu, m = params["table_friction"], params["puck_mass"]
-    for label, stat in (("free deceleration", decel), ("contact mass", mass)):
+    for label, stat in (
+        ("slide fit's friction", friction),
+        ("slide fit's mass", slide_mass),
+        ("contact mass", mass),
+    ):
         for name, y in (("table_friction", mu), ("puck_mass", m)):
             r2, share = heldout_r2(stat, y)
             print(f"  R² of {name} from the {label}: {r2:.3f} ({share:.0%} of the episodes)")
-    print("\nfriction at puck_mass 0.5 (1000 episodes each): median free deceleration")
-    for value in (0.05, 0.1, 0.2, 0.3, 0.4):
+    r2, share = heldout_r2(np.column_stack([slide_mass, mass]), m)
+    print(f"  R² of puck_mass from both mass statistics: {r2:.3f} ({share:.0%})")
+    print("\nfriction at puck_mass 0.5 (1000 episodes each): medians of the statistics")
+    for value in (0.02, 0.04, 0.06, 0.08, 0.1):
         o, a, c, _ = sticky_rollouts(
             1000, steps, 1, {"hidden_params": {"table_friction": value, "puck_mass": 0.5}}
         )
-        d, est = statistics(o, a, c)
+        f, sm, cm = statistics(o, a, c)
         print(
-            f"  {value:4}: {np.nanmedian(d):.4f} m/s² (mu g = {value * GRAVITY:.4f}), "
-            f"contact mass {np.nanmedian(est):.3f} kg"
+            f"  {value:4}: friction {np.nanmedian(f):.4f}, slide mass {np.nanmedian(sm):.3f} kg, "
+            f"contact mass {np.nanmedian(cm):.3f} kg"
         )
-    print("\nmass at table_friction 0.2 (1000 episodes each): median contact mass")
+    print("\nmass at table_friction 0.05 (1000 episodes each): medians of the statistics")
     for value in (0.2, 0.4, 0.6, 0.8, 1.0):
         o, a, c, _ = sticky_rollouts(
-            1000, steps, 1, {"hidden_params": {"puck_mass": value, "table_friction": 0.2}}
+            1000, steps, 1, {"hidden_params": {"puck_mass": value, "table_friction": 0.05}}
         )
-        d, est = statistics(o, a, c)
-        q1, q3 = np.nanpercentile(est, [25, 75])
+        f, sm, cm = statistics(o, a, c)
         print(
-            f"  {value:4}: {np.nanmedian(est):.3f} kg (quartiles {q1:.3f}, {q3:.3f}), "
-            f"free deceleration {np.nanmedian(d):.4f} m/s²"
+            f"  {value:4}: slide mass {np.nanmedian(sm):.3f} kg, contact mass "
+            f"{np.nanmedian(cm):.3f} kg, friction {np.nanmedian(f):.4f}"
         )
     print(f"\n{time.perf_counter() - start:.0f} s")
 

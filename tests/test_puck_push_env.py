@@ -24,6 +24,7 @@ from gym_hp_envs.puck_push import (
     HPPuckPushVectorEnv,
 )
 from gym_hp_envs.puck_push_physics import (
+    DRAG,
     DT,
     ELASTICITY,
     GRAVITY,
@@ -43,12 +44,15 @@ def start(pusher=(-0.3, -0.3), pusher_v=(0.0, 0.0), puck=(0.0, 0.0), puck_v=(0.0
     return np.array([*pusher, *pusher_v, *puck, *puck_v, 0.4, 0.4], dtype=np.float32)
 
 
-def run(env, obs0, params, action, steps):
-    """Observations ``(steps + 1, 10)`` (float64) from ``obs0``, holding ``action``."""
+def run(env, obs0, params, action, steps, drag=True):
+    """Observations ``(steps + 1, 10)`` (float64) from ``obs0``, holding ``action``
+    (``drag=False``: without the air film's drag, for the closed forms of collisions)."""
     options = {"initial_state": obs0}
     if params is not None:
         options["hidden_params"] = params
     obs, _ = env.reset(seed=0, options=options)
+    if not drag:
+        env.unwrapped.tables.drag_factor[:] = 1.0
     out = [obs]
     for _ in range(steps):
         out.append(env.step(np.asarray(action, dtype=np.float32))[0])
@@ -140,7 +144,7 @@ def test_no_hidden_parameter():
         ({"hidden": ("puck_mass", "puck_mass")}, "hidden must name each parameter once"),
         (
             {"hidden": ("puck_mass",), "hidden_param_range": {"table_friction": (0.1, 0.2)}},
-            r"hidden_param_range names \['table_friction'\], fixed at the nominal value.*0\.2",
+            r"hidden_param_range names \['table_friction'\], fixed at the nominal value.*0\.05",
         ),
         (
             {"hidden": (), "hidden_param_values": {"puck_mass": [0.3]}},
@@ -191,24 +195,38 @@ def test_overrides_at_the_limits_and_outside_the_prior():
 
 
 # ---------------------------------------------------------------- physics
-@pytest.mark.parametrize(("mass", "friction"), [(0.2, 0.1), (1.0, 0.1), (0.5, 0.35)])
-def test_free_puck_decelerates_at_mu_g(mass, friction):
+@pytest.mark.parametrize(("mass", "friction"), [(0.2, 0.05), (1.0, 0.05), (0.5, 0.1), (0.5, 0.0)])
+def test_free_puck_slows_by_the_drag_then_the_friction(mass, friction):
+    """Per substep h: the velocity times exp(-DRAG h / m), then mu g h less speed (stopping,
+    not reversing); positions by semi-implicit Euler."""
     env = HPPuckPushEnv()
     params = {"puck_mass": mass, "table_friction": friction}
     steps = 20
     obs = run(env, start(puck=(-0.2, 0.0), puck_v=(0.6, 0.3)), params, (0.0, 0.0), steps)
     speed = np.hypot(obs[:, 6], obs[:, 7])
-    expected = np.maximum(speed[0] - friction * GRAVITY * DT * np.arange(steps + 1), 0.0)
-    np.testing.assert_allclose(speed, expected, atol=1e-6)
-    assert speed[-1] == 0.0 and np.all(obs[-1, 6:8] == 0.0)  # stopped, not creeping
+    h = DT / SUBSTEPS
+    v, substeps = speed[0], []
+    for _ in range(steps * SUBSTEPS):
+        v = max(v * np.exp(-DRAG * h / mass) - friction * GRAVITY * h, 0.0)
+        substeps.append(v)
+    substeps = np.array(substeps)
+    np.testing.assert_allclose(speed[1:], substeps[SUBSTEPS - 1 :: SUBSTEPS], atol=1e-6)
+    if friction > 0.05:
+        assert speed[-1] == 0.0 and np.all(obs[-1, 6:8] == 0.0)  # stopped, not creeping
     moving = speed > 0
     np.testing.assert_allclose(obs[moving, 7] / obs[moving, 6], 0.5, rtol=1e-5)  # straight on
-    # the position: the integral of the speed, substep by substep (semi-implicit Euler)
-    h = DT / SUBSTEPS
-    v = speed[0] - friction * GRAVITY * h * np.arange(1, steps * SUBSTEPS + 1)
-    travelled = np.maximum(v, 0.0).sum() * h
+    travelled = substeps.sum() * h
     np.testing.assert_allclose(np.hypot(*(obs[-1, 4:6] - obs[0, 4:6])), travelled, rtol=1e-5)
     np.testing.assert_array_equal(obs[:, :4], np.tile(obs[0, :4], (steps + 1, 1)))  # at rest
+
+
+def test_the_drag_slows_a_light_puck_faster():
+    """Without friction the speed decays by exp(-DRAG dt / m) per step: 0.5 / m per second."""
+    env = HPPuckPushEnv()
+    for mass in (0.2, 1.0):
+        params = {"puck_mass": mass, "table_friction": 0.0}
+        obs = run(env, start(puck=(-0.2, 0.0), puck_v=(0.5, 0.0)), params, (0.0, 0.0), 5)
+        np.testing.assert_allclose(obs[1:, 6] / obs[:-1, 6], np.exp(-DRAG * DT / mass), rtol=1e-5)
 
 
 @pytest.mark.parametrize("mass", [0.25, 0.5, 1.0])
@@ -218,7 +236,7 @@ def test_collision_exchanges_momentum_by_the_mass_ratio(mass):
     env = HPPuckPushEnv()
     params = {"puck_mass": mass, "table_friction": 0.0}
     u = 0.8
-    obs = run(env, start(pusher=(-0.2, 0.0), pusher_v=(u, 0.0)), params, (u, 0.0), 4)
+    obs = run(env, start(pusher=(-0.2, 0.0), pusher_v=(u, 0.0)), params, (u, 0.0), 4, drag=False)
     hit = int(np.argmax(obs[:, 6] > 0))  # the step of the collision
     assert hit >= 1
     before, after = obs[hit - 1], obs[hit]
@@ -240,7 +258,12 @@ def test_a_light_puck_bounces_back_a_heavy_one_goes_on():
     for mass in (0.2, 1.0):
         params = {"puck_mass": mass, "table_friction": 0.0}
         obs = run(
-            env, start(pusher=(0.1, 0.0), puck=(-0.1, 0.0), puck_v=(0.8, 0.0)), params, (0, 0), 3
+            env,
+            start(pusher=(0.1, 0.0), puck=(-0.1, 0.0), puck_v=(0.8, 0.0)),
+            params,
+            (0, 0),
+            3,
+            drag=False,
         )
         ends[mass] = obs[-1, 6]
     np.testing.assert_allclose(
@@ -255,7 +278,7 @@ def test_a_light_puck_bounces_back_a_heavy_one_goes_on():
 def test_wall_bounce():
     env = HPPuckPushEnv()
     params = {"puck_mass": 0.5, "table_friction": 0.0}
-    obs = run(env, start(puck=(0.3, 0.1), puck_v=(1.0, 0.2)), params, (0, 0), 6)
+    obs = run(env, start(puck=(0.3, 0.1), puck_v=(1.0, 0.2)), params, (0, 0), 6, drag=False)
     np.testing.assert_allclose(obs[-1, 6:8], (-E * 1.0, 0.2), rtol=1e-5)
     assert obs[:, 4].max() <= TABLE_HALF - PUCK_RADIUS + 0.011  # at most one substep deep
 
@@ -412,32 +435,37 @@ def test_the_pusher_hits_the_puck_under_the_sticky_random_policy():
 
 
 def test_each_parameter_shows_monotonically_with_the_other_fixed():
-    decel, mass = [], []
-    for friction in (0.05, 0.2, 0.4):
-        d, _ = statistics(
+    frictions, masses = [], []
+    for friction in (0.02, 0.06, 0.1):
+        f, m, _ = statistics(
             *sticky_rollouts(
                 200, 50, 1, {"hidden_params": {"table_friction": friction, "puck_mass": 0.5}}
             )[:3]
         )
-        decel.append(np.nanmedian(d))
-        np.testing.assert_allclose(d[np.isfinite(d)], friction * GRAVITY, rtol=1e-4)
-    for m in (0.2, 0.6, 1.0):
-        _, est = statistics(
+        frictions.append(np.nanmedian(f))
+        assert np.nanmedian(f) == pytest.approx(friction, rel=0.02)
+        assert np.nanmedian(m) == pytest.approx(0.5, rel=0.02)  # the mass does not move
+    for mass in (0.2, 0.6, 1.0):
+        f, m, contact = statistics(
             *sticky_rollouts(
-                200, 50, 1, {"hidden_params": {"puck_mass": m, "table_friction": 0.2}}
+                200, 50, 1, {"hidden_params": {"puck_mass": mass, "table_friction": 0.05}}
             )[:3]
         )
-        mass.append(np.nanmedian(est))
-        assert np.nanmedian(est) == pytest.approx(m, rel=0.05)
-    assert decel == sorted(decel) and mass == sorted(mass)
+        masses.append(np.nanmedian(m))
+        assert np.nanmedian(m) == pytest.approx(mass, rel=0.02)
+        assert np.nanmedian(contact) == pytest.approx(mass, rel=0.1)
+        assert np.nanmedian(f) == pytest.approx(0.05, rel=0.05)
+    assert frictions == sorted(frictions) and masses == sorted(masses)
 
 
 def test_each_parameter_is_identifiable_from_the_other():
     obs, acts, contacts, params = sticky_rollouts(600, 50, 2)
-    decel, mass = statistics(obs, acts, contacts)
-    r2, share = heldout_r2(decel, params["table_friction"])
+    friction, mass, contact = statistics(obs, acts, contacts)
+    r2, share = heldout_r2(friction, params["table_friction"])
     assert r2 > 0.99 and share > 0.8
     r2, share = heldout_r2(mass, params["puck_mass"])
-    assert r2 > 0.7 and share > 0.7
-    assert heldout_r2(decel, params["puck_mass"])[0] < 0.1  # each statistic sees one parameter
+    assert r2 > 0.99 and share > 0.8
+    r2, share = heldout_r2(contact, params["puck_mass"])
+    assert r2 > 0.9 and share > 0.7
+    assert heldout_r2(friction, params["puck_mass"])[0] < 0.1  # each statistic sees one
     assert heldout_r2(mass, params["table_friction"])[0] < 0.1

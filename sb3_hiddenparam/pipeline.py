@@ -15,6 +15,7 @@ import pandas as pd
 from sb3_hiddenparam.analysis.probe import (
     evaluate_hidden_param_estimation,
     parameter_tasks,
+    probe_floor,
     summarize_estimation,
 )
 from sb3_hiddenparam.collect import collect_trajectories
@@ -324,6 +325,15 @@ def run_pipeline(
         "versions": package_versions(),
         "data": {"n_trajectories": len(data), "mean_length": float(data.lengths.mean())},
     }
+    if tasks:
+        floor = probe_floor(
+            tasks,
+            n_labelled=config.n_labelled,
+            n_test=config.n_test,
+            n_neighbors=config.n_neighbors,
+            seed=config.seed,
+        )
+        meta["probe_floor"] = {name: float(value) for name, value in floor.items()}
     if len(tasks) == 1:  # as in runs of 0.1, which had one parameter
         meta["parameter"], meta["task"] = next(iter(tasks.items()))
     meta["structure_timings_s"] = structure.timings

@@ -173,7 +173,7 @@ def write_report(
     lines = [
         f"# Hidden-parameter analysis: {config['env_id']}",
         "",
-        *_results_lines(summary, tasks, config, figure_name),
+        *_results_lines(summary, tasks, config, figure_name, meta.get("probe_floor", {})),
     ]
     last_epochs = history.groupby("model").tail(1).set_index("model")
     lines += [*extra]
@@ -222,6 +222,7 @@ def _results_lines(
     tasks: Mapping[str, Mapping[str, Any]],
     config: Mapping[str, Any],
     figure_name: str,
+    floor: Mapping[str, float],
 ) -> list[str]:
     """The estimation part of the report: what was measured, the figure, the tables."""
     if not tasks:
@@ -266,6 +267,11 @@ def _results_lines(
                 )
         if task["kind"] == "classification":
             lines.append(f"- chance: {1 / len(task['classes']):.3f}")
+        if name in floor:
+            lines.append(
+                f"- the probe's best (its score with the true values of every parameter as "
+                f"features: `probe_floor`): {floor[name]:.3f}"
+            )
         lines.append("")
     return lines
 

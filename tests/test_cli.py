@@ -364,6 +364,7 @@ def test_quick_run_with_two_hidden_parameters(tmp_path):
         assert f"## Results: {name}" in report and f"## Maps: {name}" in report
         assert (tmp_path / f"maps_{name}.png").is_file()
     assert "## How many hidden parameters" in report and "## Disentanglement" in report
+    assert report.count("the probe's best") == 2 and set(meta["probe_floor"]) == set(names)
     count = pd.read_csv(tmp_path / "count.csv")
     assert list(count["features"]) == list(FEATURE_SETS)
     scores = pd.read_csv(tmp_path / "disentanglement.csv")

@@ -10,6 +10,7 @@ from sb3_hiddenparam.analysis import (
     feature_sets,
     knn_scores,
     parameter_task,
+    probe_floor,
     summarize_estimation,
     training_policy,
 )
@@ -273,3 +274,17 @@ def test_summarize_evaluation(results):
     expected = results.groupby(["features", "step"])["value"].agg(["mean", "std", "min", "max"])
     got = summary.set_index(["features", "step"])[["mean", "std", "min", "max"]]
     pd.testing.assert_frame_equal(got.sort_index(), expected.sort_index())
+
+
+def test_probe_floor_grows_with_the_number_of_parameters():
+    """The probe with perfect features (the true values): a neighbour close in every
+    parameter is rarer with more of them, so its error grows (30 labels, k = 5)."""
+    one = {"a": {"kind": "regression", "low": 0.0, "high": 1.0}}
+    two = {**one, "b": {"kind": "regression", "low": -20.0, "high": 20.0}}
+    floor_one = probe_floor(one, n_draws=50)
+    floor_two = probe_floor(two, n_draws=50)
+    assert 0.015 < floor_one["a"] < 0.04
+    assert 0.05 < floor_two["a"] < 0.09 and 0.05 < floor_two["b"] < 0.09
+    classes = {"g": {"kind": "classification", "classes": [0.75, 1.0, 1.25]}}
+    assert probe_floor(classes, n_draws=5)["g"] == 1.0
+    assert probe_floor(one, n_draws=5, seed=3).equals(probe_floor(one, n_draws=5, seed=3))

@@ -1,5 +1,13 @@
 """Analyses of learned hidden-parameter features."""
 
+from sb3_hiddenparam.analysis.count import (
+    ParameterCount,
+    count_for_models,
+    count_hidden_parameters,
+    observed_constants,
+    split_views,
+    twonn_dimension,
+)
 from sb3_hiddenparam.analysis.disentanglement import (
     DISENTANGLEMENT_COLUMNS,
     AxisFit,
@@ -33,6 +41,8 @@ from sb3_hiddenparam.analysis.probe import (
     feature_sets,
     knn_scores,
     parameter_task,
+    parameter_tasks,
+    probe_floor,
     summarize_estimation,
     training_policy,
 )
@@ -46,8 +56,11 @@ __all__ = [
     "AxisMatch",
     "DCIResult",
     "MIGResult",
+    "ParameterCount",
     "axis_correlations",
     "check_imagination",
+    "count_for_models",
+    "count_hidden_parameters",
     "dci",
     "dci_from_importance",
     "disentanglement_scores",
@@ -60,10 +73,15 @@ __all__ = [
     "maps_for_models",
     "memories_by_value",
     "mig",
+    "observed_constants",
     "parameter_task",
+    "parameter_tasks",
     "plot_feature_maps",
     "plot_imagined_trajectories",
+    "probe_floor",
     "real_rollout",
+    "split_views",
     "summarize_estimation",
     "training_policy",
+    "twonn_dimension",
 ]

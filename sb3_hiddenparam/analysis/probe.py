@@ -243,6 +243,67 @@ def evaluate_hidden_param_estimation(
     return pd.DataFrame(rows, columns=RESULT_COLUMNS)
 
 
+def probe_floor(
+    tasks: Mapping[str, Mapping[str, Any]],
+    *,
+    n_labelled: int = 30,
+    n_test: int = 100,
+    n_neighbors: int = 5,
+    n_draws: int = 200,
+    seed: int = 0,
+) -> pd.Series:
+    """
+    The best score the kNN probe can give: its score when the features are the true values
+    of all the hidden parameters (drawn from their priors, independently), per parameter,
+    mean over ``n_draws`` draws of ``n_labelled`` labelled and ``n_test`` test trajectories.
+    With several parameters a neighbour close in all of them is rarer, so even perfect
+    features leave an error (two uniform parameters, 30 labels, k=5: normalised MAE 0.07).
+
+    :param tasks: ``{parameter: task}`` from :func:`parameter_tasks`
+    :param n_labelled: labelled trajectories per draw
+    :param n_test: test trajectories per draw
+    :param n_neighbors: k
+    :param n_draws: draws averaged
+    :param seed: the seed of the draws
+    :return: the score per parameter (accuracy or normalised MAE, as the probe's)
+    """
+    n_labelled = check_int(n_labelled, "n_labelled", low=n_neighbors)
+    n_draws = check_int(n_draws, "n_draws", low=1)
+    rng = np.random.default_rng(seed)
+    names = list(tasks)
+    scores: dict[str, list[float]] = {name: [] for name in names}
+    n = n_labelled + check_int(n_test, "n_test", low=1)
+    for _ in range(n_draws):
+        values = np.column_stack(
+            [
+                rng.choice(task["classes"], size=n)
+                if task["kind"] == "classification"
+                else rng.uniform(task["low"], task["high"], size=n)
+                for task in tasks.values()
+            ]
+        )
+        spans = np.array(
+            [
+                (max(t["classes"]) - min(t["classes"]))
+                if t["kind"] == "classification"
+                else t["high"] - t["low"]
+                for t in tasks.values()
+            ]
+        )
+        features = (values / spans)[:, None, :]  # one step; the parameters on one scale
+        for j, (name, task) in enumerate(tasks.items()):
+            score = knn_scores(
+                features[:n_labelled],
+                values[:n_labelled, j],
+                features[n_labelled:],
+                values[n_labelled:, j],
+                task,
+                n_neighbors=n_neighbors,
+            )
+            scores[name].append(float(score[0]))
+    return pd.Series({name: float(np.mean(v)) for name, v in scores.items()}, name="floor")
+
+
 def training_policy(*models: TimeInvariantWorldModel) -> tuple[str, float]:
     """
     The collection policy of the data ``models`` were fitted on, from their ``data_metadata_``

@@ -75,7 +75,8 @@ def summarize(out: Path, names: list[str], seeds: list[int]) -> dict[str, pd.Dat
             if len(results):
                 last = results[results["step"] == results["step"].max()]
                 estimates.append(last.assign(config=name, seed=seed))
-            dis = pd.read_csv(folder / "disentanglement.csv")
+            path = folder / "disentanglement.csv"
+            dis = pd.read_csv(path) if path.stat().st_size > 1 else pd.DataFrame()
             if len(dis):
                 scores.append(dis.assign(config=name, seed=seed))
     tables: dict[str, pd.DataFrame] = {}
@@ -93,7 +94,7 @@ def summarize(out: Path, names: list[str], seeds: list[int]) -> dict[str, pd.Dat
         wide["TwoNN (naive)"] = [
             f"{naive.loc[c, 'mean']:.1f} ± {naive.loc[c, 'std']:.1f}" for c, _ in wide.index
         ]
-        tables["count"] = wide.reindex([i for i in wide.index if i[0] in names])
+        tables["count"] = wide.reindex([i for n in names for i in wide.index if i[0] == n])
         tables["count_all_features"] = count.pivot_table(
             index=["config", "truth"], columns="features", values="count", aggfunc="mean"
         )

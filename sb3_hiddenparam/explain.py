@@ -16,7 +16,10 @@ from typing import Any
 import pandas as pd
 
 from sb3_hiddenparam.analysis.count import count_for_models
-from sb3_hiddenparam.analysis.disentanglement import disentanglement_scores
+from sb3_hiddenparam.analysis.disentanglement import (
+    DISENTANGLEMENT_COLUMNS,
+    disentanglement_scores,
+)
 from sb3_hiddenparam.analysis.imagine import (
     check_imagination,
     imagine_for_values,
@@ -333,7 +336,7 @@ def structure_models(
         "seed": config.seed + DISENTANGLEMENT_SEED_OFFSET,
     }
     labelled = collect_trajectories(config.env_id, **collection, progress_bar=False)
-    scores = pd.DataFrame()
+    scores = pd.DataFrame(columns=["features", *DISENTANGLEMENT_COLUMNS])
     if len(labelled.hidden_params.columns):
         last = labelled.lengths == labelled.horizon  # the features after every transition
         features = {

@@ -330,12 +330,7 @@ def structure_models(
     atomic_write_text(out / "count.csv", count.to_csv(index=False))
     timings = {"count": time.perf_counter() - start}
     start = time.perf_counter()
-    collection = {
-        **config.collection_kwargs(),
-        "n_trajectories": n,
-        "seed": config.seed + DISENTANGLEMENT_SEED_OFFSET,
-    }
-    labelled = collect_trajectories(config.env_id, **collection, progress_bar=False)
+    labelled = _fresh_trajectories(config, n, DISENTANGLEMENT_SEED_OFFSET)
     scores = pd.DataFrame(columns=["features", *DISENTANGLEMENT_COLUMNS])
     if len(labelled.hidden_params.columns):
         last = labelled.lengths == labelled.horizon  # the features after every transition
@@ -350,6 +345,17 @@ def structure_models(
     sections = _count_lines(count, len(labelled.hidden_params.columns))
     sections += _disentanglement_lines(scores, list(labelled.hidden_params.columns))
     return StructureResult(count, scores, timings, sections)
+
+
+def _fresh_trajectories(config: PipelineConfig, n: int, seed_offset: int) -> TrajectoryDataset:
+    """``n`` labelled trajectories collected as the run's training data was, with seed
+    ``config.seed + seed_offset``."""
+    collection = {
+        **config.collection_kwargs(),
+        "n_trajectories": n,
+        "seed": config.seed + seed_offset,
+    }
+    return collect_trajectories(config.env_id, **collection, progress_bar=False)
 
 
 def _count_lines(count: pd.DataFrame, n_true: int) -> list[str]:
@@ -405,12 +411,7 @@ def _imagination(
     task = parameter_task(held_out.metadata.get("hidden_param_prior"), parameter)
     discrete = task["kind"] == "classification"
     n = IMAGINE_PER_VALUE * len(task["classes"]) if discrete else IMAGINE_CONTINUOUS
-    collection = {
-        **config.collection_kwargs(),
-        "n_trajectories": n,
-        "seed": config.seed + IMAGINE_SEED_OFFSET,
-    }
-    labelled = collect_trajectories(config.env_id, **collection, progress_bar=False)
+    labelled = _fresh_trajectories(config, n, IMAGINE_SEED_OFFSET)
     horizon = min(IMAGINE_HORIZON, int(held_out.lengths.max()))
     results = check_imagination(
         world_model,

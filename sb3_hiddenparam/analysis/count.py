@@ -42,7 +42,7 @@ from sklearn.model_selection import KFold, cross_val_predict
 from sklearn.neighbors import KNeighborsRegressor
 
 from sb3_hiddenparam.analysis.probe import feature_sets, training_policy
-from sb3_hiddenparam.collect import collect_trajectories
+from sb3_hiddenparam.analysis.state_effects import held_out_trajectories
 from sb3_hiddenparam.common import check_int
 from sb3_hiddenparam.data import TrajectoryDataset
 from sb3_hiddenparam.embedding import LatentBisimEmbedder
@@ -276,17 +276,15 @@ def count_for_models(
     """
     window = check_int(window, "window", low=1)
     gap = window if gap is None else check_int(gap, "gap", low=0)
-    facts = baseline.data_metadata_ or {}
-    policy, hold = training_policy(baseline, time_invariant)
-    data = collect_trajectories(
+    training_policy(baseline, time_invariant)  # both fitted on data of one policy
+    data = held_out_trajectories(
         env_id,
-        check_int(n_trajectories, "n_trajectories", low=20),
-        2 * window + gap,
-        policy=policy,
-        seed=check_int(seed, "seed", low=0) + COUNT_SEED_OFFSET,
-        env_kwargs=env_kwargs if env_kwargs is not None else facts.get("env_kwargs"),
-        hold_probability=hold,
-        progress_bar=False,
+        baseline,
+        n_trajectories=check_int(n_trajectories, "n_trajectories", low=20),
+        horizon=2 * window + gap,
+        seed=check_int(seed, "seed", low=0),
+        env_kwargs=env_kwargs,
+        seed_offset=COUNT_SEED_OFFSET,
     )
     first, second, kept = split_views(data, window, gap)
     constants = observed_constants(data)[kept]

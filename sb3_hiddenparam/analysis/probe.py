@@ -273,6 +273,14 @@ def probe_floor(
     names = list(tasks)
     scores: dict[str, list[float]] = {name: [] for name in names}
     n = n_labelled + check_int(n_test, "n_test", low=1)
+    spans = np.array(
+        [
+            (max(t["classes"]) - min(t["classes"]))
+            if t["kind"] == "classification"
+            else t["high"] - t["low"]
+            for t in tasks.values()
+        ]
+    )
     for _ in range(n_draws):
         values = np.column_stack(
             [
@@ -280,14 +288,6 @@ def probe_floor(
                 if task["kind"] == "classification"
                 else rng.uniform(task["low"], task["high"], size=n)
                 for task in tasks.values()
-            ]
-        )
-        spans = np.array(
-            [
-                (max(t["classes"]) - min(t["classes"]))
-                if t["kind"] == "classification"
-                else t["high"] - t["low"]
-                for t in tasks.values()
             ]
         )
         features = (values / spans)[:, None, :]  # one step; the parameters on one scale

@@ -193,14 +193,18 @@ def state_effects(
         "stateful": prediction_errors(stateful, data)[:, start_step:],
         "stateless": prediction_errors(stateless, data)[:, start_step:],
     }
-    groups = [("all", np.nan, np.nan, np.ones(len(data), bool))]
-    for name, task in kinds.items():
-        values = data.hidden_params[name].to_numpy(dtype=float)
-        for label, low, high, mask in _groups(values, task, n_bins)[1:]:  # [0] is "all"
-            groups.append((label if len(kinds) == 1 else f"{name} {label}", low, high, mask))
-    if len(kinds) == 1:  # the value range of the whole data, as before several parameters
-        values = data.hidden_params[split[0]].to_numpy(dtype=float)
-        groups[0] = ("all", float(values.min()), float(values.max()), groups[0][3])
+    by_parameter = {
+        name: _groups(data.hidden_params[name].to_numpy(dtype=float), task, n_bins)
+        for name, task in kinds.items()
+    }
+    if len(by_parameter) == 1:  # "all" spans the parameter's values; labels are bare values
+        (groups,) = by_parameter.values()
+    else:
+        groups = [("all", np.nan, np.nan, np.ones(len(data), bool))]
+        for name, split_groups in by_parameter.items():
+            groups += [
+                (f"{name} {label}", low, high, mask) for label, low, high, mask in split_groups[1:]
+            ]
     names = list(data.observation_names)
     change = np.abs(np.diff(data.observations, axis=1))[data.transition_mask]
     constant = change.max(axis=0) == 0
@@ -378,10 +382,11 @@ def held_out_trajectories(
     horizon: int | None = None,
     seed: int = 0,
     env_kwargs: dict[str, Any] | None = None,
+    seed_offset: int = STATE_EFFECTS_SEED_OFFSET,
 ) -> TrajectoryDataset:
     """
     Fresh trajectories collected as the world model's training data was (policy, horizon),
-    with seed ``seed + STATE_EFFECTS_SEED_OFFSET``.
+    with seed ``seed + seed_offset``.
 
     :param env_id: the env
     :param world_model: the fitted stateful model
@@ -389,6 +394,7 @@ def held_out_trajectories(
     :param horizon: transitions per trajectory (default: the training data's)
     :param seed: the seed (offset as above)
     :param env_kwargs: env keyword arguments (default: the training data's)
+    :param seed_offset: added to ``seed`` (each analysis its own, so their trajectories differ)
     :return: the trajectories
     """
     facts = world_model.data_metadata_ or {}
@@ -399,7 +405,7 @@ def held_out_trajectories(
         check_int(n_trajectories, "n_trajectories", low=2),
         horizon,
         policy=policy,
-        seed=seed + STATE_EFFECTS_SEED_OFFSET,
+        seed=seed + seed_offset,
         env_kwargs=env_kwargs if env_kwargs is not None else facts.get("env_kwargs"),
         hold_probability=DEFAULT_HOLD_PROBABILITY if hold is None else hold,
         progress_bar=False,

@@ -47,6 +47,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
 import gym_hp_envs  # noqa: F401  (registers the HP-* ids)
@@ -56,17 +57,63 @@ ARMS = ("blind", "oracle", "frame_stack", "recurrent_ppo", "ours", "baseline_mem
 #: left out of VecNormalize (the Dict layout, ``norm_obs_keys=["observation"]``, SB3's
 #: MultiInputPolicy with its CombinedExtractor, which flattens and concatenates the two keys)
 DIAGNOSIS_ARMS = ("ours_unnormalised", "baseline_memory_unnormalised")
+#: the integral-action diagnosis arms (not run by default): ``blind`` and ``oracle`` with the
+#: running integral of the position error appended (:class:`AppendPositionIntegral`), what a
+#: recurrent policy can compute and a memoryless one cannot
+INTEGRAL_ARMS = ("blind_integral", "oracle_integral")
+#: RecurrentPPO with our embedding beside the observation (Dict layout, the embedding left out
+#: of VecNormalize as in ``ours_unnormalised``; sb3-contrib's ``MultiInputLstmPolicy``)
+RECURRENT_ARMS = ("recurrent_ppo", "ours_recurrent")
 #: arms that use the pre-trained world models
 PRETRAINED = {
     "ours": "time_invariant_world_model",
     "ours_unnormalised": "time_invariant_world_model",
+    "ours_recurrent": "time_invariant_world_model",
     "baseline_memory": "baseline_world_model",
     "baseline_memory_unnormalised": "baseline_world_model",
 }
 
 
 #: VecNormalize's norm_obs_keys of the Dict-layout arms (the others: all of a Box)
-NORM_OBS_KEYS = {arm: ["observation"] for arm in DIAGNOSIS_ARMS}
+NORM_OBS_KEYS = {arm: ["observation"] for arm in (*DIAGNOSIS_ARMS, "ours_recurrent")}
+ALL_ARMS = (*ARMS, *DIAGNOSIS_ARMS, *INTEGRAL_ARMS, "ours_recurrent")
+
+
+class AppendPositionIntegral(gym.ObservationWrapper):
+    """The observation with the running integral of the position error appended: the sum of
+    ``(x, y, z - 10 m) * dt`` since the reset, each entry clipped to ``[-limit, limit]`` m s
+    (an integrator with anti-windup, as a PID controller's I term). HP-UAVHover-v0's
+    observations start with the position from the set point, altitude ``z`` (set point 10 m).
+
+    :param env: an HP-UAVHover-v0 env (or one wrapped so its observation still starts there).
+    :param limit: the clip of each entry (m s).
+    """
+
+    def __init__(self, env: gym.Env, limit: float = 5.0) -> None:
+        super().__init__(env)
+        from gym_hp_envs.uav_dynamics import DT
+
+        self.dt, self.limit = DT, float(limit)
+        self.integral = np.zeros(3)
+        space = env.observation_space
+        assert isinstance(space, gym.spaces.Box)
+        bound = np.full(3, self.limit, dtype=np.float32)
+        self.observation_space = gym.spaces.Box(
+            np.append(space.low, -bound), np.append(space.high, bound), dtype=np.float32
+        )
+
+    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict]:
+        self.integral = np.zeros(3)
+        observation, info = self.env.reset(**kwargs)
+        return self._append(observation), info
+
+    def observation(self, observation: np.ndarray) -> np.ndarray:
+        error = np.asarray(observation[:3], dtype=np.float64) - (0.0, 0.0, 10.0)
+        self.integral = np.clip(self.integral + error * self.dt, -self.limit, self.limit)
+        return self._append(observation)
+
+    def _append(self, observation: np.ndarray) -> np.ndarray:
+        return np.append(observation, self.integral).astype(np.float32)
 
 
 @dataclass
@@ -128,11 +175,9 @@ def parse_args(argv: Sequence[str] | None = None) -> Args:
             parser.add_argument(flag, type=type(default), default=default)
     ns = vars(parser.parse_args(argv))
     args = Args(**{k: tuple(v) if isinstance(v, list) else v for k, v in ns.items()})
-    unknown = set(args.arms) - set(ARMS) - set(DIAGNOSIS_ARMS)
+    unknown = set(args.arms) - set(ALL_ARMS)
     if unknown:
-        parser.error(
-            f"--arms: unknown {sorted(unknown)}; choose from {list(ARMS + DIAGNOSIS_ARMS)}"
-        )
+        parser.error(f"--arms: unknown {sorted(unknown)}; choose from {list(ALL_ARMS)}")
     if args.quick:
         args = dataclasses.replace(
             args,
@@ -207,14 +252,18 @@ def make_venv(args: Args, arm: str, n_envs: int, seed: int, options: dict | None
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import VecFrameStack
 
-    oracle = arm == "oracle"
+    oracle, integral = arm.startswith("oracle"), arm in INTEGRAL_ARMS
+
+    def wrap(env: gym.Env) -> gym.Env:
+        env = AppendHiddenParam(env, args.hidden) if oracle else env
+        return AppendPositionIntegral(env) if integral else env
+
     venv = make_vec_env(
         args.env_id,
         n_envs=n_envs,
         seed=seed,
         env_kwargs=env_kwargs(args),
-        wrapper_class=AppendHiddenParam if oracle else None,
-        wrapper_kwargs={"name": args.hidden} if oracle else None,
+        wrapper_class=wrap if oracle or integral else None,
     )
     if options is not None:
         venv.set_options(options)
@@ -288,14 +337,15 @@ def train(
         device="cpu",
         verbose=0,
     )
-    if arm == "recurrent_ppo":
+    if arm in RECURRENT_ARMS:
         from sb3_contrib import RecurrentPPO
 
         policy_kwargs = {
             "log_std_init": args.log_std_init,
             "lstm_hidden_size": args.lstm_hidden_size,
         }
-        model = RecurrentPPO("MlpLstmPolicy", venv, policy_kwargs=policy_kwargs, **settings)
+        policy = "MultiInputLstmPolicy" if arm in NORM_OBS_KEYS else "MlpLstmPolicy"
+        model = RecurrentPPO(policy, venv, policy_kwargs=policy_kwargs, **settings)
     else:
         policy_kwargs = {"log_std_init": args.log_std_init}
         policy = "MultiInputPolicy" if arm in NORM_OBS_KEYS else "MlpPolicy"
@@ -444,7 +494,7 @@ def summarize(args: Args, episodes: Any, facts: dict[str, float]) -> Any:
     """Per arm and split: mean ± sd over seeds, IQM with its interval, the gap closed."""
     import pandas as pd
 
-    arms = [arm for arm in ARMS + DIAGNOSIS_ARMS if arm in set(episodes.arm)]
+    arms = [arm for arm in ALL_ARMS if arm in set(episodes.arm)]
     rows = []
     rng = np.random.default_rng(0)
     for env_steps, split in itertools.product(

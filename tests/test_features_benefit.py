@@ -115,3 +115,39 @@ def test_quick_mode_runs_every_arm_and_writes_its_report(tmp_path):
         pd.read_csv(pooled / "summary.csv").drop(columns=["pretrain_s"]),
         summary.drop(columns=["pretrain_s"]),
     )
+
+
+def test_position_integral_sums_the_error_clips_and_restarts_at_reset():
+    import gymnasium as gym
+
+    script = load_script()
+    env = script.AppendPositionIntegral(gym.make("HP-UAVHover-v0"), limit=0.1)
+    assert env.observation_space.shape == (17,)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (17,) and np.all(obs[-3:] == 0)
+    expected = np.zeros(3)
+    for _ in range(40):
+        obs, *_ = env.step(np.zeros(4, dtype=np.float32))
+        expected = np.clip(expected + (obs[:3] - (0.0, 0.0, 10.0)) * 0.1, -0.1, 0.1)
+        np.testing.assert_allclose(obs[-3:], expected, atol=1e-6)
+        assert obs in env.observation_space
+    assert np.abs(expected).max() == pytest.approx(0.1)  # the drift reached the clip
+    obs, _ = env.reset(seed=1)
+    assert np.all(obs[-3:] == 0)
+
+
+def test_quick_mode_runs_the_integral_and_recurrent_feature_arms(tmp_path):
+    out = tmp_path / "diagnosis"
+    arms = ["blind", "oracle", "blind_integral", "oracle_integral", "ours_recurrent"]
+    done = subprocess.run(
+        [sys.executable, str(SCRIPT), "--quick", "--seeds", "0", "--out", str(out), "--arms",
+         *arms],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=ROOT,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    summary = pd.read_csv(out / "summary.csv")
+    assert set(summary.arm) == set(arms)
+    assert set(summary[summary.pretrain_transitions > 0].arm) == {"ours_recurrent"}

@@ -1,0 +1,154 @@
+"""How much is knowing the hidden parameters worth to the world model's loss, and how much of
+it does the memory recover?
+
+The world models learn the hidden parameters only as far as knowing them lowers the one-step
+prediction loss. This diagnostic measures that incentive directly, per configuration of
+``experiments/count_parameters.py``, on the pipeline's training data and settings:
+
+- ``stateless``: :class:`~sb3_hiddenparam.MLPWorldModel` on ``(s_t, a_t)``, no memory;
+- ``oracle``: the same MLP with the true hidden parameters appended to every observation
+  (the stateless model that is told them, the best a memory of them can do for this decoder);
+- ``time_invariant``: the pipeline's time-invariant GRU world model.
+
+All three are fitted on the same trajectories with the same budget (the pipeline's
+``n_epochs``, batch and learning rate; :meth:`MLPWorldModel.matching`), and scored on 500
+held-out trajectories by the mean absolute one-step error of each state variable in units of
+its state change's standard deviation (the models' L1 loss). Per variable and in all: the
+``oracle_gain`` (stateless / oracle error: what the parameters are worth) and the
+``memory_gain`` (stateless / time-invariant: what the memory recovers; the state-effect
+ratio), and ``recovered``, the share of the oracle's drop in error that the memory achieves.
+
+    python experiments/parameter_loss_value.py --configs puck_both puck_mass uav_payload \\
+        --out runs/loss_value
+    python experiments/parameter_loss_value.py --quick --out /tmp/loss_value   # a smoke test
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # count_parameters' CONFIGS
+from count_parameters import CONFIGS
+
+N_HELD_OUT = 500
+
+
+def with_parameters(data: Any) -> Any:
+    """``data`` with its hidden parameters appended to every observation (constant over each
+    trajectory), as a new :class:`~sb3_hiddenparam.TrajectoryDataset`."""
+    from gymnasium import spaces
+
+    from sb3_hiddenparam import TrajectoryDataset
+
+    values = data.hidden_params.to_numpy(np.float32)  # (N, k)
+    repeated = np.repeat(values[:, None, :], data.observations.shape[1], axis=1)
+    observations = np.concatenate([data.observations, repeated], axis=-1)
+    return TrajectoryDataset(
+        observations,
+        data.actions,
+        data.hidden_params,
+        data.lengths,
+        observation_space=spaces.Box(-np.inf, np.inf, (observations.shape[-1],), np.float32),
+        action_space=data.action_space,
+    )
+
+
+def normalised_errors(model: Any, data: Any, delta_std: np.ndarray) -> np.ndarray:
+    """Per state variable, the mean absolute one-step error over the valid transitions, in
+    units of ``delta_std`` (the first ``len(delta_std)`` entries; appended parameters left
+    out)."""
+    from sb3_hiddenparam.analysis.state_effects import prediction_errors
+
+    errors = prediction_errors(model, data)[..., : delta_std.size]
+    return np.nanmean(errors.reshape(-1, delta_std.size), axis=0) / delta_std
+
+
+def measure(name: str, seed: int, quick: bool) -> pd.DataFrame:
+    """The three models of configuration ``name``, fitted and scored: one row per variable
+    and one ``all`` row."""
+    from sb3_hiddenparam import TimeInvariantWorldModel, collect_trajectories
+    from sb3_hiddenparam.config import default_config
+    from sb3_hiddenparam.mlp_world_model import MLPWorldModel
+
+    env_id, env_kwargs, _ = CONFIGS[name]
+    config = default_config(env_id, quick=quick, seed=seed, env_kwargs=env_kwargs)
+    collection = config.collection_kwargs()
+    start = time.perf_counter()
+    train = collect_trajectories(env_id, **collection, progress_bar=False)
+    held_out = collect_trajectories(
+        env_id,
+        **(collection | {"n_trajectories": 64 if quick else N_HELD_OUT, "seed": seed + 30_000}),
+        progress_bar=False,
+    )
+    world_model = TimeInvariantWorldModel(
+        train.observation_space,
+        train.action_space,
+        time_invariant=True,
+        invariant_size=config.invariant_size,
+        ordinary_loss_weight=config.ordinary_loss_weight,
+        hidden_size=config.hidden_size,
+        decoder_sizes=tuple(config.decoder_sizes),
+        n_epochs=config.n_epochs,
+        batch_size=config.batch_size,
+        learning_rate=config.learning_rate,
+        seed=seed,
+        progress_bar=False,
+    )
+    stateless = MLPWorldModel.matching(world_model, seed=seed, progress_bar=False).fit(train)
+    told = with_parameters(train)
+    oracle = MLPWorldModel.matching(world_model, seed=seed, progress_bar=False)
+    oracle.set_params(observation_space=told.observation_space)
+    oracle.fit(told)
+    world_model.fit(train)
+    delta_std = np.asarray(stateless.delta_std_, dtype=np.float64)
+    errors = {
+        "stateless": normalised_errors(stateless, held_out, delta_std),
+        "oracle": normalised_errors(oracle, with_parameters(held_out), delta_std),
+        "time_invariant": normalised_errors(world_model, held_out, delta_std),
+    }
+    names = list(train.observation_names)
+    table = pd.DataFrame(errors, index=pd.Index(names, name="variable"))
+    table.loc["all"] = table.mean()
+    table["oracle_gain"] = table.stateless / table.oracle
+    table["memory_gain"] = table.stateless / table.time_invariant
+    table["recovered"] = (table.stateless - table.time_invariant) / (table.stateless - table.oracle)
+    print(f"{name} seed {seed}: {time.perf_counter() - start:.0f} s", flush=True)
+    return table.reset_index().assign(config=name, seed=seed)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--configs", nargs="+", default=["puck_both", "puck_mass", "uav_payload"])
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, default=Path("runs/loss_value"))
+    parser.add_argument("--quick", action="store_true", help="tiny budget, a smoke test")
+    args = parser.parse_args(argv)
+    unknown = sorted(set(args.configs) - set(CONFIGS))
+    if unknown:
+        parser.error(f"--configs: unknown {unknown}; choose from {list(CONFIGS)}")
+    import torch
+
+    torch.set_num_threads(1)
+    args.out.mkdir(parents=True, exist_ok=True)
+    tables = []
+    for name in args.configs:
+        tables.append(measure(name, args.seed, args.quick))
+        table = pd.concat(tables, ignore_index=True)
+        tmp = args.out / ".loss_value.csv.tmp"
+        table.to_csv(tmp, index=False)
+        tmp.replace(args.out / "loss_value.csv")
+    with pd.option_context("display.width", 160, "display.max_rows", 200):
+        print(table.round(3).to_string(index=False))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,49 @@
+"""``experiments/parameter_loss_value.py``: the loss value of the hidden parameters runs end to
+end in ``--quick`` mode, and appending the parameters gives the oracle model its input."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+from env_helpers import ROOT
+
+SCRIPT = ROOT / "experiments" / "parameter_loss_value.py"
+
+
+def test_with_parameters_appends_each_trajectory_s_values():
+    sys.path.insert(0, str(SCRIPT.parent))
+    from parameter_loss_value import with_parameters
+
+    from sb3_hiddenparam import collect_trajectories
+
+    data = collect_trajectories("HP-PuckPush-v0", 6, 5, seed=0, progress_bar=False)
+    told = with_parameters(data)
+    assert told.observations.shape == (6, 6, 12)
+    np.testing.assert_array_equal(told.observations[..., :10], data.observations)
+    values = data.hidden_params[["puck_mass", "table_friction"]].to_numpy(np.float32)
+    np.testing.assert_array_equal(told.observations[:, 3, 10:], values)
+    np.testing.assert_array_equal(told.observations[:, 0, 10:], told.observations[:, -1, 10:])
+
+
+def test_quick_mode_writes_the_table(tmp_path):
+    done = subprocess.run(
+        [sys.executable, str(SCRIPT), "--quick", "--configs", "puck_mass", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=ROOT,
+    )
+    assert done.returncode == 0, done.stderr
+    table = pd.read_csv(tmp_path / "loss_value.csv")
+    assert list(table.variable)[-1] == "all" and len(table) == 11
+    assert {"stateless", "oracle", "time_invariant", "oracle_gain", "memory_gain"} <= set(table)
+    assert (table[["stateless", "oracle", "time_invariant"]] > 0).all().all()
+    bad = subprocess.run(
+        [sys.executable, str(SCRIPT), "--configs", "moon_car"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=ROOT,
+    )
+    assert bad.returncode == 2 and "unknown ['moon_car']" in bad.stderr

@@ -64,19 +64,24 @@ INTEGRAL_ARMS = ("blind_integral", "oracle_integral")
 #: RecurrentPPO with our embedding beside the observation (Dict layout, the embedding left out
 #: of VecNormalize as in ``ours_unnormalised``; sb3-contrib's ``MultiInputLstmPolicy``)
 RECURRENT_ARMS = ("recurrent_ppo", "ours_recurrent")
+#: the capacity diagnosis arms: ``oracle`` and ``ours_unnormalised`` with a third hidden layer
+#: (``net_arch=[64, 64, 64]``), as deep as RecurrentPPO's policy (an LSTM layer, then 64, 64)
+DEEP_ARMS = ("oracle_deep", "ours_deep")
+DEEP_NET_ARCH = [64, 64, 64]
 #: arms that use the pre-trained world models
 PRETRAINED = {
     "ours": "time_invariant_world_model",
     "ours_unnormalised": "time_invariant_world_model",
     "ours_recurrent": "time_invariant_world_model",
+    "ours_deep": "time_invariant_world_model",
     "baseline_memory": "baseline_world_model",
     "baseline_memory_unnormalised": "baseline_world_model",
 }
 
 
 #: VecNormalize's norm_obs_keys of the Dict-layout arms (the others: all of a Box)
-NORM_OBS_KEYS = {arm: ["observation"] for arm in (*DIAGNOSIS_ARMS, "ours_recurrent")}
-ALL_ARMS = (*ARMS, *DIAGNOSIS_ARMS, *INTEGRAL_ARMS, "ours_recurrent")
+NORM_OBS_KEYS = {arm: ["observation"] for arm in (*DIAGNOSIS_ARMS, "ours_recurrent", "ours_deep")}
+ALL_ARMS = (*ARMS, *DIAGNOSIS_ARMS, *INTEGRAL_ARMS, "ours_recurrent", *DEEP_ARMS)
 
 
 class AppendPositionIntegral(gym.ObservationWrapper):
@@ -348,6 +353,8 @@ def train(
         model = RecurrentPPO(policy, venv, policy_kwargs=policy_kwargs, **settings)
     else:
         policy_kwargs = {"log_std_init": args.log_std_init}
+        if arm in DEEP_ARMS:
+            policy_kwargs["net_arch"] = DEEP_NET_ARCH
         policy = "MultiInputPolicy" if arm in NORM_OBS_KEYS else "MlpPolicy"
         model = PPO(policy, venv, policy_kwargs=policy_kwargs, **settings)
     model.learn(total_timesteps=args.total_timesteps, callback=Curve())

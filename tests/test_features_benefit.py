@@ -136,9 +136,10 @@ def test_position_integral_sums_the_error_clips_and_restarts_at_reset():
     assert np.all(obs[-3:] == 0)
 
 
-def test_quick_mode_runs_the_integral_and_recurrent_feature_arms(tmp_path):
+def test_quick_mode_runs_the_diagnosis_arms(tmp_path):
     out = tmp_path / "diagnosis"
     arms = ["blind", "oracle", "blind_integral", "oracle_integral", "ours_recurrent"]
+    arms += ["oracle_deep", "ours_deep"]
     done = subprocess.run(
         [sys.executable, str(SCRIPT), "--quick", "--seeds", "0", "--out", str(out), "--arms",
          *arms],
@@ -150,4 +151,4 @@ def test_quick_mode_runs_the_integral_and_recurrent_feature_arms(tmp_path):
     assert done.returncode == 0, done.stderr
     summary = pd.read_csv(out / "summary.csv")
     assert set(summary.arm) == set(arms)
-    assert set(summary[summary.pretrain_transitions > 0].arm) == {"ours_recurrent"}
+    assert set(summary[summary.pretrain_transitions > 0].arm) == {"ours_recurrent", "ours_deep"}

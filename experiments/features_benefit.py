@@ -64,9 +64,10 @@ INTEGRAL_ARMS = ("blind_integral", "oracle_integral")
 #: RecurrentPPO with our embedding beside the observation (Dict layout, the embedding left out
 #: of VecNormalize as in ``ours_unnormalised``; sb3-contrib's ``MultiInputLstmPolicy``)
 RECURRENT_ARMS = ("recurrent_ppo", "ours_recurrent")
-#: the capacity diagnosis arms: ``oracle`` and ``ours_unnormalised`` with a third hidden layer
-#: (``net_arch=[64, 64, 64]``), as deep as RecurrentPPO's policy (an LSTM layer, then 64, 64)
-DEEP_ARMS = ("oracle_deep", "ours_deep")
+#: the capacity diagnosis arms: ``blind``, ``oracle``, ``frame_stack``, ``ours_unnormalised``
+#: and ``baseline_memory_unnormalised`` with a third hidden layer (``net_arch=[64, 64, 64]``),
+#: as deep as RecurrentPPO's policy (an LSTM layer, then 64, 64)
+DEEP_ARMS = ("blind_deep", "oracle_deep", "frame_stack_deep", "ours_deep", "baseline_memory_deep")
 DEEP_NET_ARCH = [64, 64, 64]
 #: arms that use the pre-trained world models
 PRETRAINED = {
@@ -74,6 +75,7 @@ PRETRAINED = {
     "ours_unnormalised": "time_invariant_world_model",
     "ours_recurrent": "time_invariant_world_model",
     "ours_deep": "time_invariant_world_model",
+    "baseline_memory_deep": "baseline_world_model",
     "baseline_memory": "baseline_world_model",
     "baseline_memory_unnormalised": "baseline_world_model",
 }
@@ -154,6 +156,8 @@ class Args:
     eval_at: tuple[float, ...] = (0.5, 1.0)
     eval_seed: int = 10_000
     bootstrap_reps: int = 2000
+    #: the arms whose returns are 0 and 1 in the fraction of the gap closed (blind, oracle)
+    gap_reference: tuple[str, ...] = ("blind", "oracle")
     out: Path = Path("runs/features_benefit")
     #: processes training in parallel (one torch thread each)
     jobs: int = 1
@@ -183,6 +187,11 @@ def parse_args(argv: Sequence[str] | None = None) -> Args:
     unknown = set(args.arms) - set(ALL_ARMS)
     if unknown:
         parser.error(f"--arms: unknown {sorted(unknown)}; choose from {list(ALL_ARMS)}")
+    if len(args.gap_reference) != 2 or not set(args.gap_reference) <= set(ALL_ARMS):
+        parser.error(
+            f"--gap-reference: two arms (blind, oracle) of {list(ALL_ARMS)}, got "
+            f"{list(args.gap_reference)}"
+        )
     if args.quick:
         args = dataclasses.replace(
             args,
@@ -272,7 +281,7 @@ def make_venv(args: Args, arm: str, n_envs: int, seed: int, options: dict | None
     )
     if options is not None:
         venv.set_options(options)
-    if arm == "frame_stack":
+    if arm.startswith("frame_stack"):
         return VecFrameStack(venv, n_stack=args.frame_stack)
     if arm in PRETRAINED:
         from sb3_hiddenparam.sb3 import HiddenParamVecEnv
@@ -399,7 +408,7 @@ def evaluate(args: Args, arm: str, model: Any, trained_venv: Any, value: float) 
             if arm in NORM_OBS_KEYS:
                 position = raw["observation"][:, :3]
             else:
-                position = raw[:, -14:-11] if arm == "frame_stack" else raw[:, :3]
+                position = raw[:, -14:-11] if arm.startswith("frame_stack") else raw[:, :3]
             for i in np.flatnonzero(live & ~dones):
                 x, y, z = (float(v) for v in position[i])
                 distances[i].append(float(np.sqrt(x * x + y * y + (z - 10.0) ** 2)))
@@ -456,14 +465,20 @@ def per_seed_returns(episodes: Any, arm: str, split: str) -> np.ndarray:
 
 
 def gap_closed(
-    scores: dict[str, np.ndarray], arm: str, reps: int, rng: np.random.Generator
+    scores: dict[str, np.ndarray],
+    arm: str,
+    reps: int,
+    rng: np.random.Generator,
+    reference: tuple[str, ...] = ("blind", "oracle"),
 ) -> tuple[float, float, float]:
     """The fraction of the oracle gap closed, ``(R - R_blind) / (R_oracle - R_blind)`` on the
     mean over seeds and values, and a 95 % percentile bootstrap interval (seeds resampled
     within each arm)."""
 
+    blind_arm, oracle_arm = reference
+
     def fraction(per_arm: dict[str, np.ndarray]) -> float:
-        blind, oracle = per_arm["blind"].mean(), per_arm["oracle"].mean()
+        blind, oracle = per_arm[blind_arm].mean(), per_arm[oracle_arm].mean()
         return float((per_arm[arm].mean() - blind) / (oracle - blind))
 
     point = fraction(scores)
@@ -471,7 +486,7 @@ def gap_closed(
     for _ in range(reps):
         sample = {
             name: s[rng.integers(0, len(s), len(s))] for name, s in scores.items()
-            if name in ("blind", "oracle", arm)
+            if name in (blind_arm, oracle_arm, arm)
         }  # fmt: skip
         draws.append(fraction(sample))
     low, high = np.percentile(draws, [2.5, 97.5])
@@ -526,8 +541,10 @@ def summarize(args: Args, episodes: Any, facts: dict[str, float]) -> Any:
                 "iqm_high": iqm_high,
                 "steady_distance": float(at[at.arm == arm]["steady_distance"].mean()),
             }
-            if {"blind", "oracle"} <= set(arms):
-                frac, low, high = gap_closed(scores, arm, args.bootstrap_reps, rng)
+            if set(args.gap_reference) <= set(arms):
+                frac, low, high = gap_closed(
+                    scores, arm, args.bootstrap_reps, rng, args.gap_reference
+                )
                 row |= {"gap_closed": frac, "gap_closed_low": low, "gap_closed_high": high}
             pre = arm in PRETRAINED
             row["pretrain_transitions"] = facts["pretrain_transitions"] if pre else 0
@@ -565,13 +582,15 @@ def print_table(summary: Any, args: Args) -> None:
         )
 
 
-def markdown_table(summary: Any, env_steps: int) -> str:
+def markdown_table(
+    summary: Any, env_steps: int, reference: tuple[str, ...] = ("blind", "oracle")
+) -> str:
     """The table of ``docs/sb3.md``: per arm at ``env_steps``, the return (mean ± sd over
     seeds), the IQM and the gap closed with their intervals, per split."""
 
     def cell(row: Any, column: str) -> str:
-        if column == "gap_closed" and row.arm in ("blind", "oracle"):
-            return "0" if row.arm == "blind" else "1"
+        if column == "gap_closed" and row.arm in reference:
+            return "0" if row.arm == reference[0] else "1"
         value, low, high = (getattr(row, f"{column}{end}") for end in ("", "_low", "_high"))
         return (
             f"{value:.2f} [{low:.2f}, {high:.2f}]"
@@ -628,9 +647,10 @@ def report(args: Args, facts: dict[str, float]) -> Any:
     summary = summarize(args, episodes, facts)
     write_csv(args.out / "summary.csv", summary.to_dict("records"))
     print_table(summary, args)
-    if {"blind", "oracle"} <= set(summary.arm):
+    if set(args.gap_reference) <= set(summary.arm):
         final = int(summary.env_steps.max())
-        print(f"\nAt {final} env steps, as a Markdown table:\n" + markdown_table(summary, final))
+        table = markdown_table(summary, final, args.gap_reference)
+        print(f"\nAt {final} env steps, as a Markdown table:\n" + table)
     curves_path = args.out / "learning_curves.csv"
     if curves_path.is_file():
         curves = pd.read_csv(curves_path)

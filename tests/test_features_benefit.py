@@ -152,3 +152,23 @@ def test_quick_mode_runs_the_diagnosis_arms(tmp_path):
     summary = pd.read_csv(out / "summary.csv")
     assert set(summary.arm) == set(arms)
     assert set(summary[summary.pretrain_transitions > 0].arm) == {"ours_recurrent", "ours_deep"}
+
+
+def test_gap_reference_must_name_two_arms():
+    done = subprocess.run(
+        [sys.executable, str(SCRIPT), "--gap-reference", "blind_deep"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=ROOT,
+    )
+    assert done.returncode == 2 and "--gap-reference: two arms" in done.stderr
+    script = load_script()
+    rng = np.random.default_rng(0)
+    scores = {
+        "blind_deep": np.array([[10.0], [10.0]]),
+        "oracle_deep": np.array([[20.0], [20.0]]),
+        "ours_deep": np.array([[25.0], [25.0]]),
+    }
+    reference = ("blind_deep", "oracle_deep")
+    assert script.gap_closed(scores, "ours_deep", 20, rng, reference)[0] == pytest.approx(1.5)

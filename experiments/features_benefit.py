@@ -81,8 +81,9 @@ PRETRAINED = {
 }
 
 
-#: VecNormalize's norm_obs_keys of the Dict-layout arms (the others: all of a Box)
-NORM_OBS_KEYS = {arm: ["observation"] for arm in (*DIAGNOSIS_ARMS, "ours_recurrent", "ours_deep")}
+#: VecNormalize's norm_obs_keys of the Dict-layout arms: every feature arm but the two default
+#: ones, whose features are normalised with the observation (the others: all of a Box)
+NORM_OBS_KEYS = {arm: ["observation"] for arm in PRETRAINED if arm not in ARMS}
 ALL_ARMS = (*ARMS, *DIAGNOSIS_ARMS, *INTEGRAL_ARMS, "ours_recurrent", *DEEP_ARMS)
 
 

@@ -152,6 +152,11 @@ def test_quick_mode_runs_the_diagnosis_arms(tmp_path):
     summary = pd.read_csv(out / "summary.csv")
     assert set(summary.arm) == set(arms)
     assert set(summary[summary.pretrain_transitions > 0].arm) == {"ours_recurrent", "ours_deep"}
+    # every feature arm but the two default ones keeps its features out of VecNormalize
+    assert set(load_script().NORM_OBS_KEYS) == {
+        "ours_unnormalised", "baseline_memory_unnormalised", "ours_recurrent", "ours_deep",
+        "baseline_memory_deep",
+    }  # fmt: skip
 
 
 def test_gap_reference_must_name_two_arms():

@@ -289,7 +289,7 @@ class HPPuckPushEnv(_PuckPushSetup, Env):
     """
     ## Description
 
-    A top-down table with walls around it (1 m x 1 m), a round pusher that the agent drives
+    A top-down table with walls around it (2 m x 2 m), a round pusher that the agent drives
     and a round puck that it must push to a goal, simulated with
     [pymunk](https://www.pymunk.org). The puck slides on the table on a thin air film, with
     the film's drag and Coulomb friction, and bounces off the pusher and the walls. Two
@@ -366,16 +366,15 @@ class HPPuckPushEnv(_PuckPushSetup, Env):
 
     ## Starting State
 
-    The puck is uniform in the square `[-0.3, 0.3]^2` m and slides towards the pusher, at a
-    speed uniform in `[0.3, 1)` m/s, its heading within 0.3 rad of the line to the pusher's
-    centre. The pusher is at rest beside it: the gap between them uniform in `[0.005, 0.05]`
-    m, on a uniform side (drawn again until the pusher is at least 0.01 m from the walls). The
-    goal is uniform in `[-0.4, 0.4]^2` m. So most episodes begin with a collision, whose
-    outcome depends on the mass (a light puck bounces back off the pusher, a heavy one pushes
-    it along), and with a free slide, whose deceleration reads both the friction (its
-    constant part) and the mass (its part in proportion to the speed); under the "sticky"
-    random policy of `sb3_hiddenparam` the pusher hits the puck in about 88 % of 50-step
-    episodes (the figures are in `docs/environments.md`).
+    The puck is uniform in the square `[-0.5, 0.5]^2` m and has been served: it slides in a
+    uniform direction at a speed uniform in `[0.3, 1)` m/s. The pusher is at rest, uniform in
+    `[-0.85, 0.85]^2` m, drawn again until its centre is at least 0.4 m from the puck's. The
+    goal is uniform in `[-0.8, 0.8]^2` m. So every episode begins with a free slide, whose
+    deceleration reads both the friction (its constant part) and the mass (its part in
+    proportion to the speed), mostly away from the walls and the pusher: under the "sticky"
+    random policy of `sb3_hiddenparam` the pusher touches the puck in about 5 % of the 50-step
+    episodes, and the slide rather than the contacts carries the parameters (the figures, and
+    why the start was chosen so, are in `docs/environments.md`).
 
     `reset(options={"initial_state": obs})` starts from a given state instead: `obs` is an
     observation of this env (shape `(10,)`, within the observation space), and the returned

@@ -76,7 +76,7 @@ __all__ = [
 ]
 
 #: Half the side of the square table (m): the walls' inner faces are at x, y = +-TABLE_HALF.
-TABLE_HALF: Final = 0.5
+TABLE_HALF: Final = 1.0
 PUSHER_RADIUS: Final = 0.05
 PUCK_RADIUS: Final = 0.05
 #: The pusher's mass (kg); the puck's is a parameter.
@@ -99,7 +99,7 @@ OBS_DIM: Final = 10
 STATE_DIM: Final = 8
 
 #: The width of a spatial-hash cell and of the grid of tables (m, a power of two).
-CELL: Final = 2.0
+CELL: Final = 4.0
 #: The centre of table 0: every coordinate of every table lies in [2**16, 2**17).
 ORIGIN: Final = 2.0**16 + CELL / 2
 #: Tables per row of the grid (the grid holds up to GRID_COLUMNS**2 tables).
@@ -112,16 +112,15 @@ _CORRECTION: Final = 0.1
 _STEP_FIELDS = pymunk.batch.BodyFields.POSITION | pymunk.batch.BodyFields.VELOCITY
 _CACHED = int(lib.CP_ARBITER_STATE_CACHED)
 
-# The start distribution: the puck uniform in this square (m), sliding towards the pusher
-# (heading within +-_PUCK_AIM rad of the line to it) at a speed uniform in _PUCK_START_SPEED
-# (m/s); the pusher at rest beside it, the gap between them uniform in _START_GAP (m), at
-# least _START_MARGIN from the walls; the goal uniform in the square of half-side _GOAL_HALF.
-_PUCK_START_HALF: Final = 0.3
+# The start distribution: the puck uniform in the square of half-side _PUCK_START_HALF (m),
+# sliding in a uniform direction at a speed uniform in _PUCK_START_SPEED (m/s); the pusher at
+# rest, uniform in the square of half-side _PUSHER_START_HALF, at least _START_DISTANCE (m,
+# between the centres) from the puck; the goal uniform in the square of half-side _GOAL_HALF.
+_PUCK_START_HALF: Final = 0.5
 _PUCK_START_SPEED: Final = (0.3, 1.0)
-_PUCK_AIM: Final = 0.3
-_START_GAP: Final = (0.005, 0.05)
-_START_MARGIN: Final = 0.01
-_GOAL_HALF: Final = 0.4
+_PUSHER_START_HALF: Final = 0.85
+_START_DISTANCE: Final = 0.4
+_GOAL_HALF: Final = 0.8
 
 
 class _TableSpace(pymunk.Space):
@@ -330,26 +329,17 @@ def sample_starts(rng: np.random.Generator, k: int) -> tuple[np.ndarray, np.ndar
 
     :return: states float64 ``(k, 8)`` and goals ``(k, 2)``.
     """
-    puck = rng.uniform(-_PUCK_START_HALF, _PUCK_START_HALF, size=(k, 2))
-    speed = rng.uniform(*_PUCK_START_SPEED, size=k)
-    aim = rng.uniform(-_PUCK_AIM, _PUCK_AIM, size=k)
-    gap = rng.uniform(*_START_GAP, size=k)
-    distance = PUSHER_RADIUS + PUCK_RADIUS + gap
-    limit = TABLE_HALF - PUSHER_RADIUS - _START_MARGIN
-    pusher = np.empty((k, 2))
-    side = np.empty(k)
-    todo = np.arange(k)
-    while todo.size:  # a side of the puck where the pusher fits on the table
-        side[todo] = rng.uniform(-np.pi, np.pi, size=todo.size)
-        pusher[todo, 0] = puck[todo, 0] + distance[todo] * np.cos(side[todo])
-        pusher[todo, 1] = puck[todo, 1] + distance[todo] * np.sin(side[todo])
-        todo = todo[np.abs(pusher[todo]).max(axis=1) > limit]
     state = np.zeros((k, STATE_DIM))
-    state[:, 0:2] = pusher
-    state[:, 4:6] = puck
-    heading = side + aim  # towards the pusher, give or take _PUCK_AIM
+    state[:, 4:6] = rng.uniform(-_PUCK_START_HALF, _PUCK_START_HALF, size=(k, 2))
+    speed = rng.uniform(*_PUCK_START_SPEED, size=k)
+    heading = rng.uniform(-np.pi, np.pi, size=k)
     state[:, 6] = speed * np.cos(heading)
     state[:, 7] = speed * np.sin(heading)
+    todo = np.arange(k)
+    while todo.size:  # the pusher, drawn again until it is far enough from the puck
+        state[todo, 0:2] = rng.uniform(-_PUSHER_START_HALF, _PUSHER_START_HALF, (todo.size, 2))
+        gap = state[todo, 0:2] - state[todo, 4:6]
+        todo = todo[np.hypot(gap[:, 0], gap[:, 1]) < _START_DISTANCE]
     goal = rng.uniform(-_GOAL_HALF, _GOAL_HALF, size=(k, 2))
     return state, goal
 

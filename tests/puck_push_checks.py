@@ -6,15 +6,18 @@ of ``docs/environments.md`` (4000 episodes, about half a minute):
 
     PYTHONPATH=. python tests/puck_push_checks.py
 
-- **Contacts**: the share of 50-step episodes in which the pusher touches the puck (centres
-  at most 1 mm further apart than the radii, after any substep).
+- **Contacts and slides**: the share of 50-step episodes in which the pusher touches the
+  puck (centres at most 1 mm further apart than the radii, after any substep), and the share
+  of the steps in which the puck moves, and of those, the free slides (below).
 - **Slides**: on a free slide (no pusher contact, both bodies further from the walls than
   the puck can travel in a step, the puck moving at both ends of the step) the puck's speed
   falls by ``(table_friction * g + DRAG / puck_mass * v) * dt`` (to first order in the
   drag's decay per step, at most 0.125): a least-squares line of the episode's free-slide
   decelerations against the mean speed has the friction's deceleration as its intercept and
   ``DRAG / puck_mass`` as its slope, so each slide reads both parameters (``slide_fit``).
-- **Contacts** (mass): over the steps with a pusher-puck contact (away from the walls), the
+- **Contacts** (mass): the env's start makes contacts rare, so they are checked from
+  ``contact_starts`` (the puck sliding towards the pusher from a few cm away, as the first
+  version of the env started). Over the steps with a pusher-puck contact (away from the walls), the
   contact's impulse on the pusher is ``J = m_p (command - dv_pusher)`` (the drive's command
   is known from the observation and the action), and the puck takes ``J = m (dv_puck +
   losses)``, the losses to friction and drag taken from the slide fit: the least-squares
@@ -80,6 +83,35 @@ def sticky_rollouts(n, steps, seed, options=None, **kwargs):
         contacts.append(touching.copy())
     params = {name: values.copy() for name, values in info["hidden_params"].items()}
     return np.stack(observations).astype(np.float64), np.stack(actions), np.stack(contacts), params
+
+
+def contact_starts(n, seed):
+    """``n`` start observations ``(n, 10)`` that begin with a collision: the puck uniform in
+    ``[-0.3, 0.3]^2`` m sliding towards the resting pusher (0.3 to 1 m/s, heading within
+    0.3 rad of the line of centres), the gap between them 0.5 to 5 cm; the goal at the origin.
+    For ``reset(options={"initial_state": ...})``."""
+    rng = np.random.default_rng(seed)
+    puck = rng.uniform(-0.3, 0.3, size=(n, 2))
+    side = rng.uniform(-np.pi, np.pi, size=n)
+    distance = PUSHER_RADIUS + PUCK_RADIUS + rng.uniform(0.005, 0.05, size=n)
+    heading = side + rng.uniform(-0.3, 0.3, size=n)
+    speed = rng.uniform(0.3, 1.0, size=n)
+    obs = np.zeros((n, 10), dtype=np.float32)
+    obs[:, 0] = puck[:, 0] + distance * np.cos(side)
+    obs[:, 1] = puck[:, 1] + distance * np.sin(side)
+    obs[:, 4:6] = puck
+    obs[:, 6] = speed * np.cos(heading)
+    obs[:, 7] = speed * np.sin(heading)
+    return obs
+
+
+def moving_steps(obs, contacts):
+    """The share of the steps in which the puck moves, and of those the free slides."""
+    speed = np.hypot(obs[..., 6], obs[..., 7])
+    away = _away_from_walls(obs)
+    moving = speed[:-1] > 0
+    free = moving & ~contacts & away[:-1] & away[1:]
+    return float(moving.mean()), float(free.sum() / max(moving.sum(), 1))
 
 
 def _away_from_walls(obs, margin=0.02):
@@ -158,6 +190,17 @@ def statistics(obs, actions, contacts):
     return friction, slide_mass, contact_mass(obs, actions, contacts, mu, rate)
 
 
+def fixed_value_statistics(n, steps, params):
+    """``statistics`` of ``n`` episodes with the parameters fixed: the slide fit's from the
+    env's start, the contact mass from ``contact_starts``."""
+    friction, slide_mass, _ = statistics(
+        *sticky_rollouts(n, steps, 1, {"hidden_params": params})[:3]
+    )
+    options = {"hidden_params": params, "initial_state": contact_starts(n, 4)}
+    mass = statistics(*sticky_rollouts(n, steps, 4, options)[:3])[2]
+    return friction, slide_mass, mass
+
+
 def main(n=4000, steps=50):
     start = time.perf_counter()
     obs, actions, contacts, params = sticky_rollouts(n, steps, 0)
@@ -171,34 +214,37 @@ def main(n=4000, steps=50):
         f"  contact steps per episode: {contacts.sum(axis=0).mean():.2f} (of those with one: "
         f"{contacts.sum(axis=0)[hit].mean():.2f})"
     )
-    friction, slide_mass, mass = statistics(obs, actions, contacts)
+    moving, free = moving_steps(obs, contacts)
+    print(f"  the puck moves in {moving:.1%} of the steps, {free:.1%} of them free slides")
+    friction, slide_mass, _ = statistics(obs, actions, contacts)
     mu, m = params["table_friction"], params["puck_mass"]
-    for label, stat in (
-        ("slide fit's friction", friction),
-        ("slide fit's mass", slide_mass),
-        ("contact mass", mass),
+    c_obs, c_actions, c_contacts, c_params = sticky_rollouts(
+        n, steps, 3, {"initial_state": contact_starts(n, 3)}
+    )
+    hit = c_contacts.any(axis=0)
+    print(f"  from contact_starts: a contact in {hit.mean():.1%} of the episodes")
+    mass = statistics(c_obs, c_actions, c_contacts)[2]
+    for label, stat, truth in (
+        ("slide fit's friction", friction, params),
+        ("slide fit's mass", slide_mass, params),
+        ("contact mass (contact_starts)", mass, c_params),
     ):
+        mu, m = truth["table_friction"], truth["puck_mass"]
         for name, y in (("table_friction", mu), ("puck_mass", m)):
             r2, share = heldout_r2(stat, y)
             print(f"  R² of {name} from the {label}: {r2:.3f} ({share:.0%} of the episodes)")
-    r2, share = heldout_r2(np.column_stack([slide_mass, mass]), m)
-    print(f"  R² of puck_mass from both mass statistics: {r2:.3f} ({share:.0%})")
     print("\nfriction at puck_mass 0.5 (1000 episodes each): medians of the statistics")
     for value in (0.02, 0.04, 0.06, 0.08, 0.1):
-        o, a, c, _ = sticky_rollouts(
-            1000, steps, 1, {"hidden_params": {"table_friction": value, "puck_mass": 0.5}}
-        )
-        f, sm, cm = statistics(o, a, c)
+        params = {"table_friction": value, "puck_mass": 0.5}
+        f, sm, cm = fixed_value_statistics(1000, steps, params)
         print(
             f"  {value:4}: friction {np.nanmedian(f):.4f}, slide mass {np.nanmedian(sm):.3f} kg, "
             f"contact mass {np.nanmedian(cm):.3f} kg"
         )
     print("\nmass at table_friction 0.05 (1000 episodes each): medians of the statistics")
     for value in (0.2, 0.4, 0.6, 0.8, 1.0):
-        o, a, c, _ = sticky_rollouts(
-            1000, steps, 1, {"hidden_params": {"puck_mass": value, "table_friction": 0.05}}
-        )
-        f, sm, cm = statistics(o, a, c)
+        params = {"puck_mass": value, "table_friction": 0.05}
+        f, sm, cm = fixed_value_statistics(1000, steps, params)
         print(
             f"  {value:4}: slide mass {np.nanmedian(sm):.3f} kg, contact mass "
             f"{np.nanmedian(cm):.3f} kg, friction {np.nanmedian(f):.4f}"

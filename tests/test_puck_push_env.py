@@ -13,7 +13,14 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from env_helpers import actions, assert_make_raises, gym_check_env, rollout, sb3_check_env
-from puck_push_checks import heldout_r2, statistics, sticky_rollouts
+from puck_push_checks import (
+    contact_starts,
+    fixed_value_statistics,
+    heldout_r2,
+    moving_steps,
+    statistics,
+    sticky_rollouts,
+)
 
 import gym_hp_envs  # noqa: F401  (registers HP-PuckPush-v0)
 from gym_hp_envs.puck_push import (
@@ -278,7 +285,8 @@ def test_a_light_puck_bounces_back_a_heavy_one_goes_on():
 def test_wall_bounce():
     env = HPPuckPushEnv()
     params = {"puck_mass": 0.5, "table_friction": 0.0}
-    obs = run(env, start(puck=(0.3, 0.1), puck_v=(1.0, 0.2)), params, (0, 0), 6, drag=False)
+    puck = (TABLE_HALF - 0.2, 0.1)
+    obs = run(env, start(puck=puck, puck_v=(1.0, 0.2)), params, (0, 0), 6, drag=False)
     np.testing.assert_allclose(obs[-1, 6:8], (-E * 1.0, 0.2), rtol=1e-5)
     assert obs[:, 4].max() <= TABLE_HALF - PUCK_RADIUS + 0.011  # at most one substep deep
 
@@ -314,20 +322,20 @@ def test_rewards():
 
 
 def test_start_distribution():
-    envs = HPPuckPushVectorEnv(num_envs=2000)
+    """The puck served in a uniform direction, the pusher at rest at least 0.4 m away."""
+    envs = HPPuckPushVectorEnv(num_envs=4000)
     obs, _ = envs.reset(seed=0)
     pusher, puck, goal = obs[:, 0:2], obs[:, 4:6], obs[:, 8:10]
-    assert np.all(np.abs(puck) <= 0.3) and np.all(np.abs(goal) <= 0.4)
-    assert np.all(np.abs(pusher) <= TABLE_HALF - 0.05 - 0.01 + 1e-6)
-    gap = np.hypot(*(pusher - puck).T) - 0.1
-    assert gap.min() >= 0.005 - 1e-6 and gap.max() <= 0.05 + 1e-6
+    assert np.all(np.abs(puck) <= 0.5) and np.all(np.abs(goal) <= 0.8)
+    assert np.abs(puck).max() > 0.49 and np.abs(goal).max() > 0.79  # the whole squares
+    assert np.all(np.abs(pusher) <= 0.85) and np.abs(pusher).max() > 0.84
+    assert np.hypot(*(pusher - puck).T).min() >= 0.4 - 1e-6
     np.testing.assert_array_equal(obs[:, 2:4], 0.0)
     speed = np.hypot(obs[:, 6], obs[:, 7])
     assert speed.min() >= 0.3 - 1e-6 and speed.max() < 1.0
-    towards = np.einsum("ij,ij->i", obs[:, 6:8], pusher - puck) / (
-        speed * np.hypot(*(pusher - puck).T)
-    )
-    assert towards.min() >= np.cos(0.3) - 1e-6
+    heading = np.arctan2(obs[:, 7], obs[:, 6])
+    counts = np.histogram(heading, bins=8, range=(-np.pi, np.pi))[0]
+    assert counts.min() > 0.8 * len(obs) / 8  # every direction
 
 
 def test_long_random_runs_stay_on_the_table():
@@ -411,7 +419,8 @@ def test_render_shows_the_table_the_bodies_and_the_goal():
 
     assert pixels((236, 236, 228)) > 100_000  # the table
     assert pixels((120, 120, 120)) > 10_000  # the walls
-    assert pixels((40, 70, 190)) > 800 and pixels((200, 50, 40)) > 800  # pusher, puck
+    # pusher and puck: discs of radius 0.05 m at 190 px/m, about 280 px with their outline
+    assert pixels((40, 70, 190)) > 150 and pixels((200, 50, 40)) > 150
     assert pixels((40, 160, 60)) > 100  # the goal's ring
     # the pusher top left, the puck bottom right (image rows go down)
     blue = np.argwhere(np.all(frame == (40, 70, 190), axis=2)).mean(axis=0)
@@ -428,9 +437,18 @@ def test_collect_trajectories():
 
 
 # ---------------------------------------------------------------- the sticky random policy
-def test_the_pusher_hits_the_puck_under_the_sticky_random_policy():
-    _, _, contacts, _ = sticky_rollouts(400, 50, 0)
-    assert contacts.any(axis=0).mean() > 0.75
+def test_the_puck_slides_free_under_the_sticky_random_policy():
+    """The start keeps the pusher away: few contacts, most moving steps free slides."""
+    obs, _, contacts, _ = sticky_rollouts(400, 50, 0)
+    assert contacts.any(axis=0).mean() < 0.15
+    assert not contacts[:5].any()  # at least 0.4 m apart at the start
+    moving, free = moving_steps(obs, contacts)
+    assert moving > 0.25 and free > 0.8
+
+
+def test_contact_starts_begin_with_a_collision():
+    options = {"initial_state": contact_starts(400, 0)}
+    _, _, contacts, _ = sticky_rollouts(400, 50, 0, options)
     assert contacts[:5].any(axis=0).mean() > 0.6
 
 
@@ -446,10 +464,8 @@ def test_each_parameter_shows_monotonically_with_the_other_fixed():
         assert np.nanmedian(f) == pytest.approx(friction, rel=0.02)
         assert np.nanmedian(m) == pytest.approx(0.5, rel=0.02)  # the mass does not move
     for mass in (0.2, 0.6, 1.0):
-        f, m, contact = statistics(
-            *sticky_rollouts(
-                200, 50, 1, {"hidden_params": {"puck_mass": mass, "table_friction": 0.05}}
-            )[:3]
+        f, m, contact = fixed_value_statistics(
+            200, 50, {"puck_mass": mass, "table_friction": 0.05}
         )
         masses.append(np.nanmedian(m))
         assert np.nanmedian(m) == pytest.approx(mass, rel=0.02)
@@ -460,12 +476,14 @@ def test_each_parameter_shows_monotonically_with_the_other_fixed():
 
 def test_each_parameter_is_identifiable_from_the_other():
     obs, acts, contacts, params = sticky_rollouts(600, 50, 2)
-    friction, mass, contact = statistics(obs, acts, contacts)
+    friction, mass, _ = statistics(obs, acts, contacts)
     r2, share = heldout_r2(friction, params["table_friction"])
     assert r2 > 0.99 and share > 0.8
     r2, share = heldout_r2(mass, params["puck_mass"])
     assert r2 > 0.99 and share > 0.8
-    r2, share = heldout_r2(contact, params["puck_mass"])
+    options = {"initial_state": contact_starts(600, 2)}
+    obs, acts, contacts, contact_params = sticky_rollouts(600, 50, 2, options)
+    r2, share = heldout_r2(statistics(obs, acts, contacts)[2], contact_params["puck_mass"])
     assert r2 > 0.9 and share > 0.7
     assert heldout_r2(friction, params["puck_mass"])[0] < 0.1  # each statistic sees one
     assert heldout_r2(mass, params["table_friction"])[0] < 0.1

@@ -464,9 +464,7 @@ def test_each_parameter_shows_monotonically_with_the_other_fixed():
         assert np.nanmedian(f) == pytest.approx(friction, rel=0.02)
         assert np.nanmedian(m) == pytest.approx(0.5, rel=0.02)  # the mass does not move
     for mass in (0.2, 0.6, 1.0):
-        f, m, contact = fixed_value_statistics(
-            200, 50, {"puck_mass": mass, "table_friction": 0.05}
-        )
+        f, m, contact = fixed_value_statistics(200, 50, {"puck_mass": mass, "table_friction": 0.05})
         masses.append(np.nanmedian(m))
         assert np.nanmedian(m) == pytest.approx(mass, rel=0.02)
         assert np.nanmedian(contact) == pytest.approx(mass, rel=0.1)

@@ -8,6 +8,7 @@ import pytest
 from sb3_hiddenparam.analysis.count import (
     count_hidden_parameters,
     observed_constants,
+    signal_sources,
     split_views,
 )
 from sb3_hiddenparam.data import TrajectoryDataset
@@ -80,6 +81,30 @@ def test_observed_constants_are_not_counted():
     a, b = views(np.c_[hidden, visible], seed=4)
     assert count_hidden_parameters(a, b).count == 2
     assert count_hidden_parameters(a, b, visible).count == 1
+
+
+def test_signal_sources_tell_a_parameter_from_a_slow_state():
+    """The count finds one trajectory constant in features that hold a parameter, and in
+    features that hold instead a state both views end in (a body at rest); the sources say
+    which it is."""
+    rng = np.random.default_rng(6)
+    parameter, rest = rng.uniform(-1, 1, size=(N, 1)), rng.uniform(-1, 1, size=(N, 1))
+    sources = {"parameters": parameter, "view_ends": rest, "none": np.zeros((N, 0))}
+    for held, other in (("parameters", "view_ends"), ("view_ends", "parameters")):
+        a, b = views(sources[held], seed=6)
+        assert count_hidden_parameters(a, b).count == 1  # the count cannot tell them apart
+        table = signal_sources(a, b, sources)
+        assert list(table.columns) == [
+            "direction",
+            "snr",
+            "r2_parameters",
+            "r2_view_ends",
+            "r2_none",
+        ]
+        assert len(table) >= 1 and (table.snr > 20).all() and table.r2_none.isna().all()
+        assert table[f"r2_{held}"].min() > 0.8 and table[f"r2_{other}"].max() < 0.1
+    with pytest.raises(ValueError, match=r"sources\['x'\] must have one row per trajectory"):
+        signal_sources(a, b, {"x": parameter[:30]})
 
 
 def test_the_count_is_seeded():

@@ -22,3 +22,28 @@ def test_quick_mode_runs_and_summarizes(tmp_path):
         ["--out", str(tmp_path), "--quick", "--configs", "mountain_car", "--seeds", "0"]
     )
     assert again["count"].equals(count)
+
+
+def test_count_directions_reads_a_finished_run(tmp_path):
+    """experiments/count_directions.py on a quick run: every signal direction with its R^2
+    from the parameters, the observed constants and the view ends."""
+    import count_directions
+
+    count_parameters.main(
+        ["--out", str(tmp_path), "--quick", "--configs", "mountain_car", "--seeds", "0"]
+    )
+    out = tmp_path / "directions.csv"
+    table = count_directions.main(
+        [str(tmp_path / "mountain_car" / "seed0"), "--n-trajectories", "100", "--out", str(out)]
+    )
+    assert list(table.columns) == [
+        "run",
+        "features",
+        "direction",
+        "snr",
+        "r2_parameters",
+        "r2_constants",
+        "r2_view_ends",
+    ]
+    assert (table.snr > 20).all() and out.is_file()
+    assert set(table.features) <= {"Baseline", "Time-Invariant", "Time-Invariant + Embedding"}

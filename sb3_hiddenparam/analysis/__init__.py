@@ -5,6 +5,8 @@ from sb3_hiddenparam.analysis.count import (
     count_for_models,
     count_hidden_parameters,
     observed_constants,
+    signal_directions,
+    signal_sources,
     split_views,
     twonn_dimension,
 )
@@ -80,6 +82,8 @@ __all__ = [
     "plot_imagined_trajectories",
     "probe_floor",
     "real_rollout",
+    "signal_directions",
+    "signal_sources",
     "split_views",
     "summarize_estimation",
     "training_policy",

@@ -54,6 +54,8 @@ __all__ = [
     "count_for_models",
     "count_hidden_parameters",
     "observed_constants",
+    "signal_directions",
+    "signal_sources",
     "split_views",
     "twonn_dimension",
 ]
@@ -189,25 +191,14 @@ def count_hidden_parameters(
             "snr_threshold must be > 1 and relative_threshold in [0, 1), got "
             f"{snr_threshold!r} and {relative_threshold!r}"
         )
-    mean, half_difference = (a + b) / 2, (a - b) / 2
-    noise = np.cov(half_difference, rowvar=False).reshape(a.shape[1], a.shape[1])
-    noise += 1e-6 * max(np.trace(noise), 1e-12) / len(noise) * np.eye(len(noise))
-    signal = np.cov(mean, rowvar=False).reshape(a.shape[1], a.shape[1])
-    snr, vectors = eigh(signal, noise)  # vectors.T @ noise @ vectors = identity
-    order = np.argsort(snr)[::-1]
-    snr, vectors = snr[order], vectors[:, order]
+    snr, coordinates = signal_directions(a, b)
     strong = snr > snr_threshold
-    y = (mean - mean.mean(axis=0)) @ vectors[:, strong]
+    y = coordinates[:, strong]
     if not strong.any():
         return ParameterCount(0, snr, 0, [], c.shape[1])
-    folds = KFold(5, shuffle=True, random_state=seed)
 
     def residual(regressors: np.ndarray) -> np.ndarray:
-        if regressors.shape[1] == 0:
-            return y - y.mean(axis=0)
-        x = (regressors - regressors.mean(axis=0)) / (regressors.std(axis=0) + 1e-12)
-        model = KNeighborsRegressor(n_neighbors=n_neighbors)
-        return y - cross_val_predict(model, x, y, cv=folds)
+        return y - _knn_prediction(regressors, y, n_neighbors, seed)
 
     left = residual(c)
     variances, directions = np.linalg.eigh(np.atleast_2d(np.cov(left, rowvar=False)))
@@ -220,6 +211,87 @@ def count_hidden_parameters(
         if worst <= max(snr_threshold, relative_threshold * tried[0]):
             break
     return ParameterCount(k, snr, int(strong.sum()), tried, c.shape[1])
+
+
+def signal_directions(first: Any, second: Any) -> tuple[np.ndarray, np.ndarray]:
+    """
+    Step 1 of the count: the signal-to-noise ratio of every direction of the features (the
+    generalised eigenvalues of the covariance of the two views' mean against that of half
+    their difference), largest first, and the coordinates of the mean on those directions
+    (unit noise variance, centred).
+
+    :param first: ``(N, D)`` features of the first view of each trajectory
+    :param second: ``(N, D)`` features of the second view (same trajectories, same order)
+    :return: ``(snr, coordinates)``, ``(D,)`` and ``(N, D)``
+    """
+    a = _matrix(first, "first")
+    b = _matrix(second, "second")
+    if a.shape != b.shape:
+        raise ValueError(
+            f"first and second must be the same trajectories' features, shapes {a.shape} and "
+            f"{b.shape}"
+        )
+    mean, half_difference = (a + b) / 2, (a - b) / 2
+    noise = np.cov(half_difference, rowvar=False).reshape(a.shape[1], a.shape[1])
+    noise += 1e-6 * max(np.trace(noise), 1e-12) / len(noise) * np.eye(len(noise))
+    signal = np.cov(mean, rowvar=False).reshape(a.shape[1], a.shape[1])
+    snr, vectors = eigh(signal, noise)  # vectors.T @ noise @ vectors = identity
+    order = np.argsort(snr)[::-1]
+    return snr[order], (mean - mean.mean(axis=0)) @ vectors[:, order]
+
+
+def signal_sources(
+    first: Any,
+    second: Any,
+    sources: dict[str, Any],
+    *,
+    snr_threshold: float = 20.0,
+    n_neighbors: int = 15,
+    seed: int = 0,
+) -> pd.DataFrame:
+    """
+    What the count's signal directions hold: per direction above ``snr_threshold``, the
+    cross-validated R^2 of a k-nearest-neighbour regression of its coordinate from each
+    candidate source (e.g. the true parameters, the observed constants, or the state at the
+    end of each view, a slow state that stays nearly constant looks like a parameter to the
+    count). A direction that the parameters do not explain is not counting them.
+
+    :param first: ``(N, D)`` features of the first view of each trajectory
+    :param second: ``(N, D)`` features of the second view
+    :param sources: name -> ``(N, K)`` values per trajectory
+    :param snr_threshold: the count's threshold on the signal-to-noise ratio
+    :param n_neighbors: k of the regressions
+    :param seed: the folds of the cross-validation
+    :return: one row per signal direction: ``direction``, ``snr`` and one R^2 column per
+        source (``r2_<name>``)
+    """
+    snr, coordinates = signal_directions(first, second)
+    strong = np.flatnonzero(snr > snr_threshold)
+    y = coordinates[:, strong]
+    n_neighbors = check_int(n_neighbors, "n_neighbors", low=1, high=len(y) // 5)
+    table = pd.DataFrame({"direction": strong, "snr": snr[strong]})
+    for name, values in sources.items():
+        x = _matrix(values, f"sources[{name!r}]", 0)
+        if len(x) != len(y):
+            raise ValueError(
+                f"sources[{name!r}] must have one row per trajectory ({len(y)}), got {len(x)}"
+            )
+        if x.shape[1] == 0 or not len(strong):
+            table[f"r2_{name}"] = np.nan
+            continue
+        left = y - _knn_prediction(x, y, n_neighbors, seed)
+        table[f"r2_{name}"] = 1.0 - left.var(axis=0) / y.var(axis=0)
+    return table
+
+
+def _knn_prediction(regressors: np.ndarray, y: np.ndarray, n_neighbors: int, seed: int) -> Any:
+    """The cross-validated (5 folds) kNN prediction of ``y`` from standardised
+    ``regressors``; the mean where there are none."""
+    if regressors.shape[1] == 0:
+        return y.mean(axis=0)
+    x = (regressors - regressors.mean(axis=0)) / (regressors.std(axis=0) + 1e-12)
+    folds = KFold(5, shuffle=True, random_state=seed)
+    return cross_val_predict(KNeighborsRegressor(n_neighbors=n_neighbors), x, y, cv=folds)
 
 
 def twonn_dimension(features: Any) -> float:

@@ -1,0 +1,104 @@
+"""What the count's signal directions hold, in finished runs of ``hp-analyze run``.
+
+The count (``sb3_hiddenparam.analysis.count``) counts what two views of each trajectory
+share. A parameter is one such thing, but so is a slow state that stays nearly constant over
+the trajectory (a puck that has come to rest). For each run and feature set this script takes
+fresh trajectories as the count does (same seed, window and gap), finds the count's signal
+directions and regresses each on three candidate sources with the count's kNN
+(:func:`~sb3_hiddenparam.analysis.signal_sources`):
+
+- ``parameters``: the true hidden parameters (never used by the count itself);
+- ``constants``: the observed trajectory constants (a goal, a visible parameter);
+- ``view_ends``: the observation at the end of each view (the state a stopped body keeps).
+
+A direction that ``parameters`` does not explain, but ``view_ends`` does, counts a state.
+
+    python experiments/count_directions.py runs/count_puck/puck_both/seed0 [RUN_DIR ...]
+    python experiments/count_directions.py RUN_DIR --n-trajectories 100   # smaller, faster
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+import gym_hp_envs  # noqa: F401  (registers the HP-* ids)
+
+
+def directions_of_run(run_dir: Path, n_trajectories: int) -> pd.DataFrame:
+    """The signal directions of every feature set of the run in ``run_dir`` and the R^2 of
+    each from the three sources, one row per (features, direction)."""
+    from sb3_hiddenparam import LatentBisimEmbedder, TimeInvariantWorldModel
+    from sb3_hiddenparam.analysis import (
+        feature_sets,
+        observed_constants,
+        signal_sources,
+        split_views,
+    )
+    from sb3_hiddenparam.analysis.count import COUNT_SEED_OFFSET
+    from sb3_hiddenparam.analysis.state_effects import held_out_trajectories
+    from sb3_hiddenparam.explain import load_run
+
+    _, config = load_run(run_dir)
+    models = run_dir / "models"
+    baseline = TimeInvariantWorldModel.load(models / "baseline_world_model.safetensors")
+    time_invariant = TimeInvariantWorldModel.load(models / "time_invariant_world_model.safetensors")
+    embedder = LatentBisimEmbedder.load(models / "embedder.safetensors", time_invariant)
+    window = max(1, config.horizon // 2)  # as structure_models calls count_for_models
+    data = held_out_trajectories(
+        config.env_id,
+        baseline,
+        n_trajectories=n_trajectories,
+        horizon=3 * window,
+        seed=config.seed,
+        env_kwargs=config.env_kwargs,
+        seed_offset=COUNT_SEED_OFFSET,
+    )
+    first, second, kept = split_views(data, window, window)
+    sources = {
+        "parameters": data.hidden_params.to_numpy(np.float64)[kept],
+        "constants": observed_constants(data)[kept],
+        "view_ends": np.c_[
+            first.observations[:, -1].astype(np.float64),
+            second.observations[:, -1].astype(np.float64),
+        ],
+    }
+    views = [feature_sets(view, baseline, time_invariant, embedder) for view in (first, second)]
+    tables = []
+    for name in views[0]:
+        table = signal_sources(
+            views[0][name][:, -1], views[1][name][:, -1], sources, seed=config.seed
+        )
+        tables.append(table.assign(run=str(run_dir), features=name))
+    return pd.concat(tables, ignore_index=True)
+
+
+def main(argv: Sequence[str] | None = None) -> pd.DataFrame:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("runs", nargs="+", type=Path, help="report folders of hp-analyze run")
+    parser.add_argument("--n-trajectories", type=int, default=1000, help="as the count (1000)")
+    parser.add_argument("--out", type=Path, help="also write the table as CSV")
+    args = parser.parse_args(argv)
+    import torch
+
+    torch.set_num_threads(1)
+    table = pd.concat([directions_of_run(run, args.n_trajectories) for run in args.runs])
+    columns = ["run", "features", "direction", "snr", *[c for c in table if c.startswith("r2_")]]
+    table = table[columns]
+    if args.out is not None:
+        tmp = args.out.with_name(f".{args.out.name}.tmp")
+        table.to_csv(tmp, index=False)
+        tmp.replace(args.out)
+    with pd.option_context("display.width", 160, "display.max_rows", 200):
+        print(table.round(2).to_string(index=False))
+    return table
+
+
+if __name__ == "__main__":
+    main()
+    sys.exit(0)

@@ -337,19 +337,19 @@ class HPPuckPushEnv(_PuckPushSetup, Env):
 
     | Num | Observation                              | Min  | Max | Unit |
     |-----|------------------------------------------|------|-----|------|
-    | 0   | pusher x                                 | -0.5 | 0.5 | m    |
-    | 1   | pusher y                                 | -0.5 | 0.5 | m    |
+    | 0   | pusher x                                 | -1   | 1   | m    |
+    | 1   | pusher y                                 | -1   | 1   | m    |
     | 2   | pusher velocity x                        | -Inf | Inf | m/s  |
     | 3   | pusher velocity y                        | -Inf | Inf | m/s  |
-    | 4   | puck x                                   | -0.5 | 0.5 | m    |
-    | 5   | puck y                                   | -0.5 | 0.5 | m    |
+    | 4   | puck x                                   | -1   | 1   | m    |
+    | 5   | puck y                                   | -1   | 1   | m    |
     | 6   | puck velocity x                          | -Inf | Inf | m/s  |
     | 7   | puck velocity y                          | -Inf | Inf | m/s  |
-    | 8   | goal x                                   | -0.5 | 0.5 | m    |
-    | 9   | goal y                                   | -0.5 | 0.5 | m    |
+    | 8   | goal x                                   | -1   | 1   | m    |
+    | 9   | goal y                                   | -1   | 1   | m    |
 
     Positions are the centres', in the table's frame (origin at its centre, walls at
-    x, y = +-0.5 m). The names and the units are the env's `metadata["observation_names"]`
+    x, y = +-1 m). The names and the units are the env's `metadata["observation_names"]`
     and `metadata["observation_units"]` (read them with `gym_hp_envs.observation_names(env)`
     and `observation_units(env)`).
 

@@ -224,6 +224,8 @@ ENV_PRESETS: dict[str, dict[str, Any]] = {
 }
 #: The hover task flies the same vehicle: the same world-model settings.
 ENV_PRESETS["HP-UAVHover-v0"] = dict(ENV_PRESETS["HP-UAV-v0"])
+#: The puck's settings are the UAV's (a small decoder kept transient state in the memory).
+ENV_PRESETS["HP-PuckPush-v0"] = dict(ENV_PRESETS["HP-UAV-v0"])
 
 #: A tiny budget for smoke tests (``--quick``).
 QUICK_OVERRIDES: dict[str, Any] = {

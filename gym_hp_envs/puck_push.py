@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from typing import Any, Final
 
@@ -196,6 +197,7 @@ class _PuckPushSetup(CanvasRenderingMixin):
     #: The prior that ``reset()`` draws from: the varying parameters' (as ``hidden_param_prior``).
     param_prior: HiddenParamPrior
     tables: PuckTables
+    tether_stiffness: float
     goal: np.ndarray
     _params: dict[str, np.ndarray]
 
@@ -207,6 +209,7 @@ class _PuckPushSetup(CanvasRenderingMixin):
         hidden_param_values: Any,
         hidden_param_range: Any,
         reward_weights: tuple[float, float, float],
+        tether_stiffness: Any,
     ) -> tuple[spaces.Box, spaces.Box]:
         """Validate the shared kwargs, build ``n`` tables; return the single-env spaces."""
         check_render_mode(render_mode, self.metadata["render_modes"])
@@ -218,7 +221,18 @@ class _PuckPushSetup(CanvasRenderingMixin):
         self.reward_near_weight, self.reward_dist_weight, self.reward_control_weight = (
             float(w) for w in reward_weights
         )
-        self.tables = PuckTables(n)
+        stiffness = tether_stiffness
+        if isinstance(stiffness, bool) or not isinstance(stiffness, (int, float, np.number)):
+            raise ValueError(
+                f"tether_stiffness must be a number >= 0 (N/m; 0: no tether), got {stiffness!r}"
+            )
+        if not (math.isfinite(stiffness) and stiffness >= 0):
+            raise ValueError(
+                f"tether_stiffness must be a finite number >= 0 (N/m; 0: no tether), got "
+                f"{stiffness!r}"
+            )
+        self.tether_stiffness = float(stiffness)
+        self.tables = PuckTables(n, self.tether_stiffness)
         self.goal = np.zeros((n, 2))
         self._params = {name: np.full(n, NOMINAL_PARAMS[name]) for name in PARAM_NAMES}
         self._set_params(np.arange(n), {})
@@ -250,7 +264,7 @@ class _PuckPushSetup(CanvasRenderingMixin):
     def _start(self, idx: np.ndarray, rng: np.random.Generator, initial: Any = None) -> None:
         """Draw start states and goals for tables ``idx``; ``initial`` (float64 observations
         ``(len(idx), 10)``) replaces them."""
-        state, goal = sample_starts(rng, idx.size)
+        state, goal = sample_starts(rng, idx.size, tethered=self.tether_stiffness > 0)
         if initial is not None:
             state, goal = initial[:, :STATE_DIM], initial[:, STATE_DIM:]
         self.tables.set_state(idx, state)
@@ -376,6 +390,10 @@ class HPPuckPushEnv(_PuckPushSetup, Env):
     episodes, and the slide rather than the contacts carries the parameters (the figures, and
     why the start was chosen so, are in `docs/environments.md`).
 
+    With a tether (`tether_stiffness > 0`) the pusher starts instead at a distance uniform in
+    `[0.15, 0.3]` m from the puck, in a uniform direction (drawn again until it is in
+    `[-0.85, 0.85]^2` m): the tether slack.
+
     `reset(options={"initial_state": obs})` starts from a given state instead: `obs` is an
     observation of this env (shape `(10,)`, within the observation space), and the returned
     observation equals it within float32 precision. The observation is the whole state (the
@@ -443,6 +461,17 @@ class HPPuckPushEnv(_PuckPushSetup, Env):
     | `reward_near_weight`    | `0.5`                             | see Rewards                 |
     | `reward_dist_weight`    | `1.0`                             | see Rewards                 |
     | `reward_control_weight` | `0.1`                             | see Rewards                 |
+    | `tether_stiffness`      | `0.0`                             | an elastic tether (N/m)     |
+    |                         |                                   | between pusher and puck; 0: |
+    |                         |                                   | none (see below)            |
+
+    `tether_stiffness > 0` ties the puck to the pusher by an elastic tether 0.3 m long
+    (`puck_push_physics.TETHER_LENGTH`): when the centres are further apart, it pulls both
+    bodies together with the force `tether_stiffness * (distance - 0.3)` N (applied with the
+    drag and the friction before each substep; slack when they are closer). The puck is then
+    towed along as the pusher moves, and its mass shows in every pull as an acceleration
+    `force / puck_mass`, over the whole episode instead of the first slide; 10 N/m
+    (`puck_push_physics.TETHER_STIFFNESS`) is the variant measured in `docs/environments.md`.
 
     ```python
     >>> import gymnasium as gym
@@ -479,6 +508,7 @@ class HPPuckPushEnv(_PuckPushSetup, Env):
         reward_near_weight: float = 0.5,
         reward_dist_weight: float = 1.0,
         reward_control_weight: float = 0.1,
+        tether_stiffness: float = 0.0,
     ) -> None:
         self.observation_space, self.action_space = self._configure(
             1,
@@ -487,6 +517,7 @@ class HPPuckPushEnv(_PuckPushSetup, Env):
             hidden_param_values,
             hidden_param_range,
             (reward_near_weight, reward_dist_weight, reward_control_weight),
+            tether_stiffness,
         )
         self.hidden_params: dict[str, float] = {}
         self._obs: np.ndarray | None = None  # (1, 10); None until the first reset
@@ -602,6 +633,7 @@ class HPPuckPushVectorEnv(_PuckPushSetup, NextStepAutoreset, VectorEnv):
         reward_near_weight: float = 0.5,
         reward_dist_weight: float = 1.0,
         reward_control_weight: float = 0.1,
+        tether_stiffness: float = 0.0,
     ) -> None:
         self.num_envs = check_positive_int("num_envs", num_envs)
         self.max_episode_steps = check_positive_int("max_episode_steps", max_episode_steps)
@@ -612,6 +644,7 @@ class HPPuckPushVectorEnv(_PuckPushSetup, NextStepAutoreset, VectorEnv):
             hidden_param_values,
             hidden_param_range,
             (reward_near_weight, reward_dist_weight, reward_control_weight),
+            tether_stiffness,
         )
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)

@@ -22,8 +22,11 @@ step its velocity change over the step is set to ``target - v`` (``target = acti
 MAX_SPEED``), at most ``MAX_ACCELERATION * DT`` = 0.5 m/s long (a force of at most 5 N, held
 during the step), and added in equal parts before each substep. The force over a step is
 thus a function of the observation and the action, so a contact's impulse can be read from
-the observations (the pusher's velocity change less the command, times its mass). Both are
-applied in NumPy to every table at once; pymunk integrates the positions and resolves the
+the observations (the pusher's velocity change less the command, times its mass). The
+optional tether's force (``tether_stiffness * (distance - TETHER_LENGTH)`` along the line of
+centres where the distance is longer, from the positions at the start of each substep) is
+added as a velocity change too, to the puck over its mass and to the pusher over its own.
+All are applied in NumPy to every table at once; pymunk integrates the positions and resolves the
 collisions (frictionless, elastic, bodies that do not rotate).
 
 **Why every table gives the same bits, and pickles exactly.**
@@ -69,6 +72,8 @@ __all__ = [
     "PUSHER_RADIUS",
     "SUBSTEPS",
     "TABLE_HALF",
+    "TETHER_LENGTH",
+    "TETHER_STIFFNESS",
     "PuckTables",
     "observations",
     "reward_terms",
@@ -89,6 +94,11 @@ MAX_ACCELERATION: Final = 10.0
 GRAVITY: Final = 9.81
 #: The air film's drag on the puck (N s/m): a decay rate DRAG / m of its speed (1/s).
 DRAG: Final = 0.5
+#: The optional elastic tether between the pusher and the puck (the env's
+#: ``tether_stiffness``, N/m, e.g. TETHER_STIFFNESS): it pulls when the centres are further
+#: apart than TETHER_LENGTH (m), and is slack when they are closer.
+TETHER_STIFFNESS: Final = 10.0
+TETHER_LENGTH: Final = 0.3
 #: The elasticity of each shape; a collision's is the product of its two shapes' (0.81).
 ELASTICITY: Final = 0.9
 #: One env step (s) and the pymunk substeps in it.
@@ -121,6 +131,10 @@ _PUCK_START_SPEED: Final = (0.3, 1.0)
 _PUSHER_START_HALF: Final = 0.85
 _START_DISTANCE: Final = 0.4
 _GOAL_HALF: Final = 0.8
+# With a tether the pusher starts instead at a distance uniform in _TETHER_START (m) from the
+# puck, in a uniform direction (drawn again until it is in its square): the tether slack or
+# barely stretched.
+_TETHER_START: Final = (0.15, TETHER_LENGTH)
 
 
 class _TableSpace(pymunk.Space):
@@ -153,10 +167,12 @@ class PuckTables:
     (x, y, vx, vy), positions relative to the table's centre (m, m/s).
 
     :param n: the number of tables.
+    :param tether_stiffness: the tether's stiffness (N/m); 0: no tether, a free puck.
     """
 
-    def __init__(self, n: int) -> None:
+    def __init__(self, n: int, tether_stiffness: float = 0.0) -> None:
         self.n = n
+        self.tether_stiffness = float(tether_stiffness)
         self.h = DT / SUBSTEPS
         self.centres = _centres(n)
         space = _TableSpace(hash_cells=2 * n + 1)
@@ -193,6 +209,8 @@ class PuckTables:
         self.friction_dv = np.zeros(n)
         #: The drag's factor on each puck's velocity per substep, exp(-DRAG * h / m).
         self.drag_factor = np.ones(n)
+        #: The velocity change per substep of each puck per newton, h / m (s/kg).
+        self.puck_h_per_mass = np.full((n, 1), self.h)
         self._index_bodies()
 
     # ------------------------------------------------------------------ batch I/O
@@ -242,14 +260,16 @@ class PuckTables:
         for i, mass in zip(idx.tolist(), puck_mass.tolist(), strict=True):
             self.pucks[i].mass = mass
         self.friction_dv[idx] = friction * (GRAVITY * self.h)
-        self.drag_factor[idx] = np.exp(-DRAG * self.h / np.asarray(puck_mass, dtype=np.float64))
+        mass = np.asarray(puck_mass, dtype=np.float64)
+        self.drag_factor[idx] = np.exp(-DRAG * self.h / mass)
+        self.puck_h_per_mass[idx, 0] = self.h / mass
 
     # ------------------------------------------------------------------ stepping
     def step(
         self, actions: np.ndarray, after_substep: Callable[[], None] | None = None
     ) -> np.ndarray:
-        """Advance every table by ``DT``: ``SUBSTEPS`` pymunk steps with the drive, the drag
-        and the friction.
+        """Advance every table by ``DT``: ``SUBSTEPS`` pymunk steps with the drive, the
+        tether, the drag and the friction.
 
         :param actions: float64 ``(n, 2)`` in ``[-1, 1]``.
         :param after_substep: called after each pymunk step (e.g. to look at the contacts).
@@ -261,12 +281,22 @@ class PuckTables:
         friction_floor = np.maximum(friction_dv, 1e-300)
         velocities = self._velocities
         space = self.space
+        tethered = self.tether_stiffness > 0.0
         for k in range(SUBSTEPS):
-            velocities[:] = self._read(pymunk.batch.BodyFields.VELOCITY, 2)
+            if tethered:
+                data = self._read(_STEP_FIELDS, 4)
+                velocities[:] = data[:, 2:4]
+                pull = self.tether_force(data[self._pusher_rows, 0:2], data[self._puck_rows, 0:2])
+            else:
+                velocities[:] = self._read(pymunk.batch.BodyFields.VELOCITY, 2)
             if k == 0:  # the command, from the velocities at the start of the step
                 push = self.velocity_command(actions, velocities[self._pusher_rows]) / SUBSTEPS
             velocities[self._pusher_rows] += push
-            puck = velocities[self._puck_rows] * drag
+            puck = velocities[self._puck_rows]
+            if tethered:  # the tether pulls the puck towards the pusher and the pusher back
+                velocities[self._pusher_rows] -= pull * (self.h / PUSHER_MASS)
+                puck += pull * self.puck_h_per_mass
+            puck *= drag
             speed = np.sqrt(np.einsum("ij,ij->i", puck, puck))
             puck *= (1.0 - friction_dv / np.maximum(speed, friction_floor))[:, None]
             puck += 0.0  # a stopped puck's -0.0 becomes 0.0
@@ -280,6 +310,19 @@ class PuckTables:
         space.collision_bias = self._bias
         self._forget_contacts()
         return self.state()
+
+    def tether_force(self, pusher: np.ndarray, puck: np.ndarray) -> np.ndarray:
+        """The tether's force on the pucks (N), float64 ``(n, 2)``: ``stiffness * (|d| -
+        TETHER_LENGTH)`` towards the pusher where the distance ``|d|`` between the centres is
+        longer than the tether, 0 where it is slack (the pusher takes the opposite force).
+
+        :param pusher: the pushers' positions ``(n, 2)`` (m; any common origin).
+        :param puck: the pucks' positions ``(n, 2)``.
+        """
+        d = pusher - puck
+        dist = np.sqrt(np.einsum("ij,ij->i", d, d))
+        stretch = np.maximum(dist - TETHER_LENGTH, 0.0)
+        return d * (self.tether_stiffness * stretch / np.maximum(dist, 1e-12))[:, None]
 
     @staticmethod
     def velocity_command(actions: np.ndarray, velocity: np.ndarray) -> np.ndarray:
@@ -324,8 +367,11 @@ def _rows(rows: list[int]) -> slice | np.ndarray:
 
 
 # ---------------------------------------------------------------------- task
-def sample_starts(rng: np.random.Generator, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """Draw ``k`` start states and goals (see the env's Starting State).
+def sample_starts(
+    rng: np.random.Generator, k: int, tethered: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
+    """Draw ``k`` start states and goals (see the env's Starting State); ``tethered``: the
+    pusher within the tether's length of the puck.
 
     :return: states float64 ``(k, 8)`` and goals ``(k, 2)``.
     """
@@ -336,6 +382,12 @@ def sample_starts(rng: np.random.Generator, k: int) -> tuple[np.ndarray, np.ndar
     state[:, 6] = speed * np.cos(heading)
     state[:, 7] = speed * np.sin(heading)
     todo = np.arange(k)
+    while todo.size and tethered:  # the pusher near the puck, drawn again until in its square
+        distance = rng.uniform(*_TETHER_START, size=todo.size)
+        angle = rng.uniform(-np.pi, np.pi, size=todo.size)
+        state[todo, 0] = state[todo, 4] + distance * np.cos(angle)
+        state[todo, 1] = state[todo, 5] + distance * np.sin(angle)
+        todo = todo[np.abs(state[todo, 0:2]).max(axis=1) > _PUSHER_START_HALF]
     while todo.size:  # the pusher, drawn again until it is far enough from the puck
         state[todo, 0:2] = rng.uniform(-_PUSHER_START_HALF, _PUSHER_START_HALF, (todo.size, 2))
         gap = state[todo, 0:2] - state[todo, 4:6]

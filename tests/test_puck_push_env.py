@@ -40,6 +40,8 @@ from gym_hp_envs.puck_push_physics import (
     PUSHER_MASS,
     SUBSTEPS,
     TABLE_HALF,
+    TETHER_LENGTH,
+    TETHER_STIFFNESS,
 )
 
 ENV_ID = "HP-PuckPush-v0"
@@ -161,6 +163,9 @@ def test_no_hidden_parameter():
         ({"hidden_param_values": {"puck_mass": [-1, 1]}}, r"\['puck_mass'\].* > 0"),
         ({"hidden_param_range": {"table_friction": (-0.1, 0.1)}}, r"\['table_friction'\].*>= 0"),
         ({"hidden_param_range": {"puck_size": (0.1, 0.2)}}, "unknown hidden parameter"),
+        ({"tether_stiffness": -1.0}, r"tether_stiffness must be a finite number >= 0.*-1\.0"),
+        ({"tether_stiffness": float("nan")}, r"tether_stiffness must be a finite number"),
+        ({"tether_stiffness": "stiff"}, r"tether_stiffness must be a number >= 0.*'stiff'"),
     ],
 )
 def test_bad_kwargs(kwargs, match):
@@ -225,6 +230,34 @@ def test_free_puck_slows_by_the_drag_then_the_friction(mass, friction):
     travelled = substeps.sum() * h
     np.testing.assert_allclose(np.hypot(*(obs[-1, 4:6] - obs[0, 4:6])), travelled, rtol=1e-5)
     np.testing.assert_array_equal(obs[:, :4], np.tile(obs[0, :4], (steps + 1, 1)))  # at rest
+
+
+@pytest.mark.parametrize("mass", [0.2, 1.0])
+def test_the_tether_pulls_by_its_stretch_over_the_mass(mass):
+    """A resting puck with the tether stretched by 5 cm (the drag switched off): in the first
+    step it accelerates towards the pusher by ``(k stretch / m - mu g)``, to the 5 % that the
+    stretch loses as the bodies close in; slack, it stays at rest."""
+    env = HPPuckPushEnv(tether_stiffness=TETHER_STIFFNESS)
+    params = {"puck_mass": mass, "table_friction": 0.02}
+    stretch = 0.05
+    obs = run(env, start(pusher=(TETHER_LENGTH + stretch, 0.0)), params, (0.0, 0.0), 1, False)
+    expected = (TETHER_STIFFNESS * stretch / mass - 0.02 * GRAVITY) * DT
+    assert obs[1, 7] == 0.0 and obs[1, 6] > 0  # along the line, towards the pusher
+    np.testing.assert_allclose(obs[1, 6], expected, rtol=0.05)
+    assert obs[1, 6] < expected  # the stretch only shortens
+    assert obs[1, 2] < 0  # the pusher is pulled back
+    slack = run(env, start(pusher=(TETHER_LENGTH - 0.05, 0.0)), params, (0.0, 0.0), 3)
+    np.testing.assert_array_equal(slack[:, 4:8], np.tile(slack[0, 4:8], (4, 1)))
+
+
+def test_tethered_starts_put_the_pusher_within_the_tether():
+    envs = HPPuckPushVectorEnv(num_envs=2000, tether_stiffness=TETHER_STIFFNESS)
+    obs, _ = envs.reset(seed=0)
+    distance = np.hypot(obs[:, 0] - obs[:, 4], obs[:, 1] - obs[:, 5])
+    assert distance.min() >= 0.15 - 1e-6 and distance.max() <= TETHER_LENGTH + 1e-6
+    assert np.abs(obs[:, 0:2]).max() <= 0.85
+    untethered, _ = HPPuckPushVectorEnv(num_envs=2000).reset(seed=0)
+    assert np.hypot(*(untethered[:, 0:2] - untethered[:, 4:6]).T).min() >= 0.4 - 1e-6
 
 
 def test_the_drag_slows_a_light_puck_faster():

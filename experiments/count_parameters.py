@@ -36,6 +36,8 @@ CONFIGS: dict[str, tuple[str, dict[str, Any], int]] = {
     "puck_both": ("HP-PuckPush-v0", {"hidden": ["puck_mass", "table_friction"]}, 2),
     "puck_mass": ("HP-PuckPush-v0", {"hidden": ["puck_mass"]}, 1),
     "puck_none": ("HP-PuckPush-v0", {"hidden": []}, 0),
+    # the towing variant (docs/environments.md), not in the default list of runs
+    "puck_tether": ("HP-PuckPush-v0", {"tether_stiffness": 10.0}, 2),
 }
 
 
@@ -126,7 +128,9 @@ def summarize(out: Path, names: list[str], seeds: list[int]) -> dict[str, pd.Dat
 def main(argv: list[str] | None = None) -> dict[str, pd.DataFrame]:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=Path("runs/count"))
-    parser.add_argument("--configs", nargs="+", default=list(CONFIGS), choices=list(CONFIGS))
+    parser.add_argument(
+        "--configs", nargs="+", default=list(CONFIGS)[:7], choices=list(CONFIGS)
+    )  # the seven of the count; puck_tether on request
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     parser.add_argument("--quick", action="store_true", help="tiny budget: a smoke test")
     parser.add_argument(

@@ -175,13 +175,7 @@ def count_hidden_parameters(
     :param seed: the folds of the cross-validation
     :return: the count and what it was read from
     """
-    a = _matrix(first, "first")
-    b = _matrix(second, "second")
-    if a.shape != b.shape:
-        raise ValueError(
-            f"first and second must be the same trajectories' features, shapes {a.shape} and "
-            f"{b.shape}"
-        )
+    a, b = _view_pair(first, second)
     c = np.zeros((len(a), 0)) if constants is None else _matrix(constants, "constants", 0)
     if len(c) != len(a):
         raise ValueError(f"constants must have one row per trajectory ({len(a)}), got {len(c)}")
@@ -191,7 +185,7 @@ def count_hidden_parameters(
             "snr_threshold must be > 1 and relative_threshold in [0, 1), got "
             f"{snr_threshold!r} and {relative_threshold!r}"
         )
-    snr, coordinates = signal_directions(a, b)
+    snr, coordinates = _signal_directions(a, b)
     strong = snr > snr_threshold
     y = coordinates[:, strong]
     if not strong.any():
@@ -224,6 +218,11 @@ def signal_directions(first: Any, second: Any) -> tuple[np.ndarray, np.ndarray]:
     :param second: ``(N, D)`` features of the second view (same trajectories, same order)
     :return: ``(snr, coordinates)``, ``(D,)`` and ``(N, D)``
     """
+    return _signal_directions(*_view_pair(first, second))
+
+
+def _view_pair(first: Any, second: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The two views' features as float arrays, checked to be ``(N, D)`` and alike."""
     a = _matrix(first, "first")
     b = _matrix(second, "second")
     if a.shape != b.shape:
@@ -231,6 +230,11 @@ def signal_directions(first: Any, second: Any) -> tuple[np.ndarray, np.ndarray]:
             f"first and second must be the same trajectories' features, shapes {a.shape} and "
             f"{b.shape}"
         )
+    return a, b
+
+
+def _signal_directions(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`signal_directions` of checked views."""
     mean, half_difference = (a + b) / 2, (a - b) / 2
     noise = np.cov(half_difference, rowvar=False).reshape(a.shape[1], a.shape[1])
     noise += 1e-6 * max(np.trace(noise), 1e-12) / len(noise) * np.eye(len(noise))

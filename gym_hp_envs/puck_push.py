@@ -197,7 +197,6 @@ class _PuckPushSetup(CanvasRenderingMixin):
     #: The prior that ``reset()`` draws from: the varying parameters' (as ``hidden_param_prior``).
     param_prior: HiddenParamPrior
     tables: PuckTables
-    tether_stiffness: float
     goal: np.ndarray
     _params: dict[str, np.ndarray]
 
@@ -231,8 +230,7 @@ class _PuckPushSetup(CanvasRenderingMixin):
                 f"tether_stiffness must be a finite number >= 0 (N/m; 0: no tether), got "
                 f"{stiffness!r}"
             )
-        self.tether_stiffness = float(stiffness)
-        self.tables = PuckTables(n, self.tether_stiffness)
+        self.tables = PuckTables(n, float(stiffness))
         self.goal = np.zeros((n, 2))
         self._params = {name: np.full(n, NOMINAL_PARAMS[name]) for name in PARAM_NAMES}
         self._set_params(np.arange(n), {})
@@ -260,6 +258,11 @@ class _PuckPushSetup(CanvasRenderingMixin):
         self.tables.set_params(
             idx, self._params["puck_mass"][idx], self._params["table_friction"][idx]
         )
+
+    @property
+    def tether_stiffness(self) -> float:
+        """The tether's stiffness (N/m; 0: no tether), as the tables hold it."""
+        return self.tables.tether_stiffness
 
     def _start(self, idx: np.ndarray, rng: np.random.Generator, initial: Any = None) -> None:
         """Draw start states and goals for tables ``idx``; ``initial`` (float64 observations

@@ -34,6 +34,7 @@ __all__ = [
     "observations",
     "sample_starts",
     "simulate",
+    "thrust_and_current",
     "vehicle_constants",
 ]
 
@@ -230,6 +231,77 @@ def sample_starts(rng: np.random.Generator, k: int) -> tuple[np.ndarray, np.ndar
     return state, target
 
 
+def thrust_and_current(
+    cos_tilt: np.ndarray, soc: np.ndarray, consts: np.ndarray, throttle: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The thrust held over an env step, the current it draws, and where the pack caps it.
+
+    The throttle asks for a thrust (tilt-compensated); the motors can make at most
+    ``MAX_THRUST_FULL (V / V_full)^2`` at the pack's terminal voltage ``V``, which sags under the
+    load that the thrust itself draws. Where the asked thrust is above that ceiling (a cold
+    pack, with its high internal resistance, or an empty one), the thrust is the largest one
+    the pack sustains: the ``T`` at which ``T = MAX_THRUST_FULL (V(T) / V_full)^2``, found by
+    bisection (the ceiling falls as ``T`` rises, so there is one). So the thrust rises with
+    the throttle up to that value and stays there.
+
+    :param cos_tilt: ``cos(roll) cos(pitch)`` per vehicle, shape ``(n,)``
+    :param soc: state of charge, shape ``(n,)``
+    :param consts: ``(N_CONSTS, n)`` from :func:`vehicle_constants`
+    :param throttle: the throttle action in ``[-1, 1]``, shape ``(n,)``
+    :return: ``(thrust, current, limited)``: thrust (N), current (A), and a boolean mask of
+        the vehicles whose thrust the pack's voltage capped
+    """
+    cos_tilt = np.maximum(cos_tilt, MIN_TILT_COMPENSATION)
+    thrust = throttle * (_HOVER_THRUST * THRUST_RANGE)
+    thrust += _HOVER_THRUST
+    thrust /= cos_tilt
+    resistance = consts[_C_RESISTANCE]
+    power_coef = consts[_C_POWER]
+    v_oc = UAV_BATTERY.open_circuit_voltage(soc)
+    current = UAV_BATTERY.current(
+        power_coef * thrust * np.sqrt(thrust) + HOTEL_POWER, v_oc, resistance
+    )
+    # the terminal voltage under that load caps what the motors can make (thrust ~ voltage^2)
+    v_ratio = v_oc - resistance * current
+    v_ratio *= 1.0 / _FULL_VOLTAGE
+    ceiling = v_ratio * v_ratio
+    ceiling *= MAX_THRUST_FULL
+    limited = thrust > ceiling
+    if limited.any():  # rare: a cold or empty pack; elementwise, so batch-independent
+        idx = np.flatnonzero(limited)
+        thrust[idx] = _sustainable_thrust(
+            ceiling[idx], thrust[idx], v_oc[idx], resistance[idx], power_coef[idx]
+        )
+        current = UAV_BATTERY.current(
+            power_coef * thrust * np.sqrt(thrust) + HOTEL_POWER, v_oc, resistance
+        )
+    return thrust, current, limited
+
+
+#: Bisection steps of the sustainable thrust: the bracket (at most the asked thrust, under
+#: 30 N) shrinks to below 1e-10 N.
+_CEILING_BISECTIONS = 40
+
+
+def _sustainable_thrust(
+    low: np.ndarray, high: np.ndarray, v_oc: np.ndarray, resistance: np.ndarray, power: np.ndarray
+) -> np.ndarray:
+    """The largest thrust ``T`` in ``[low, high]`` with ``T <= MAX_THRUST_FULL (V(T)/V_full)^2``.
+
+    ``low`` is the ceiling at the asked thrust ``high`` (the ceiling falls with the load, so it
+    holds at ``low``); a fixed number of elementwise bisection steps keeps the result
+    independent of the batch.
+    """
+    for _ in range(_CEILING_BISECTIONS):
+        mid = 0.5 * (low + high)
+        current = UAV_BATTERY.current(power * mid * np.sqrt(mid) + HOTEL_POWER, v_oc, resistance)
+        v_ratio = (v_oc - resistance * current) / _FULL_VOLTAGE
+        holds = MAX_THRUST_FULL * v_ratio * v_ratio >= mid
+        low = np.where(holds, mid, low)
+        high = np.where(holds, high, mid)
+    return low
+
+
 def simulate(
     state: np.ndarray, consts: np.ndarray, actions: np.ndarray, n_substeps: int = N_SUBSTEPS
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -259,27 +331,7 @@ def simulate(
     cr, cp, cy = cos
 
     # ---- thrust and battery (held over the env step) ----
-    cos_tilt = np.maximum(cr * cp, MIN_TILT_COMPENSATION)
-    thrust = actions[:, 0] * (_HOVER_THRUST * THRUST_RANGE)
-    thrust += _HOVER_THRUST
-    thrust /= cos_tilt
-    resistance = consts[_C_RESISTANCE]
-    power_coef = consts[_C_POWER]
-    v_oc = UAV_BATTERY.open_circuit_voltage(soc)
-    current = UAV_BATTERY.current(
-        power_coef * thrust * np.sqrt(thrust) + HOTEL_POWER, v_oc, resistance
-    )
-    # the terminal voltage under that load caps what the motors can make (thrust ~ voltage^2)
-    v_ratio = v_oc - resistance * current
-    v_ratio *= 1.0 / _FULL_VOLTAGE
-    ceiling = v_ratio * v_ratio
-    ceiling *= MAX_THRUST_FULL
-    limited = thrust > ceiling
-    if limited.any():  # rare: a cold or empty pack; elementwise, so batch-independent
-        np.minimum(thrust, ceiling, out=thrust)
-        current = UAV_BATTERY.current(
-            power_coef * thrust * np.sqrt(thrust) + HOTEL_POWER, v_oc, resistance
-        )
+    thrust, current, _ = thrust_and_current(cr * cp, soc, consts, actions[:, 0])
     current *= consts[_C_SOC_PER_COULOMB]
     soc -= current
     np.maximum(soc, 0.0, out=soc)

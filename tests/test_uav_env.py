@@ -25,6 +25,7 @@ from gym_hp_envs.uav import (
     HPUAVEnv,
     HPUAVVectorEnv,
 )
+from gym_hp_envs.uav_dynamics import simulate, thrust_and_current, vehicle_constants
 
 ENV_ID = "HP-UAV-v0"
 HIDDEN = ["payload_mass", "ambient_temperature"]
@@ -283,6 +284,39 @@ def test_temperature_acts_on_the_battery_not_on_the_dynamics():
     # the flight: only the (rare) voltage-sag thrust ceiling; attitude not at all
     assert rms(cold[:, VZ], warm[:, VZ]) < 0.05
     np.testing.assert_array_equal(cold[:, PITCH], warm[:, PITCH])
+
+
+def test_thrust_ceiling_caps_a_cold_or_empty_pack_at_what_it_sustains():
+    temperatures = np.repeat([-20.0, -10.0, 20.0], 3)
+    soc = np.tile([1.0, 0.2, 0.02], 3)
+    consts = vehicle_constants(np.full(9, 0.25), temperatures)
+    throttles = np.linspace(-1.0, 1.0, 41)
+    thrusts, limits = [], []
+    for throttle in throttles:
+        thrust, current, limited = thrust_and_current(np.ones(9), soc, consts, np.full(9, throttle))
+        assert np.all(current > 0)
+        thrusts.append(thrust)
+        limits.append(limited)
+    thrusts, limits = np.array(thrusts), np.array(limits)
+    # more throttle never gives less thrust (a cold pack used to give less at full throttle)
+    assert np.all(np.diff(thrusts, axis=0) >= -1e-9)
+    # at full throttle the cap bites on the coldest pack, on the cold one once it is drained,
+    # and never on a warm pack
+    expected = [True, True, True, False, True, True, False, False, False]
+    np.testing.assert_array_equal(limits[-1], expected)
+    # where it bites, the thrust is the one the pack's sagging voltage just sustains
+    capped = limits[-1]
+    at_cap = thrusts[-1, capped]
+    v_oc = UAV_BATTERY.open_circuit_voltage(soc[capped])
+    r = UAV_BATTERY.internal_resistance(temperatures[capped])
+    _, current, _ = thrust_and_current(np.ones(9), soc, consts, np.full(9, 1.0))
+    v_ratio = (v_oc - r * current[capped]) / UAV_BATTERY.open_circuit_voltage(1.0)
+    np.testing.assert_allclose(45.0 * v_ratio**2, at_cap, rtol=1e-6)
+    # simulate holds that thrust: a capped vehicle climbs slower than a warm, full one
+    state = np.zeros((13, 9))
+    state[2], state[12] = 10.0, soc
+    simulate(state, consts, np.tile([1.0, 0.0, 0.0, 0.0], (9, 1)))
+    assert np.all(state[8, capped] < state[8, 6])
 
 
 def test_battery_model_is_monotonic():

@@ -249,8 +249,9 @@ class HPUAVHoverEnv(_HoverTask, HPUAVEnv):
     As HP-UAV-v0 (`hidden=` picks the hidden one, or both, `hidden_param_values` /
     `hidden_param_range` set the priors, `reset(options={"hidden_params": {...}})` fixes
     either for one episode, `info["hidden_params"]` holds the hidden ones), with a warmer
-    default temperature prior: below 0 °C a pack with a heavy payload cannot hold the vehicle
-    up (its voltage sag caps the thrust), which would crash it whatever the policy.
+    default temperature prior: in the cold a pack cannot hold a heavy vehicle up at full
+    throttle (its voltage sag caps the thrust; with 0.5 kg, below 87 % charge at -20 °C, 38 %
+    at -15 °C, 7 % at -10 °C), which would crash it whatever the policy.
 
     ## Rendering
 

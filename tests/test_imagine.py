@@ -155,6 +155,22 @@ def test_check_imagination_tables(ti_model, hp_data):
     summary = results["summary"].iloc[0]
     assert 0.0 <= summary["fraction_closer"] <= 1.0
     assert summary["variable"] == "velocity" and summary["n_draws"] == 3
+    # real_separation: the normalised distance between the real runs of the value and of the
+    # farthest one, from the same start with the same actions
+    first, draw = results["pairs"].iloc[0], results["draws"].iloc[0]
+    i, t0 = int(draw["trajectory"]), int(draw["start_step"])
+    obs, act = hp_data.observations[i, t0], hp_data.actions[i, t0 : t0 + 4]
+    env_id = hp_data.metadata["env_id"]
+    name = hp_data.hidden_params.columns[0]
+    runs = [
+        real_rollout(env_id, obs, act, {name: first[key]})[0]
+        for key in ("value", "farthest_value")
+    ]
+    expected = (np.abs(runs[0][1:] - runs[1][1:]) / ti_model.obs_std_).mean()
+    assert first["real_separation"] == pytest.approx(expected, rel=1e-6)
+    assert summary["mean_real_separation"] == pytest.approx(
+        results["pairs"]["real_separation"].mean()
+    )
     with pytest.raises(ValueError, match="not observation names"):
         check_imagination(ti_model, hp_data, hp_data, variable="speed", n_draws=1)
     with pytest.raises(ValueError, match="no held-out trajectory lasts horizon=50"):

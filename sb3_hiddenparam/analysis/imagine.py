@@ -404,7 +404,10 @@ def check_imagination(
     :param seed: seed of the draws
     :return: ``{"pairs": ..., "draws": ..., "per_step": ..., "summary": ...}``: one row per
         (draw, true value) with ``matching_error``, ``farthest_error``, ``farthest_value``,
-        ``matching_closer``, ``real_length``; one row per draw with the three Spearman rhos,
+        ``matching_closer``, ``real_separation`` (the same error between the real
+        trajectories with the value and with the farthest value: how far apart the two
+        values' real flights are, the margin the model's error must stay under for the
+        matching memory to win), ``real_length``; one row per draw with the three Spearman rhos,
         the trajectory and time step; the mean normalised error per step for the matching and
         the farthest memory; one summary row (``fraction_closer`` over the pairs,
         ``fraction_draws_all_closer``, the mean and median of ``spearman_imagined_real``, the
@@ -458,6 +461,7 @@ def check_imagination(
         for j in range(v):
             k = int(farthest[j])
             m, f = float(error[j, j].mean()), float(error[j, k].mean())
+            separation = float((np.abs(real[j, 1:] - real[k, 1:]) / std).mean())
             step_errors[0] += error[j, j]
             step_errors[1] += error[j, k]
             pair_rows.append(
@@ -468,6 +472,7 @@ def check_imagination(
                     "matching_error": m,
                     "farthest_error": f,
                     "matching_closer": m < f,
+                    "real_separation": separation,
                     "real_length": int(lengths[j]),
                 }
             )
@@ -508,6 +513,7 @@ def check_imagination(
                 ),
                 "mean_matching_error": float(pairs["matching_error"].mean()),
                 "mean_farthest_error": float(pairs["farthest_error"].mean()),
+                "mean_real_separation": float(pairs["real_separation"].mean()),
                 "spearman_mean": float(rho.mean()),
                 "spearman_median": float(rho.median()),
                 "spearman_defined": int(rho.notna().sum()),

@@ -163,8 +163,7 @@ def test_check_imagination_tables(ti_model, hp_data):
     env_id = hp_data.metadata["env_id"]
     name = hp_data.hidden_params.columns[0]
     runs = [
-        real_rollout(env_id, obs, act, {name: first[key]})[0]
-        for key in ("value", "farthest_value")
+        real_rollout(env_id, obs, act, {name: first[key]})[0] for key in ("value", "farthest_value")
     ]
     expected = (np.abs(runs[0][1:] - runs[1][1:]) / ti_model.obs_std_).mean()
     assert first["real_separation"] == pytest.approx(expected, rel=1e-6)

@@ -554,7 +554,9 @@ def _imagination_lines(summary: pd.DataFrame) -> list[str]:
         f"- the imagined trajectory with the matching value's memory is closer to the real one "
         f"than with the farthest value's memory on **{row['fraction_closer']:.1%}** of (draw, "
         f"value) pairs (normalised error {row['mean_matching_error']:.3f} against "
-        f"{row['mean_farthest_error']:.3f});",
+        f"{row['mean_farthest_error']:.3f}; the real runs of the two values are "
+        f"{row['mean_real_separation']:.3f} apart on average, and a pair closer than the "
+        "model's error cannot be told apart);",
         f"- the imagined final **{row['variable']}** (the state-effect table's first variable) "
         f"is ordered across the values as the real one: Spearman mean "
         f"**{row['spearman_mean']:.2f}**, median {row['spearman_median']:.2f} "

@@ -38,7 +38,11 @@ CONFIGS: dict[str, tuple[str, dict[str, Any], int]] = {
     "puck_none": ("HP-PuckPush-v0", {"hidden": []}, 0),
     # the towing variant (docs/environments.md), not in the default list of runs
     "puck_tether": ("HP-PuckPush-v0", {"tether_stiffness": 10.0}, 2),
+    "puck_tether_long": ("HP-PuckPush-v0", {"tether_stiffness": 10.0}, 2),
 }
+#: name -> pipeline settings that differ from the env's preset (the towed puck's estimates
+#: still improved at step 50: its long variant sees the env's whole 100-step episode)
+SETTINGS: dict[str, dict[str, Any]] = {"puck_tether_long": {"horizon": 100}}
 
 
 def run_one(name: str, seed: int, out: Path, quick: bool) -> Path:
@@ -52,7 +56,7 @@ def run_one(name: str, seed: int, out: Path, quick: bool) -> Path:
         quick=quick,
         seed=seed,
         env_kwargs=env_kwargs,
-        overrides={"n_stateless_seeds": 0},
+        overrides={"n_stateless_seeds": 0, **SETTINGS.get(name, {})},
     )
     start = time.perf_counter()
     run_pipeline(config, folder, progress_bar=False, resume=True)  # a killed run continues
@@ -130,7 +134,7 @@ def main(argv: list[str] | None = None) -> dict[str, pd.DataFrame]:
     parser.add_argument("--out", type=Path, default=Path("runs/count"))
     parser.add_argument(
         "--configs", nargs="+", default=list(CONFIGS)[:7], choices=list(CONFIGS)
-    )  # the seven of the count; puck_tether on request
+    )  # the seven of the count; puck_tether and puck_tether_long on request
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     parser.add_argument("--quick", action="store_true", help="tiny budget: a smoke test")
     parser.add_argument(

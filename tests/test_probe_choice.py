@@ -1,0 +1,56 @@
+"""``experiments/probe_choice.py``: the kNN and linear probes and the features' shift per
+parameter, end to end in ``--quick`` mode on a finished (quick) run, and the linear probe and
+the shift on hand-made features."""
+
+import importlib.util
+
+import numpy as np
+import pandas as pd
+import pytest
+from env_helpers import ROOT
+
+from sb3_hiddenparam.pipeline import default_config, run_pipeline
+
+SCRIPT = ROOT / "experiments" / "probe_choice.py"
+
+
+def load_script():
+    spec = importlib.util.spec_from_file_location("probe_choice", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_linear_probe_and_shift_on_hand_made_features():
+    module = load_script()
+    rng = np.random.default_rng(0)
+    params = pd.DataFrame({"a": rng.uniform(0, 1, 300), "b": rng.uniform(-20, 20, 300)})
+    task_a = {"kind": "regression", "low": 0.0, "high": 1.0}
+    task_b = {"kind": "regression", "low": -20.0, "high": 20.0}
+    # features: a at scale 2, b at scale 0.5 (per prior range), plus a little noise
+    features = np.column_stack([2.0 * params["a"], 0.5 * params["b"] / 40.0])
+    features += rng.normal(0, 1e-3, features.shape)
+    shift = module.shifts(features, params, {"a": task_a, "b": task_b})
+    assert shift["a"] == pytest.approx(2.0, rel=0.01)
+    assert shift["b"] == pytest.approx(0.5, rel=0.01)
+    values = params["b"].to_numpy()
+    score = module.linear_score(features[:30], values[:30], features[30:], values[30:], task_b)
+    assert score < 0.01  # linear in the features: 30 labels suffice
+    classes = (params["a"].to_numpy() > 0.5).astype(float)
+    task_c = {"kind": "classification", "classes": [0.0, 1.0]}
+    accuracy = module.linear_score(features[:60], classes[:60], features[60:], classes[60:], task_c)
+    assert accuracy > 0.9
+
+
+def test_quick_mode_writes_the_probe_tables(tmp_path, capsys):
+    run = tmp_path / "run"
+    run_pipeline(default_config("HP-MountainCar-v0", quick=True), run, progress_bar=False)
+    out = tmp_path / "out"
+    assert load_script().main([str(run), "--quick", "--out", str(out)]) == 0
+    table = pd.read_csv(out / "probe_choice.csv")
+    assert set(table["probe"]) == {"knn", "knn_standardised", "linear"}
+    assert set(table["features"]) == {"Baseline", "Time-Invariant", "Time-Invariant + Embedding"}
+    assert table["mean"].between(0, 1).all() and table["knn_floor"].between(0, 1).all()
+    shift = pd.read_csv(out / "probe_shift.csv")
+    assert set(shift["parameter"]) == {"gravity_scale"} and (shift["shift"] >= 0).all()
+    assert "knn_standardised" in capsys.readouterr().out

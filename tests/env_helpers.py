@@ -218,3 +218,18 @@ def sb3_check_env(env_id, **kwargs):
     with recording_warnings() as records:
         sb3_checker.check_env(gym.make(env_id, **kwargs))
     check_warnings(records, expected=())
+
+
+def load_experiment(name):
+    """The module of ``experiments/<name>.py`` (not a package: loaded from its file, with its
+    folder on ``sys.path`` for the scripts that import one another)."""
+    import importlib.util
+
+    path = ROOT / "experiments" / f"{name}.py"
+    if str(path.parent) not in sys.path:
+        sys.path.insert(0, str(path.parent))
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault(name, module)  # dataclasses look their module up there
+    spec.loader.exec_module(module)
+    return module

@@ -9,24 +9,13 @@ import sys
 import numpy as np
 import pandas as pd
 import pytest
-from env_helpers import ROOT
+from env_helpers import ROOT, load_experiment
 
 SCRIPT = ROOT / "experiments" / "features_benefit.py"
 
 
-def load_script():
-    import importlib.util
-
-    sys.path.insert(0, str(SCRIPT.parent))  # it imports oracle_gap from its folder
-    spec = importlib.util.spec_from_file_location("features_benefit", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules.setdefault("features_benefit", module)  # dataclasses look their module up there
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_iqm_interval_on_known_scores():
-    script = load_script()
+    script = load_experiment("features_benefit")
     rng = np.random.default_rng(0)
     scores = np.array([[0.0, 10.0], [1.0, 11.0], [2.0, 12.0], [100.0, 13.0]])  # 4 runs, 2 tasks
     iqm, low, high = script.iqm_interval(scores, 500, rng)
@@ -38,7 +27,7 @@ def test_iqm_interval_on_known_scores():
 
 
 def test_gap_closed_on_known_scores():
-    script = load_script()
+    script = load_experiment("features_benefit")
     rng = np.random.default_rng(0)
     scores = {
         "blind": np.array([[10.0, 10.0], [12.0, 12.0]]),
@@ -120,7 +109,7 @@ def test_quick_mode_runs_every_arm_and_writes_its_report(tmp_path):
 def test_position_integral_sums_the_error_clips_and_restarts_at_reset():
     import gymnasium as gym
 
-    script = load_script()
+    script = load_experiment("features_benefit")
     env = script.AppendPositionIntegral(gym.make("HP-UAVHover-v0"), limit=0.1)
     assert env.observation_space.shape == (17,)
     obs, _ = env.reset(seed=0)
@@ -153,7 +142,7 @@ def test_quick_mode_runs_the_diagnosis_arms(tmp_path):
     assert set(summary.arm) == set(arms)
     assert set(summary[summary.pretrain_transitions > 0].arm) == {"ours_recurrent", "ours_deep"}
     # every feature arm but the two default ones keeps its features out of VecNormalize
-    assert set(load_script().NORM_OBS_KEYS) == {
+    assert set(load_experiment("features_benefit").NORM_OBS_KEYS) == {
         "ours_unnormalised", "baseline_memory_unnormalised", "ours_recurrent", "ours_deep",
         "baseline_memory_deep",
     }  # fmt: skip
@@ -168,7 +157,7 @@ def test_gap_reference_must_name_two_arms():
         cwd=ROOT,
     )
     assert done.returncode == 2 and "--gap-reference: two arms" in done.stderr
-    script = load_script()
+    script = load_experiment("features_benefit")
     rng = np.random.default_rng(0)
     scores = {
         "blind_deep": np.array([[10.0], [10.0]]),

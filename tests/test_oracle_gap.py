@@ -8,25 +8,15 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
-from env_helpers import ROOT
+from env_helpers import ROOT, load_experiment
 
 import gym_hp_envs  # noqa: F401
 
 SCRIPT = ROOT / "experiments" / "oracle_gap.py"
 
 
-def load_script():
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("oracle_gap", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules.setdefault("oracle_gap", module)  # dataclasses look their module up there
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_oracle_wrapper_appends_the_hidden_parameter():
-    oracle_gap = load_script()
+    oracle_gap = load_experiment("oracle_gap")
     env = oracle_gap.AppendHiddenParam(gym.make("HP-UAVHover-v0"), "payload_mass")
     assert env.observation_space.shape == (15,)
     obs, info = env.reset(seed=0, options={"hidden_params": {"payload_mass": 0.375}})

@@ -2,27 +2,16 @@
 parameter, end to end in ``--quick`` mode on a finished (quick) run, and the linear probe and
 the shift on hand-made features."""
 
-import importlib.util
-
 import numpy as np
 import pandas as pd
 import pytest
-from env_helpers import ROOT
+from env_helpers import load_experiment
 
 from sb3_hiddenparam.pipeline import default_config, run_pipeline
 
-SCRIPT = ROOT / "experiments" / "probe_choice.py"
-
-
-def load_script():
-    spec = importlib.util.spec_from_file_location("probe_choice", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
 
 def test_linear_probe_and_shift_on_hand_made_features():
-    module = load_script()
+    module = load_experiment("probe_choice")
     rng = np.random.default_rng(0)
     params = pd.DataFrame({"a": rng.uniform(0, 1, 300), "b": rng.uniform(-20, 20, 300)})
     task_a = {"kind": "regression", "low": 0.0, "high": 1.0}
@@ -46,7 +35,7 @@ def test_quick_mode_writes_the_probe_tables(tmp_path, capsys):
     run = tmp_path / "run"
     run_pipeline(default_config("HP-MountainCar-v0", quick=True), run, progress_bar=False)
     out = tmp_path / "out"
-    assert load_script().main([str(run), "--quick", "--out", str(out)]) == 0
+    assert load_experiment("probe_choice").main([str(run), "--quick", "--out", str(out)]) == 0
     table = pd.read_csv(out / "probe_choice.csv")
     assert set(table["probe"]) == {"knn", "knn_standardised", "linear"}
     assert set(table["features"]) == {"Baseline", "Time-Invariant", "Time-Invariant + Embedding"}

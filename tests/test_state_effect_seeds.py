@@ -1,22 +1,16 @@
 """``experiments/state_effect_seeds.py``: the state effects with the GRU's seed varied too run
 end to end in ``--quick`` mode on a finished (quick) run."""
 
-import importlib.util
-
 import pandas as pd
-from env_helpers import ROOT
+from env_helpers import load_experiment
 
 from sb3_hiddenparam.pipeline import default_config, run_pipeline
-
-SCRIPT = ROOT / "experiments" / "state_effect_seeds.py"
 
 
 def test_quick_mode_pools_gru_and_stateless_seeds(tmp_path, capsys):
     run = tmp_path / "run"
     run_pipeline(default_config("HP-MountainCar-v0", quick=True), run, progress_bar=False)
-    spec = importlib.util.spec_from_file_location("state_effect_seeds", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = load_experiment("state_effect_seeds")
     out = tmp_path / "out"
     assert module.main([str(run), "--quick", "--seeds", "0", "1", "--out", str(out)]) == 0
     pooled = pd.read_csv(out / "state_effect_seeds.csv")

@@ -1,27 +1,16 @@
 """``experiments/uav_capped_regime.py``: the capped-thrust steps are found as the env caps them,
 and the script runs end to end in ``--quick`` mode on a finished (quick) HP-UAV-v0 run."""
 
-import importlib.util
-
 import numpy as np
 import pandas as pd
-from env_helpers import ROOT
+from env_helpers import load_experiment
 
 from sb3_hiddenparam import collect_trajectories
 from sb3_hiddenparam.pipeline import default_config, run_pipeline
 
-SCRIPT = ROOT / "experiments" / "uav_capped_regime.py"
-
-
-def load_script():
-    spec = importlib.util.spec_from_file_location("uav_capped_regime", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
 
 def test_capped_steps_are_the_cold_packs_and_both_parameters_are_read():
-    module = load_script()
+    module = load_experiment("uav_capped_regime")
     kwargs = {"hidden": "ambient_temperature"}
     data = collect_trajectories("HP-UAV-v0", 200, 30, seed=3, env_kwargs=kwargs, progress_bar=False)
     capped = module.capped_steps(data)
@@ -41,7 +30,7 @@ def test_quick_mode_writes_the_regime_table(tmp_path, capsys):
     run = tmp_path / "run"
     run_pipeline(config, run, progress_bar=False)
     out = tmp_path / "out"
-    assert load_script().main([str(run), "--quick", "--out", str(out)]) == 0
+    assert load_experiment("uav_capped_regime").main([str(run), "--quick", "--out", str(out)]) == 0
     table = pd.read_csv(out / "capped_regime.csv")
     assert set(table["model"]) == {"time_invariant", "baseline", "told_mlp"}
     assert set(table["regime"]) == {"capped", "not capped"}

@@ -752,3 +752,18 @@ def test_bad_hidden_tuples(hidden, match):
         gym.make_vec(ENV_ID, num_envs=2, hidden=hidden)
     with pytest.raises(ValueError, match=match):
         gym.make("HP-UAVHover-v0", hidden=hidden)
+
+
+def test_physics_check_script_figures():
+    import uav_checks  # tests/uav_checks.py, the env page's figures
+
+    figures = uav_checks.cap_figures(uav_checks.rollout(None, None, 400, seed=1))
+    assert 0.02 < figures["capped share"] < 0.1  # 4.8 % over 5000 episodes
+    # the capped pack gives more than the old rule's ceiling at the asked thrust did
+    assert figures["sustained - old ceiling (hover thrusts), mean"] > 0.1
+    assert figures["old ceiling below idle thrust (share of capped)"] > 0.05
+    octiles = [v for k, v in figures.items() if k.startswith("capped share, octile")]
+    assert octiles[0] > 0.15 and max(octiles[4:]) == 0.0  # the cold end only
+    warm = uav_checks.rollout(0.25, 40.0, 100)
+    cold = uav_checks.rollout(0.25, -10.0, 100)
+    assert uav_checks.charge_used(cold) > 1.5 * uav_checks.charge_used(warm)

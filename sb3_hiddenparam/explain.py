@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import pandas as pd
 
 from sb3_hiddenparam.analysis.count import count_for_models
@@ -295,6 +296,20 @@ def structure_trajectories(config: PipelineConfig) -> int:
     return min(1000, max(100, config.n_train // 5))
 
 
+def count_window(config: PipelineConfig) -> int:
+    """Transitions per view of the count: half the training horizon, or a third of the env's
+    episode limit (``gymnasium.spec(env_id).max_episode_steps``) where the two views and the
+    gap between them (``3 * window``) would not fit in an episode."""
+    window = max(1, config.horizon // 2)
+    try:
+        limit = gym.spec(config.env_id).max_episode_steps
+    except gym.error.Error:  # an env id the registry does not know: no limit known
+        limit = None
+    if limit is not None and 3 * window > limit:
+        window = max(1, limit // 3)
+    return window
+
+
 def structure_models(
     out_dir: PathLike,
     config: PipelineConfig,
@@ -322,7 +337,7 @@ def structure_models(
         baseline,
         time_invariant,
         embedder,
-        window=max(1, config.horizon // 2),
+        window=count_window(config),
         n_trajectories=n,
         seed=config.seed,
         env_kwargs=config.env_kwargs,

@@ -154,3 +154,15 @@ def test_split_views_and_observed_constants():
     np.testing.assert_array_equal(constants[:, 0], np.arange(30))
     with pytest.raises(ValueError, match="at least 20 trajectories of 13 transitions"):
         split_views(data, window=6, gap=1)
+
+
+def test_count_window_fits_the_views_in_an_episode():
+    from sb3_hiddenparam.explain import count_window
+    from sb3_hiddenparam.pipeline import default_config
+
+    # half the horizon where the views and the gap fit in the env's episodes
+    assert count_window(default_config("HP-PuckPush-v0")) == 25  # horizon 50, 100-step episodes
+    assert count_window(default_config("HP-MountainCar-v0")) == 25
+    # the whole 100-step episode as the horizon: a third of it
+    long = default_config("HP-PuckPush-v0", overrides={"horizon": 100})
+    assert count_window(long) == 33

@@ -240,9 +240,9 @@ def thrust_and_current(
     ``MAX_THRUST_FULL (V / V_full)^2`` at the pack's terminal voltage ``V``, which sags under the
     load that the thrust itself draws. Where the asked thrust is above that ceiling (a cold
     pack, with its high internal resistance, or an empty one), the thrust is the largest one
-    the pack sustains: the ``T`` at which ``T = MAX_THRUST_FULL (V(T) / V_full)^2``, found by
-    bisection (the ceiling falls as ``T`` rises, so there is one). So the thrust rises with
-    the throttle up to that value and stays there.
+    the pack sustains: the ``T`` at which ``T = MAX_THRUST_FULL (V(T) / V_full)^2`` (the
+    ceiling falls as ``T`` rises, so there is one; :func:`_sustainable_thrust`). So the
+    thrust rises with the throttle up to that value and stays there.
 
     :param cos_tilt: ``cos(roll) cos(pitch)`` per vehicle, shape ``(n,)``
     :param soc: state of charge, shape ``(n,)``
@@ -269,37 +269,43 @@ def thrust_and_current(
     limited = thrust > ceiling
     if limited.any():  # rare: a cold or empty pack; elementwise, so batch-independent
         idx = np.flatnonzero(limited)
-        thrust[idx] = _sustainable_thrust(
-            ceiling[idx], thrust[idx], v_oc[idx], resistance[idx], power_coef[idx]
-        )
+        thrust[idx] = _sustainable_thrust(v_oc[idx], resistance[idx], power_coef[idx])
         current = UAV_BATTERY.current(
             power_coef * thrust * np.sqrt(thrust) + HOTEL_POWER, v_oc, resistance
         )
     return thrust, current, limited
 
 
-#: Bisection steps of the sustainable thrust: the bracket (at most the asked thrust, under
-#: 30 N) shrinks to below 1e-10 N.
-_CEILING_BISECTIONS = 40
+#: Newton steps of the sustainable thrust's terminal voltage (quadratic convergence from the
+#: open-circuit voltage: far below float64 rounding after 8).
+_CEILING_NEWTON_STEPS = 8
 
 
-def _sustainable_thrust(
-    low: np.ndarray, high: np.ndarray, v_oc: np.ndarray, resistance: np.ndarray, power: np.ndarray
-) -> np.ndarray:
-    """The largest thrust ``T`` in ``[low, high]`` with ``T <= MAX_THRUST_FULL (V(T)/V_full)^2``.
+def _sustainable_thrust(v_oc: np.ndarray, resistance: np.ndarray, power: np.ndarray) -> np.ndarray:
+    """The largest thrust ``T`` with ``T <= MAX_THRUST_FULL (V(T) / V_full)^2``.
 
-    ``low`` is the ceiling at the asked thrust ``high`` (the ceiling falls with the load, so it
-    holds at ``low``); a fixed number of elementwise bisection steps keeps the result
-    independent of the batch.
+    At that thrust the terminal voltage ``v`` satisfies ``T = M (v / V_full)^2`` and the load
+    ``power T^1.5 + HOTEL_POWER = v (v_oc - v) / R`` (the pack's power at voltage ``v``), a
+    cubic ``f(v) = a R v^3 + v^2 - v_oc v + HOTEL_POWER R = 0`` with ``a = power M^1.5 /
+    V_full^3``. ``f`` is convex and positive at ``v_oc``, so Newton's method from ``v_oc``
+    falls monotonically to its largest root, the high-voltage branch the pack runs on. Where
+    ``f(v_oc / 2) > 0`` there is none: even at the maximum-power point the motors could turn
+    more than the pack delivers, and the ceiling is the one at that point, ``v = v_oc / 2``.
+    A fixed number of elementwise steps keeps the result independent of the batch.
     """
-    for _ in range(_CEILING_BISECTIONS):
-        mid = 0.5 * (low + high)
-        current = UAV_BATTERY.current(power * mid * np.sqrt(mid) + HOTEL_POWER, v_oc, resistance)
-        v_ratio = (v_oc - resistance * current) / _FULL_VOLTAGE
-        holds = MAX_THRUST_FULL * v_ratio * v_ratio >= mid
-        low = np.where(holds, mid, low)
-        high = np.where(holds, high, mid)
-    return low
+    a_r = power * resistance
+    a_r *= MAX_THRUST_FULL**1.5 / _FULL_VOLTAGE**3
+    h_r = HOTEL_POWER * resistance
+    v = v_oc.copy()
+    for _ in range(_CEILING_NEWTON_STEPS):
+        f = ((a_r * v + 1.0) * v - v_oc) * v + h_r
+        slope = (3.0 * a_r * v + 2.0) * v - v_oc
+        v -= f / slope
+    half = 0.5 * v_oc
+    no_root = ((a_r * half + 1.0) * half - v_oc) * half + h_r > 0.0
+    v = np.where(no_root, half, v)
+    v *= 1.0 / _FULL_VOLTAGE
+    return MAX_THRUST_FULL * v * v
 
 
 def simulate(

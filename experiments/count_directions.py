@@ -33,7 +33,6 @@ import gym_hp_envs  # noqa: F401  (registers the HP-* ids)
 def directions_of_run(run_dir: Path, n_trajectories: int) -> pd.DataFrame:
     """The signal directions of every feature set of the run in ``run_dir`` and the R^2 of
     each from the three sources, one row per (features, direction)."""
-    from sb3_hiddenparam import LatentBisimEmbedder, TimeInvariantWorldModel
     from sb3_hiddenparam.analysis import (
         feature_sets,
         observed_constants,
@@ -42,14 +41,11 @@ def directions_of_run(run_dir: Path, n_trajectories: int) -> pd.DataFrame:
     )
     from sb3_hiddenparam.analysis.count import COUNT_SEED_OFFSET
     from sb3_hiddenparam.analysis.state_effects import held_out_trajectories
-    from sb3_hiddenparam.explain import load_run
+    from sb3_hiddenparam.explain import count_window, load_run, load_run_models
 
     _, config = load_run(run_dir)
-    models = run_dir / "models"
-    baseline = TimeInvariantWorldModel.load(models / "baseline_world_model.safetensors")
-    time_invariant = TimeInvariantWorldModel.load(models / "time_invariant_world_model.safetensors")
-    embedder = LatentBisimEmbedder.load(models / "embedder.safetensors", time_invariant)
-    window = max(1, config.horizon // 2)  # as structure_models calls count_for_models
+    baseline, time_invariant, embedder = load_run_models(run_dir)
+    window = count_window(config)  # as structure_models calls count_for_models
     data = held_out_trajectories(
         config.env_id,
         baseline,

@@ -38,7 +38,7 @@ import torch as th
 from sklearn.linear_model import LogisticRegression, RidgeCV
 
 import gym_hp_envs  # noqa: F401  (registers the HP-* ids)
-from sb3_hiddenparam import TimeInvariantWorldModel, collect_trajectories
+from sb3_hiddenparam import collect_trajectories
 from sb3_hiddenparam.analysis.probe import (
     KNN_METRICS,
     feature_sets,
@@ -46,8 +46,7 @@ from sb3_hiddenparam.analysis.probe import (
     parameter_tasks,
     probe_floor,
 )
-from sb3_hiddenparam.embedding import LatentBisimEmbedder
-from sb3_hiddenparam.explain import load_run
+from sb3_hiddenparam.explain import load_run, load_run_models
 
 #: Seed of the unlabelled trajectories that give the feature scales and the shifts.
 UNLABELLED_SEED = 777
@@ -93,10 +92,7 @@ def main(argv: list[str] | None = None) -> int:
     th.set_num_threads(1)
     start = time.perf_counter()
     _, config = load_run(args.run_dir)
-    models = args.run_dir / "models"
-    baseline = TimeInvariantWorldModel.load(models / "baseline_world_model.safetensors")
-    time_invariant = TimeInvariantWorldModel.load(models / "time_invariant_world_model.safetensors")
-    embedder = LatentBisimEmbedder.load(models / "embedder.safetensors", time_invariant)
+    baseline, time_invariant, embedder = load_run_models(args.run_dir)
     collect = {
         "policy": config.policy,
         "hold_probability": config.hold_probability,

@@ -134,6 +134,22 @@ def load_run(run_dir: PathLike) -> tuple[dict[str, Any], PipelineConfig]:
 _RUN_MODELS = ("baseline_world_model", "time_invariant_world_model", "embedder")
 
 
+def load_run_models(
+    run_dir: PathLike,
+) -> tuple[TimeInvariantWorldModel, TimeInvariantWorldModel, LatentBisimEmbedder]:
+    """
+    A finished run's three fitted models, from ``<run>/models`` (safetensors and JSON only).
+
+    :param run_dir: the report folder of ``hp-analyze run``
+    :return: ``(baseline, time_invariant, embedder)``
+    """
+    models = Path(run_dir) / "models"
+    baseline = TimeInvariantWorldModel.load(models / "baseline_world_model.safetensors")
+    time_invariant = TimeInvariantWorldModel.load(models / "time_invariant_world_model.safetensors")
+    embedder = LatentBisimEmbedder.load(models / "embedder.safetensors", time_invariant)
+    return baseline, time_invariant, embedder
+
+
 def stateless_models(
     run_dir: PathLike,
     config: PipelineConfig,
@@ -480,10 +496,7 @@ def explain_run(run_dir: PathLike, *, progress_bar: bool = True) -> ExplainResul
     meta, config = load_run(run)
     if config.n_stateless_seeds < 1:
         config.n_stateless_seeds = 3  # a run without the stage: explain with the default
-    models = run / "models"
-    baseline = TimeInvariantWorldModel.load(models / "baseline_world_model.safetensors")
-    time_invariant = TimeInvariantWorldModel.load(models / "time_invariant_world_model.safetensors")
-    embedder = LatentBisimEmbedder.load(models / "embedder.safetensors", time_invariant)
+    baseline, time_invariant, embedder = load_run_models(run)
     start = time.perf_counter()
     stateless = stateless_models(run, config, baseline, progress_bar=progress_bar)
     fit_s = time.perf_counter() - start

@@ -269,9 +269,11 @@ def thrust_and_current(
     limited = thrust > ceiling
     if limited.any():  # rare: a cold or empty pack; elementwise, so batch-independent
         idx = np.flatnonzero(limited)
-        thrust[idx] = _sustainable_thrust(v_oc[idx], resistance[idx], power_coef[idx])
-        current = UAV_BATTERY.current(
-            power_coef * thrust * np.sqrt(thrust) + HOTEL_POWER, v_oc, resistance
+        v_oc, resistance, power_coef = v_oc[idx], resistance[idx], power_coef[idx]
+        capped = _sustainable_thrust(v_oc, resistance, power_coef)
+        thrust[idx] = capped
+        current[idx] = UAV_BATTERY.current(  # the others' current is the one asked for
+            power_coef * capped * np.sqrt(capped) + HOTEL_POWER, v_oc, resistance
         )
     return thrust, current, limited
 

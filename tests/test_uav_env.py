@@ -320,7 +320,7 @@ def test_thrust_ceiling_caps_a_cold_or_empty_pack_at_what_it_sustains():
 
 
 def test_sustainable_thrust_is_the_largest_fixed_point_of_the_ceiling():
-    from gym_hp_envs.uav_dynamics import _C_POWER, _C_RESISTANCE, HOTEL_POWER
+    from uav_checks import asked_thrust, ceiling_at  # tests/uav_checks.py
 
     rng = np.random.default_rng(0)
     n = 4000
@@ -330,21 +330,11 @@ def test_sustainable_thrust_is_the_largest_fixed_point_of_the_ceiling():
     thrust, _, limited = thrust_and_current(cos_tilt, soc, consts, throttle)
     assert limited.sum() > 500
     # reference: bisection for the largest T in [0, asked] whose ceiling is at least T
-    asked, _, _ = thrust_and_current(
-        np.ones(n), np.ones(n), vehicle_constants(np.zeros(n), np.full(n, 25.0)), throttle
-    )
-    asked /= np.maximum(cos_tilt, 0.5)
-    v_oc = UAV_BATTERY.open_circuit_voltage(soc)
-    r, power = consts[_C_RESISTANCE], consts[_C_POWER]
-
-    def ceiling(t):
-        current = UAV_BATTERY.current(power * t * np.sqrt(t) + HOTEL_POWER, v_oc, r)
-        return 45.0 * ((v_oc - r * current) / UAV_BATTERY.open_circuit_voltage(1.0)) ** 2
-
+    asked = asked_thrust(cos_tilt, throttle)
     low, high = np.zeros(n), asked.copy()
     for _ in range(60):
         mid = 0.5 * (low + high)
-        holds = ceiling(mid) >= mid
+        holds = ceiling_at(mid, soc, consts) >= mid
         low, high = np.where(holds, mid, low), np.where(holds, high, mid)
     # near the maximum-power point both roots are a square root of rounding (~1e-8) away
     np.testing.assert_allclose(thrust[limited], low[limited], rtol=1e-7)

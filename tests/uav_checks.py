@@ -82,6 +82,24 @@ def rollout(
     }
 
 
+def asked_thrust(cos_tilt: np.ndarray, throttle: np.ndarray) -> np.ndarray:
+    """The thrust (N) the throttle asks for, tilt-compensated, before any cap (the operations
+    of ``thrust_and_current``, in its order)."""
+    asked = throttle * (_HOVER_THRUST * THRUST_RANGE)
+    asked += _HOVER_THRUST
+    return asked / np.maximum(cos_tilt, MIN_TILT_COMPENSATION)
+
+
+def ceiling_at(thrust: np.ndarray, soc: np.ndarray, consts: np.ndarray) -> np.ndarray:
+    """The most thrust (N) the motors make at the pack's terminal voltage under the load of
+    ``thrust`` (the old rule's cap when ``thrust`` is the asked one)."""
+    v_oc = UAV_BATTERY.open_circuit_voltage(soc)
+    resistance = consts[_C_RESISTANCE]
+    load = consts[_C_POWER] * thrust * np.sqrt(thrust) + HOTEL_POWER
+    current = UAV_BATTERY.current(load, v_oc, resistance)
+    return MAX_THRUST_FULL * ((v_oc - resistance * current) / _FULL_VOLTAGE) ** 2
+
+
 def cap_figures(run: dict[str, np.ndarray]) -> dict[str, float]:
     """The capped share of the steps and, on those, the sustained thrust against the old
     rule's ceiling at the asked thrust (in hover thrusts)."""
@@ -96,14 +114,7 @@ def cap_figures(run: dict[str, np.ndarray]) -> dict[str, float]:
     thrust, _, limited = thrust_and_current(cos_tilt, state[:, SOC], consts, throttle)
     mask = alive.reshape(-1)
     capped = limited & mask
-    asked = (throttle * THRUST_RANGE + 1.0) * _HOVER_THRUST
-    asked /= np.maximum(cos_tilt, MIN_TILT_COMPENSATION)
-    v_oc = UAV_BATTERY.open_circuit_voltage(state[:, SOC])
-    resistance = consts[_C_RESISTANCE]
-    current = UAV_BATTERY.current(
-        consts[_C_POWER] * asked * np.sqrt(asked) + HOTEL_POWER, v_oc, resistance
-    )
-    old = MAX_THRUST_FULL * ((v_oc - resistance * current) / _FULL_VOLTAGE) ** 2
+    old = ceiling_at(asked_thrust(cos_tilt, throttle), state[:, SOC], consts)
     idle = (1.0 - THRUST_RANGE) * _HOVER_THRUST
     gain = (thrust - old)[capped] / _HOVER_THRUST
     figures = {

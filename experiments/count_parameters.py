@@ -27,6 +27,11 @@ import pandas as pd
 import gym_hp_envs  # noqa: F401  (registers the HP-* ids)
 from sb3_hiddenparam.pipeline import default_config, run_pipeline
 
+#: The towed puck with a wider friction range (its friction otherwise moves it too little).
+TOW: dict[str, Any] = {
+    "tether_stiffness": 10.0,
+    "hidden_param_range": {"table_friction": [0.05, 0.25]},
+}
 #: name -> (env id, env kwargs, true number of varying hidden parameters)
 CONFIGS: dict[str, tuple[str, dict[str, Any], int]] = {
     "mountain_car": ("HP-MountainCar-v0", {}, 1),
@@ -39,6 +44,11 @@ CONFIGS: dict[str, tuple[str, dict[str, Any], int]] = {
     # the towing variant (docs/environments.md), not in the default list of runs
     "puck_tether": ("HP-PuckPush-v0", {"tether_stiffness": 10.0}, 2),
     "puck_tether_long": ("HP-PuckPush-v0", {"tether_stiffness": 10.0}, 2),
+    # towed, with a friction range whose effect on the towed puck's steps is as large as the
+    # mass's (docs/environments.md, "How strongly each parameter shows")
+    "puck_tow": ("HP-PuckPush-v0", TOW, 2),
+    "puck_tow_mass": ("HP-PuckPush-v0", {"tether_stiffness": 10.0, "hidden": ["puck_mass"]}, 1),
+    "puck_tow_none": ("HP-PuckPush-v0", {"tether_stiffness": 10.0, "hidden": []}, 0),
 }
 #: name -> pipeline settings that differ from the env's preset (the towed puck's estimates
 #: still improved at step 50: its long variant sees the env's whole 100-step episode)

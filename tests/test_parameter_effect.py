@@ -1,0 +1,37 @@
+"""``experiments/parameter_effect.py``: the one-step effect of each hidden parameter's prior
+range, on the real envs (small), and its ``--quick`` smoke run."""
+
+import pandas as pd
+from env_helpers import load_experiment
+
+
+def test_effects_fall_where_the_physics_puts_them():
+    module = load_experiment("parameter_effect")
+    table = module.parameter_effect(
+        "HP-UAV-v0", {"hidden": ["payload_mass", "ambient_temperature"]}, n_envs=32, n_steps=10
+    )
+    effect = table.set_index(["parameter", "variable"])["effect"]
+    # the payload is felt first by the vertical velocity, the temperature by the battery
+    assert effect["payload_mass"].idxmax() == "velocity z"
+    assert effect["ambient_temperature"].idxmax() == "battery"
+    assert effect["payload_mass", "velocity z"] > 1.0
+    # the pack's temperature acts on the rotation only through a capped thrust (rare)
+    assert effect["ambient_temperature", "yaw rate"] < 0.05
+    puck = module.parameter_effect("HP-PuckPush-v0", {"hidden": ["puck_mass"]}, n_envs=32)
+    effect = puck.set_index("variable")["effect"]
+    assert effect["goal x"] == 0.0 and effect["goal y"] == 0.0
+    assert effect[["puck velocity x", "puck velocity y"]].min() > 0.05
+    assert set(puck["parameter"]) == {"puck_mass"}
+    none = module.parameter_effect("HP-PuckPush-v0", {"hidden": []}, n_envs=4, n_steps=2)
+    assert none.empty
+
+
+def test_quick_mode_writes_the_table(tmp_path, capsys):
+    module = load_experiment("parameter_effect")
+    out = tmp_path / "effect"
+    module.main(["--quick", "--configs", "puck_tow", "mountain_car", "--out", str(out)])
+    table = pd.read_csv(out / "parameter_effect.csv")
+    assert set(table["config"]) == {"puck_tow", "mountain_car"}
+    assert set(table["parameter"]) == {"puck_mass", "table_friction", "gravity_scale"}
+    assert (table["effect"] >= 0).all() and table["moving"].between(0, 1).all()
+    assert "share_of_largest" in capsys.readouterr().out

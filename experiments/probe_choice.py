@@ -10,8 +10,9 @@ evaluation seeds), per parameter and feature set:
 - ``knn``: the pipeline's probe (its metric per feature set);
 - ``knn_standardised``: the same on features scaled to unit variance per dimension (the
   scales from 1000 unlabelled trajectories, so no label is used);
-- ``linear``: a ridge regression (regression parameters; the penalty by leave-one-out over
-  the same 30 labels) or a logistic regression (discrete ones), on the same labelled
+- ``linear``: the library's linear probe (``linear_scores``, the pipeline's
+  ``probe="linear"``): a ridge regression (the penalty by leave-one-out over the same 30
+  labels; for a discrete parameter rounded to the nearest value), on the same labelled
   trajectories;
 
 and the ``shift`` of the features per prior range of each parameter (the norm of the
@@ -35,7 +36,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import torch as th
-from sklearn.linear_model import LogisticRegression, RidgeCV
 
 import gym_hp_envs  # noqa: F401  (registers the HP-* ids)
 from sb3_hiddenparam import collect_trajectories
@@ -43,6 +43,7 @@ from sb3_hiddenparam.analysis.probe import (
     KNN_METRICS,
     feature_sets,
     knn_scores,
+    linear_scores,
     parameter_tasks,
     probe_floor,
 )
@@ -50,22 +51,6 @@ from sb3_hiddenparam.explain import load_run, load_run_models
 
 #: Seed of the unlabelled trajectories that give the feature scales and the shifts.
 UNLABELLED_SEED = 777
-
-
-def linear_score(
-    labelled: np.ndarray,
-    labels: np.ndarray,
-    test: np.ndarray,
-    truth: np.ndarray,
-    task: dict,
-) -> float:
-    """A linear probe's score: accuracy (discrete) or MAE / prior range (continuous)."""
-    if task["kind"] == "classification":
-        classes = np.round(labels, 6).astype(str)
-        model = LogisticRegression(max_iter=2000).fit(labelled, classes)
-        return float(np.mean(model.predict(test) == np.round(truth, 6).astype(str)))
-    ridge = RidgeCV(alphas=np.logspace(-4, 3, 15)).fit(labelled, labels)
-    return float(np.abs(ridge.predict(test) - truth).mean() / (task["high"] - task["low"]))
 
 
 def shifts(features: np.ndarray, params: pd.DataFrame, tasks: dict) -> dict[str, float]:
@@ -148,8 +133,8 @@ def main(argv: list[str] | None = None) -> int:
                         metric=KNN_METRICS[feature_set],
                     )[-1]
                     rows.append((i, name, feature_set, probe, float(score)))
-                score = linear_score(f[:n_l, 0], values[:n_l], f[n_l:, 0], values[n_l:], task)
-                rows.append((i, name, feature_set, "linear", score))
+                score = linear_scores(f[:n_l], values[:n_l], f[n_l:], values[n_l:], task)[-1]
+                rows.append((i, name, feature_set, "linear", float(score)))
     frame = pd.DataFrame(rows, columns=["eval_seed", "parameter", "features", "probe", "score"])
     table = (
         frame.groupby(["parameter", "features", "probe"], sort=False)["score"]

@@ -315,7 +315,7 @@ def run_pipeline(
     figure = estimation_figure_name(tasks) if tasks else ""
     if tasks:
         title = config.env_id if len(tasks) > 1 else f"{config.env_id}: {next(iter(tasks))}"
-        plot_estimation(results, tasks, out, title=title)
+        plot_estimation(results, tasks, out, title=title, probe=config.probe)
     meta: dict[str, Any] = {
         "config": config.to_dict(),
         "timings_s": timings,
@@ -332,6 +332,7 @@ def run_pipeline(
             n_test=config.n_test,
             n_neighbors=config.n_neighbors,
             seed=config.seed,
+            probe=config.probe,
         )
         meta["probe_floor"] = {name: float(value) for name, value in floor.items()}
     if len(tasks) == 1:  # as in runs of 0.1, which had one parameter

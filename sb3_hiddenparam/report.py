@@ -66,16 +66,18 @@ def plot_estimation(
     out_dir: Path,
     *,
     title: str = "",
+    probe: str = "knn",
 ) -> Path:
     """
-    Per hidden parameter, one panel of three curves (one per feature set) of the per-step kNN
-    score, mean over seeds with a one-standard-deviation band; chance level marked for
+    Per hidden parameter, one panel of three curves (one per feature set) of the per-step
+    probe score, mean over seeds with a one-standard-deviation band; chance level marked for
     classification.
 
     :param results: per-seed results of ``evaluate_hidden_param_estimation``
     :param tasks: ``{parameter: task}`` from ``parameter_tasks`` (at least one)
     :param out_dir: folder for the figure (:func:`estimation_figure_name`)
     :param title: figure title
+    :param probe: the probe that gave the scores (``"knn"`` or ``"linear"``), for the labels
     :return: the PNG path
     """
     if not tasks:
@@ -83,6 +85,7 @@ def plot_estimation(
     sns.set_theme(style="whitegrid", context="notebook")
     fig, axes = plt.subplots(1, len(tasks), figsize=(7 * len(tasks), 4.5), squeeze=False)
     n_seeds = results["seed"].nunique()
+    label = {"knn": "kNN", "linear": "linear probe"}[probe]
     for ax, (name, task) in zip(axes[0], tasks.items(), strict=True):
         part = results[results["parameter"] == name] if "parameter" in results else results
         sns.lineplot(
@@ -99,10 +102,10 @@ def plot_estimation(
             ax.axhline(
                 chance, color="grey", linestyle="--", linewidth=1, label=f"chance ({chance:.2f})"
             )
-            ax.set_ylabel("kNN accuracy")
+            ax.set_ylabel(f"{label} accuracy")
             ax.set_ylim(0, 1.02)
         else:
-            ax.set_ylabel("kNN mean absolute error / prior range")
+            ax.set_ylabel(f"{label} mean absolute error / prior range")
             ax.set_ylim(bottom=0)
         ax.set_xlabel("time step (transitions observed)")
         head = title if len(tasks) == 1 else f"{title}: {name}" if title else name
@@ -232,15 +235,20 @@ def _results_lines(
             "below says how many varying parameters they show.",
             "",
         ]
+    linear = config.get("probe", "knn") == "linear"
     probe = (
-        f"k={config['n_neighbors']} nearest-neighbour probe on {config['n_labelled']} labelled "
-        f"/ {config['n_test']} test trajectories, mean ± sd over {config['n_eval_seeds']} "
-        "evaluation seeds, each with fresh trajectories"
+        "linear probe (ridge regression, rounded to the nearest value for a discrete parameter; "
+        "not the paper's)"
+        if linear
+        else f"k={config['n_neighbors']} nearest-neighbour probe"
+    ) + (
+        f" on {config['n_labelled']} labelled / {config['n_test']} test trajectories, mean ± "
+        f"sd over {config['n_eval_seeds']} evaluation seeds, each with fresh trajectories"
     )
     names = ", ".join(f"**{name}** ({task['kind']})" for name, task in tasks.items())
     several = len(tasks) > 1
     lines = [
-        f"Hidden parameter{'s' if several else ''} {names}; kNN accuracy (discrete) or "
+        f"Hidden parameter{'s' if several else ''} {names}; accuracy (discrete) or "
         f"normalised MAE (continuous) of a {probe}."
         + (
             " One world model and one embedder for all of them, fitted without labels."

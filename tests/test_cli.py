@@ -344,6 +344,20 @@ def test_quick_run_on_the_other_envs(tmp_path, env_id, env_kwargs, figure, metri
         assert (tmp_path / "models" / f"{name}.safetensors").is_file()
 
 
+def test_quick_run_with_the_linear_probe(tmp_path):
+    """``--set probe=linear``: the estimates of a linear probe, said so in the report and the
+    figure's label, its floor beside them; the run's other files as with the kNN."""
+    argv = ["run", "--env", ENV_ID, "--out", str(tmp_path), "--quick", "--no-progress"]
+    code, _, result = run_cli([*argv, "--set", "probe=linear", "n_stateless_seeds=0"])
+    assert code == 0
+    meta = json.loads((tmp_path / "config.json").read_text())
+    assert meta["config"]["probe"] == "linear"
+    report = (tmp_path / "report.md").read_text()
+    assert "linear probe (ridge regression" in report and "nearest-neighbour probe" not in report
+    assert result.results["value"].between(0, 1).all()
+    assert meta["probe_floor"] == {"gravity_scale": 1.0}  # the true values: all read right
+
+
 def test_quick_run_with_two_hidden_parameters(tmp_path):
     """HP-UAV-v0 with both parameters hidden: one pair of world models and one embedder,
     each parameter scored, a panel each, the count and the disentanglement scores."""

@@ -9,8 +9,10 @@ from sb3_hiddenparam.analysis import (
     evaluate_hidden_param_estimation,
     feature_sets,
     knn_scores,
+    linear_scores,
     parameter_task,
     probe_floor,
+    probe_scores,
     summarize_estimation,
     training_policy,
 )
@@ -115,19 +117,58 @@ def test_knn_rejects_mismatched_features(labelled_shape, test_shape):
         )
 
 
+# ---------------------------------------------------------------------- linear probe
+def two_parameter_features(n=300, seed=0):
+    """Features linear in two parameters, ``a`` moving them 4 times as far as ``b`` per prior
+    range (as the UAV's embedding spreads the payload more than the temperature)."""
+    rng = np.random.default_rng(seed)
+    a, b = rng.uniform(0, 1, n), rng.uniform(-20, 20, n)
+    features = np.column_stack([2.0 * a, 0.5 * b / 40.0]) + rng.normal(0, 1e-3, (n, 2))
+    return features[:, None, :], a, b  # one step
+
+
+def test_linear_probe_reads_a_parameter_that_the_features_spread_less():
+    features, _, b = two_parameter_features()
+    task = {"kind": "regression", "low": -20.0, "high": 20.0}
+    labelled, test = features[:30], features[30:]
+    linear = linear_scores(labelled, b[:30], test, b[30:], task)
+    knn = knn_scores(labelled, b[:30], test, b[30:], task, n_neighbors=5)
+    assert linear.shape == (1,) and linear[0] < 0.01  # linear in the features: 30 labels do
+    assert knn[0] > 0.05  # the kNN's neighbours are chosen mostly by a
+    via = probe_scores(labelled, b[:30], test, b[30:], task, probe="linear")
+    np.testing.assert_array_equal(via, linear)
+
+
+def test_linear_probe_classification():
+    features, a, _ = two_parameter_features()
+    classes = (a > 0.5).astype(float)
+    task = {"kind": "classification", "classes": [0.0, 1.0]}
+    accuracy = linear_scores(features[:60], classes[:60], features[60:], classes[60:], task)
+    assert accuracy[0] > 0.9
+    # three ordered values along one feature: the middle one is read too
+    values = np.repeat([0.75, 1.0, 1.25], 20)
+    three = {"kind": "classification", "classes": [0.75, 1.0, 1.25]}
+    exact = (values / 0.5)[:, None, None]
+    assert linear_scores(exact[::2], values[::2], exact[1::2], values[1::2], three)[0] == 1.0
+
+
+def test_probe_scores_rejects_an_unknown_probe():
+    features, a, _ = two_parameter_features(n=20)
+    task = {"kind": "regression", "low": 0.0, "high": 1.0}
+    with pytest.raises(ValueError, match=r"probe must be one of \('knn', 'linear'\), got 'ridge'"):
+        probe_scores(features[:10], a[:10], features[10:], a[10:], task, probe="ridge")
+    with pytest.raises(ValueError, match="features"):
+        linear_scores(features[:10, 0], a[:10], features[10:, 0], a[10:], task)
+
+
 # ---------------------------------------------------------------------- evaluation
+SMALL_EVALUATION = {"horizon": 5, "n_seeds": 2, "n_labelled": 6, "n_test": 9}
+
+
 @pytest.fixture(scope="module")
 def results(baseline_model, ti_model, embedder) -> pd.DataFrame:
     return evaluate_hidden_param_estimation(
-        ENV_ID,
-        baseline_model,
-        ti_model,
-        embedder,
-        horizon=5,
-        n_seeds=2,
-        n_labelled=6,
-        n_test=9,
-        progress_bar=False,
+        ENV_ID, baseline_model, ti_model, embedder, progress_bar=False, **SMALL_EVALUATION
     )
 
 
@@ -159,6 +200,25 @@ def test_step_zero_carries_no_information(results):
     first = results[results["step"] == 0].pivot(index="seed", columns="features", values="value")
     for name in FEATURE_SETS:
         np.testing.assert_array_equal(first[name], first["Baseline"])
+
+
+def test_evaluate_with_the_linear_probe(baseline_model, ti_model, embedder, results):
+    linear = evaluate_hidden_param_estimation(
+        ENV_ID,
+        baseline_model,
+        ti_model,
+        embedder,
+        probe="linear",
+        progress_bar=False,
+        **SMALL_EVALUATION,
+    )
+    assert list(linear.columns) == list(results.columns) and len(linear) == len(results)
+    assert linear["value"].between(0, 1).all()
+    assert not np.allclose(linear["value"], results["value"])  # another probe
+    with pytest.raises(ValueError, match="probe must be one of"):
+        evaluate_hidden_param_estimation(
+            ENV_ID, baseline_model, ti_model, embedder, horizon=5, probe="ridge"
+        )
 
 
 def test_evaluate_continuous_prior(baseline_model, ti_model, embedder):
@@ -288,3 +348,6 @@ def test_probe_floor_grows_with_the_number_of_parameters():
     classes = {"g": {"kind": "classification", "classes": [0.75, 1.0, 1.25]}}
     assert probe_floor(classes, n_draws=5)["g"] == 1.0
     assert probe_floor(one, n_draws=5, seed=3).equals(probe_floor(one, n_draws=5, seed=3))
+    # a linear probe of the true values has no floor to speak of
+    linear = probe_floor(two, n_draws=5, probe="linear")
+    assert linear["a"] < 1e-3 and linear["b"] < 1e-3

@@ -1,6 +1,6 @@
 """``experiments/probe_choice.py``: the kNN and linear probes and the features' shift per
-parameter, end to end in ``--quick`` mode on a finished (quick) run, and the linear probe and
-the shift on hand-made features."""
+parameter, end to end in ``--quick`` mode on a finished (quick) run, and the shift on
+hand-made features (the linear probe's own tests are in ``test_probe.py``)."""
 
 import numpy as np
 import pandas as pd
@@ -10,7 +10,7 @@ from env_helpers import load_experiment
 from sb3_hiddenparam.pipeline import default_config, run_pipeline
 
 
-def test_linear_probe_and_shift_on_hand_made_features():
+def test_shift_on_hand_made_features():
     module = load_experiment("probe_choice")
     rng = np.random.default_rng(0)
     params = pd.DataFrame({"a": rng.uniform(0, 1, 300), "b": rng.uniform(-20, 20, 300)})
@@ -22,13 +22,6 @@ def test_linear_probe_and_shift_on_hand_made_features():
     shift = module.shifts(features, params, {"a": task_a, "b": task_b})
     assert shift["a"] == pytest.approx(2.0, rel=0.01)
     assert shift["b"] == pytest.approx(0.5, rel=0.01)
-    values = params["b"].to_numpy()
-    score = module.linear_score(features[:30], values[:30], features[30:], values[30:], task_b)
-    assert score < 0.01  # linear in the features: 30 labels suffice
-    classes = (params["a"].to_numpy() > 0.5).astype(float)
-    task_c = {"kind": "classification", "classes": [0.0, 1.0]}
-    accuracy = module.linear_score(features[:60], classes[:60], features[60:], classes[60:], task_c)
-    assert accuracy > 0.9
 
 
 def test_quick_mode_writes_the_probe_tables(tmp_path, capsys):

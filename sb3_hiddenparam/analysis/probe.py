@@ -1,4 +1,5 @@
-"""The paper's evaluation: kNN estimation of the hidden parameter versus time step."""
+"""The paper's evaluation: kNN estimation of the hidden parameter versus time step (and, beyond
+the paper, a linear probe on the same labels)."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+from sklearn.linear_model import RidgeCV
 from sklearn.neighbors import KNeighborsClassifier, KNeighborsRegressor
 from tqdm.auto import tqdm
 
@@ -15,7 +17,7 @@ from sb3_hiddenparam.collect import (
     DEFAULT_POLICY,
     collect_trajectories,
 )
-from sb3_hiddenparam.common import check_int
+from sb3_hiddenparam.common import check_choice, check_int
 from sb3_hiddenparam.data import TrajectoryDataset
 from sb3_hiddenparam.embedding import LatentBisimEmbedder, world_model_digest
 from sb3_hiddenparam.world_model import TimeInvariantWorldModel
@@ -29,6 +31,12 @@ KNN_METRICS = {
     "Time-Invariant + Embedding": "manhattan",
 }
 
+
+#: The probes of :func:`evaluate_hidden_param_estimation`: the paper's k nearest neighbours,
+#: and a linear one (ridge regression; for a discrete parameter rounded to its nearest value).
+PROBES = ("knn", "linear")
+#: The ridge penalties the linear probe chooses from (by leave-one-out over the labels).
+RIDGE_ALPHAS = np.logspace(-4, 3, 15)
 
 #: The columns of :func:`evaluate_hidden_param_estimation`'s results.
 RESULT_COLUMNS = ("seed", "parameter", "features", "step", "metric", "value")
@@ -102,11 +110,7 @@ def knn_scores(
     :param metric: distance for the neighbours
     :return: (T+1,) accuracy (classification) or MAE divided by the prior's range (regression)
     """
-    if labelled.ndim != 3 or test.ndim != 3 or labelled.shape[1:] != test.shape[1:]:
-        raise ValueError(
-            f"features must be (N, T+1, D) with equal (T+1, D); got {labelled.shape} and "
-            f"{test.shape}"
-        )
+    _check_feature_shapes(labelled, test)
     scores = np.empty(labelled.shape[1])
     for t in range(labelled.shape[1]):
         if task["kind"] == "classification":
@@ -119,6 +123,75 @@ def knn_scores(
             error = np.abs(knn.predict(test[:, t]) - truth).mean()
             scores[t] = error / (task["high"] - task["low"])
     return scores
+
+
+def linear_scores(
+    labelled: np.ndarray,
+    labels: np.ndarray,
+    test: np.ndarray,
+    truth: np.ndarray,
+    task: Mapping[str, Any],
+) -> np.ndarray:
+    """
+    Linear-probe score at every time step: a ridge regression of the value on the features
+    (its penalty chosen from :data:`RIDGE_ALPHAS` by leave-one-out over the labelled
+    trajectories); for a discrete parameter its estimate is rounded to the nearest of the
+    classes (the values are ordered numbers: a gravity scale, a torque strength; a
+    one-vs-rest linear classifier could never pick the middle of three values lying on one
+    feature direction).
+
+    Unlike the kNN, a linear probe does not weigh the parameters by how far each moves the
+    features: with several parameters the kNN's neighbours are chosen mostly by the one the
+    features spread most (``docs/method.md``, "Per-parameter estimation with several
+    parameters"), a linear probe reads each along its own direction.
+
+    :param labelled: features (N_l, T+1, D) of the labelled trajectories
+    :param labels: their parameter values (N_l,)
+    :param test: features (N_t, T+1, D)
+    :param truth: true values (N_t,)
+    :param task: from :func:`parameter_task`
+    :return: (T+1,) accuracy (classification) or MAE divided by the prior's range (regression)
+    """
+    _check_feature_shapes(labelled, test)
+    scores = np.empty(labelled.shape[1])
+    for t in range(labelled.shape[1]):
+        estimate = RidgeCV(alphas=RIDGE_ALPHAS).fit(labelled[:, t], labels).predict(test[:, t])
+        if task["kind"] == "classification":
+            classes = np.asarray(task["classes"], dtype=np.float64)
+            nearest = classes[np.abs(estimate[:, None] - classes[None, :]).argmin(axis=1)]
+            scores[t] = np.mean(np.isclose(nearest, truth, rtol=1e-6, atol=1e-9))
+        else:
+            scores[t] = np.abs(estimate - truth).mean() / (task["high"] - task["low"])
+    return scores
+
+
+def probe_scores(
+    labelled: np.ndarray,
+    labels: np.ndarray,
+    test: np.ndarray,
+    truth: np.ndarray,
+    task: Mapping[str, Any],
+    *,
+    probe: str = "knn",
+    n_neighbors: int = 5,
+    metric: str = "euclidean",
+) -> np.ndarray:
+    """
+    :func:`knn_scores` (``probe="knn"``, with ``n_neighbors`` and ``metric``) or
+    :func:`linear_scores` (``probe="linear"``).
+    """
+    check_choice(probe, "probe", PROBES)
+    if probe == "linear":
+        return linear_scores(labelled, labels, test, truth, task)
+    return knn_scores(labelled, labels, test, truth, task, n_neighbors=n_neighbors, metric=metric)
+
+
+def _check_feature_shapes(labelled: np.ndarray, test: np.ndarray) -> None:
+    if labelled.ndim != 3 or test.ndim != 3 or labelled.shape[1:] != test.shape[1:]:
+        raise ValueError(
+            f"features must be (N, T+1, D) with equal (T+1, D); got {labelled.shape} and "
+            f"{test.shape}"
+        )
 
 
 def feature_sets(
@@ -147,6 +220,7 @@ def evaluate_hidden_param_estimation(
     n_labelled: int = 30,
     n_test: int = 100,
     n_neighbors: int = 5,
+    probe: str = "knn",
     seed: int = 0,
     parameter: str | Sequence[str] | None = None,
     env_kwargs: dict[str, Any] | None = None,
@@ -159,7 +233,8 @@ def evaluate_hidden_param_estimation(
     ``n_test`` test trajectories, compute the three feature sets, and score a kNN estimate of
     each hidden parameter at every time step (one world model and one embedder for all of
     them: the features are learnt without labels). Discrete priors give accuracy; continuous
-    ones the mean absolute error divided by the prior's range.
+    ones the mean absolute error divided by the prior's range. ``probe="linear"`` scores a
+    linear estimate on the same labels instead (:func:`linear_scores`).
 
     :param env_id: the env the models were trained on
     :param baseline: world model trained with ``time_invariant=False``
@@ -170,6 +245,7 @@ def evaluate_hidden_param_estimation(
     :param n_labelled: labelled trajectories per seed
     :param n_test: test trajectories per seed
     :param n_neighbors: k of the kNN
+    :param probe: ``"knn"`` (the paper's) or ``"linear"``
     :param seed: base seed; evaluation seed i collects with seed ``seed + 10_000 + i``
     :param parameter: the hidden parameter(s) to estimate (default: every one the env reports;
         an env with none gives no rows)
@@ -192,6 +268,7 @@ def evaluate_hidden_param_estimation(
     n_labelled = check_int(n_labelled, "n_labelled", low=n_neighbors)
     n_test = check_int(n_test, "n_test", low=1)
     seed = check_int(seed, "seed", low=0)
+    check_choice(probe, "probe", PROBES)
     if policy is None:
         policy, trained_hold = training_policy(baseline, time_invariant)
         if hold_probability is None:
@@ -220,12 +297,13 @@ def evaluate_hidden_param_estimation(
             values = data.hidden_params[name].to_numpy()
             metric = "accuracy" if task["kind"] == "classification" else "normalised_mae"
             for feature_set, array in features.items():
-                scores = knn_scores(
+                scores = probe_scores(
                     array[:n_labelled],
                     values[:n_labelled],
                     array[n_labelled:],
                     values[n_labelled:],
                     task,
+                    probe=probe,
                     n_neighbors=n_neighbors,
                     metric=KNN_METRICS[feature_set],
                 )
@@ -251,13 +329,15 @@ def probe_floor(
     n_neighbors: int = 5,
     n_draws: int = 200,
     seed: int = 0,
+    probe: str = "knn",
 ) -> pd.Series:
     """
-    The best score the kNN probe can give: its score when the features are the true values
+    The best score the probe can give: its score when the features are the true values
     of all the hidden parameters (drawn from their priors, independently), per parameter,
     mean over ``n_draws`` draws of ``n_labelled`` labelled and ``n_test`` test trajectories.
     With several parameters a neighbour close in all of them is rarer, so even perfect
-    features leave an error (two uniform parameters, 30 labels, k=5: normalised MAE 0.07).
+    features leave the kNN an error (two uniform parameters, 30 labels, k=5: normalised MAE
+    0.07); the linear probe's floor is about 0 for continuous parameters.
 
     :param tasks: ``{parameter: task}`` from :func:`parameter_tasks`
     :param n_labelled: labelled trajectories per draw
@@ -265,9 +345,11 @@ def probe_floor(
     :param n_neighbors: k
     :param n_draws: draws averaged
     :param seed: the seed of the draws
+    :param probe: ``"knn"`` or ``"linear"`` (:func:`probe_scores`)
     :return: the score per parameter (accuracy or normalised MAE, as the probe's)
     """
     n_labelled = check_int(n_labelled, "n_labelled", low=n_neighbors)
+    check_choice(probe, "probe", PROBES)
     n_draws = check_int(n_draws, "n_draws", low=1)
     rng = np.random.default_rng(seed)
     names = list(tasks)
@@ -292,12 +374,13 @@ def probe_floor(
         )
         features = (values / spans)[:, None, :]  # one step; the parameters on one scale
         for j, (name, task) in enumerate(tasks.items()):
-            score = knn_scores(
+            score = probe_scores(
                 features[:n_labelled],
                 values[:n_labelled, j],
                 features[n_labelled:],
                 values[n_labelled:, j],
                 task,
+                probe=probe,
                 n_neighbors=n_neighbors,
             )
             scores[name].append(float(score[0]))

@@ -173,7 +173,9 @@ def stateless_models(
     :param fit: fits several models on the data (default: :func:`fit_concurrently`, one
         thread each)
     :return: the models
-    :raises ValueError: if a saved model or the data is not the world model's
+    :raises ValueError: if a saved model or the data is not the world model's (the data is
+        checked before any model is fitted: collected again after the env's dynamics changed,
+        it is other data)
     """
     folder = Path(run_dir) / "models"
     paths = [folder / STATELESS_MODEL.format(seed=s) for s in range(config.n_stateless_seeds)]
@@ -189,6 +191,7 @@ def stateless_models(
             data = collect_trajectories(
                 config.env_id, **config.collection_kwargs(), progress_bar=progress_bar
             )
+        _check_training_data(world_model, data)
         new = [MLPWorldModel.matching(world_model, seed=i, progress_bar=progress_bar) for i in todo]
         (fit or fit_concurrently)(new, data)
         for i, model in zip(todo, new, strict=True):
@@ -196,6 +199,21 @@ def stateless_models(
             model.save(paths[i])
             models[i] = model
     return [m for m in models if m is not None]
+
+
+def _check_training_data(world_model: TimeInvariantWorldModel, data: TrajectoryDataset) -> None:
+    """That ``data`` is the data ``world_model`` was fitted on, where the model keeps its
+    digest: checked before the stateless models are fitted, not after."""
+    expected = (world_model.data_metadata_ or {}).get("digest")
+    found = data.digest()
+    if expected is not None and found != expected:
+        raise ValueError(
+            f"the stateless models need the world model's training data, and these "
+            f"trajectories are other data (digest {found[:12]}... against the world model's "
+            f"{expected[:12]}...): collected again with the run's settings, they differ when "
+            "the env's dynamics or the collection changed since the run (e.g. a newer version "
+            "of the env); run `hp-analyze run` again to refit the run with the present env"
+        )
 
 
 def explain_models(

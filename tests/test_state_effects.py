@@ -390,6 +390,23 @@ def test_stateless_models_are_fitted_saved_then_loaded(
         stateless_models(tmp_path, config3, baseline_model, data=hp_data)
 
 
+def test_other_training_data_is_rejected_before_any_fit(
+    tmp_path, hp_data, baseline_model, monkeypatch
+):
+    """Data collected again after the env changed is not the world model's: said at once,
+    before the stateless models are fitted (minutes at the paper's scale)."""
+    (tmp_path / "models").mkdir()
+    config = default_config(ENV_ID, quick=True, overrides={"n_stateless_seeds": 1})
+
+    def no_fit(self, *args, **kwargs):
+        raise AssertionError("fit was called before the data was checked")
+
+    monkeypatch.setattr(MLPWorldModel, "fit", no_fit)
+    with pytest.raises(ValueError, match=r"other data \(digest .* against the world model's"):
+        stateless_models(tmp_path, config, baseline_model, data=hp_data[:40])
+    assert not any((tmp_path / "models").iterdir())
+
+
 def test_saved_stateless_models_on_other_data_are_rejected(tmp_path, hp_data, baseline_model):
     (tmp_path / "models").mkdir()
     config = default_config(ENV_ID, quick=True, overrides={"n_stateless_seeds": 1})

@@ -49,10 +49,22 @@ CONFIGS: dict[str, tuple[str, dict[str, Any], int]] = {
     "puck_tow": ("HP-PuckPush-v0", TOW, 2),
     "puck_tow_mass": ("HP-PuckPush-v0", {"tether_stiffness": 10.0, "hidden": ["puck_mass"]}, 1),
     "puck_tow_none": ("HP-PuckPush-v0", {"tether_stiffness": 10.0, "hidden": []}, 0),
+    # the towed puck with three times the world models' epochs (a model told the mass
+    # predicted the puck's velocity 15 % better with 240 epochs than with the preset's 80)
+    "puck_tow_e240": ("HP-PuckPush-v0", TOW, 2),
+    "puck_tow_mass_e240": (
+        "HP-PuckPush-v0",
+        {"tether_stiffness": 10.0, "hidden": ["puck_mass"]},
+        1,
+    ),
 }
 #: name -> pipeline settings that differ from the env's preset (the towed puck's estimates
 #: still improved at step 50: its long variant sees the env's whole 100-step episode)
-SETTINGS: dict[str, dict[str, Any]] = {"puck_tether_long": {"horizon": 100}}
+SETTINGS: dict[str, dict[str, Any]] = {
+    "puck_tether_long": {"horizon": 100},
+    "puck_tow_e240": {"n_epochs": 240},
+    "puck_tow_mass_e240": {"n_epochs": 240},
+}
 
 
 def run_one(name: str, seed: int, out: Path, quick: bool) -> Path:

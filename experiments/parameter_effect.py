@@ -37,7 +37,7 @@ import numpy as np
 import pandas as pd
 
 import gym_hp_envs
-from sb3_hiddenparam.analysis.probe import parameter_task
+from sb3_hiddenparam.analysis.probe import parameter_task, task_range
 from sb3_hiddenparam.collect import DEFAULT_HOLD_PROBABILITY, make_policy
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # count_parameters' CONFIGS
@@ -71,9 +71,10 @@ def parameter_effect(
     try:
         prior = envs.unwrapped.hidden_param_prior.to_dict()  # type: ignore[attr-defined]
         if not prior:
-            return pd.DataFrame(columns=["parameter", "variable", "low", "high", "effect"])
-        tasks = {name: parameter_task(prior, name) for name in prior}
-        ranges = {name: _range(task) for name, task in tasks.items()}
+            return pd.DataFrame(
+                columns=["parameter", "variable", "low", "high", "effect", "moving"]
+            )
+        ranges = {name: task_range(parameter_task(prior, name)) for name in prior}
         act = make_policy(
             "sticky", envs.single_action_space, hold_probability=DEFAULT_HOLD_PROBABILITY
         )
@@ -122,13 +123,6 @@ def parameter_effect(
         return pd.DataFrame(rows)
     finally:
         envs.close()
-
-
-def _range(task: Mapping[str, Any]) -> tuple[float, float]:
-    if task["kind"] == "classification":
-        classes = [float(c) for c in task["classes"]]
-        return min(classes), max(classes)
-    return float(task["low"]), float(task["high"])
 
 
 def summarize(table: pd.DataFrame) -> pd.DataFrame:

@@ -45,6 +45,7 @@ import torch as th
 import gym_hp_envs  # noqa: F401  (registers the HP envs)
 from sb3_hiddenparam import LatentBisimEmbedder, TimeInvariantWorldModel, collect_trajectories
 from sb3_hiddenparam.analysis.probe import (
+    EVAL_SEED_OFFSET,
     KNN_METRICS,
     knn_scores,
     parameter_task,
@@ -216,7 +217,7 @@ def main(argv: Sequence[str] | None = None) -> pd.DataFrame:
     rows = []
     task: dict = {}
     for i in range(n_seeds):
-        eval_seed = args.seed + 10_000 + i
+        eval_seed = args.seed + EVAL_SEED_OFFSET + i
         data = collect_trajectories(
             args.env,
             n_labelled + n_test,

@@ -40,12 +40,14 @@ import torch as th
 import gym_hp_envs  # noqa: F401  (registers the HP-* ids)
 from sb3_hiddenparam import collect_trajectories
 from sb3_hiddenparam.analysis.probe import (
+    EVAL_SEED_OFFSET,
     KNN_METRICS,
     feature_sets,
     knn_scores,
     linear_scores,
     parameter_tasks,
     probe_floor,
+    task_range,
 )
 from sb3_hiddenparam.explain import load_run, load_run_models
 
@@ -55,17 +57,11 @@ UNLABELLED_SEED = 777
 
 def shifts(features: np.ndarray, params: pd.DataFrame, tasks: dict) -> dict[str, float]:
     """The norm of the features' change over each parameter's prior range (linear fit)."""
-    spans = np.array([_span(tasks[name]) for name in params.columns])
+    spans = np.array([high - low for low, high in (task_range(tasks[n]) for n in params.columns)])
     values = (params.to_numpy(np.float64) - params.to_numpy(np.float64).mean(axis=0)) / spans
     design = np.column_stack([values, np.ones(len(values))])
     coef, *_ = np.linalg.lstsq(design, features.astype(np.float64), rcond=None)
     return {name: float(np.linalg.norm(coef[i])) for i, name in enumerate(params.columns)}
-
-
-def _span(task: dict) -> float:
-    if task["kind"] == "classification":
-        return float(max(task["classes"]) - min(task["classes"]))
-    return float(task["high"] - task["low"])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -109,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
             config.env_id,
             n_l + config.n_test,
             config.horizon,
-            seed=config.seed + 10_000 + i,  # the evaluation's trajectories
+            seed=config.seed + EVAL_SEED_OFFSET + i,  # the evaluation's trajectories
             **collect,
         )
         features = feature_sets(data, baseline, time_invariant, embedder)

@@ -38,6 +38,10 @@ PROBES = ("knn", "linear")
 #: The ridge penalties the linear probe chooses from (by leave-one-out over the labels).
 RIDGE_ALPHAS = np.logspace(-4, 3, 15)
 
+#: Evaluation seed ``i`` of :func:`evaluate_hidden_param_estimation` collects its trajectories
+#: with seed ``seed + EVAL_SEED_OFFSET + i`` (apart from the training data's ``seed``).
+EVAL_SEED_OFFSET = 10_000
+
 #: The columns of :func:`evaluate_hidden_param_estimation`'s results.
 RESULT_COLUMNS = ("seed", "parameter", "features", "step", "metric", "value")
 
@@ -75,6 +79,14 @@ def parameter_task(prior: Mapping[str, Any] | None, name: str) -> dict[str, Any]
             "range of values, or leave it out of the env's hidden parameters"
         )
     return task
+
+
+def task_range(task: Mapping[str, Any]) -> tuple[float, float]:
+    """The lowest and highest value of a :func:`parameter_task` (its classes' or its range)."""
+    if task["kind"] == "classification":
+        classes = [float(c) for c in task["classes"]]
+        return min(classes), max(classes)
+    return float(task["low"]), float(task["high"])
 
 
 def parameter_tasks(prior: Mapping[str, Any] | None, names: Sequence[str]) -> dict[str, Any]:
@@ -154,10 +166,10 @@ def linear_scores(
     """
     _check_feature_shapes(labelled, test)
     scores = np.empty(labelled.shape[1])
+    classes = np.asarray(task.get("classes", ()), dtype=np.float64)
     for t in range(labelled.shape[1]):
         estimate = RidgeCV(alphas=RIDGE_ALPHAS).fit(labelled[:, t], labels).predict(test[:, t])
         if task["kind"] == "classification":
-            classes = np.asarray(task["classes"], dtype=np.float64)
             nearest = classes[np.abs(estimate[:, None] - classes[None, :]).argmin(axis=1)]
             scores[t] = np.mean(np.isclose(nearest, truth, rtol=1e-6, atol=1e-9))
         else:
@@ -246,7 +258,8 @@ def evaluate_hidden_param_estimation(
     :param n_test: test trajectories per seed
     :param n_neighbors: k of the kNN
     :param probe: ``"knn"`` (the paper's) or ``"linear"``
-    :param seed: base seed; evaluation seed i collects with seed ``seed + 10_000 + i``
+    :param seed: base seed; evaluation seed i collects with seed ``seed + EVAL_SEED_OFFSET +
+        i`` (10 000)
     :param parameter: the hidden parameter(s) to estimate (default: every one the env reports;
         an env with none gives no rows)
     :param env_kwargs: env keyword arguments (as used for training, or a shifted prior)
@@ -277,7 +290,7 @@ def evaluate_hidden_param_estimation(
         hold_probability = DEFAULT_HOLD_PROBABILITY
     rows: list[dict[str, Any]] = []
     for i in tqdm(range(n_seeds), desc="evaluate", unit="seed", disable=not progress_bar):
-        eval_seed = seed + 10_000 + i
+        eval_seed = seed + EVAL_SEED_OFFSET + i
         data = collect_trajectories(
             env_id,
             n_labelled + n_test,
@@ -355,14 +368,7 @@ def probe_floor(
     names = list(tasks)
     scores: dict[str, list[float]] = {name: [] for name in names}
     n = n_labelled + check_int(n_test, "n_test", low=1)
-    spans = np.array(
-        [
-            (max(t["classes"]) - min(t["classes"]))
-            if t["kind"] == "classification"
-            else t["high"] - t["low"]
-            for t in tasks.values()
-        ]
-    )
+    spans = np.array([high - low for low, high in map(task_range, tasks.values())])
     for _ in range(n_draws):
         values = np.column_stack(
             [

@@ -1,11 +1,14 @@
-"""What the count's signal directions hold, in finished runs of ``hp-analyze run``.
+"""What the signal directions of the count's two parts of one trajectory hold, in finished
+runs of ``hp-analyze run``.
 
-The count (``sb3_hiddenparam.analysis.count``) counts what two views of each trajectory
-share. A parameter is one such thing, but so is a slow state that stays nearly constant over
-the trajectory (a puck that has come to rest). For each run and feature set this script takes
-fresh trajectories as the count does (same seed, window and gap), finds the count's signal
-directions and regresses each on three candidate sources with the count's kNN
-(:func:`~sb3_hiddenparam.analysis.signal_sources`):
+The count (``sb3_hiddenparam.analysis.count``) counts what two views of each system share.
+With two parts of one trajectory (``views="within"``: what the count read before, and
+still reads for envs whose resets do not take the hidden parameters) a parameter is one such
+thing, but so is a slow state that stays nearly constant over the trajectory (a puck that
+has come to rest); that is why the count now reads two episodes of each system by default.
+For each run and feature set this script takes fresh trajectories as ``views="within"``
+does (same seed, window and gap), finds its signal directions and regresses each on three
+candidate sources with the count's kNN (:func:`~sb3_hiddenparam.analysis.signal_sources`):
 
 - ``parameters``: the true hidden parameters (never used by the count itself);
 - ``constants``: the observed trajectory constants (a goal, a visible parameter);
@@ -15,6 +18,7 @@ A direction that ``parameters`` does not explain, but ``view_ends`` does, counts
 
     python experiments/count_directions.py runs/count_puck/puck_both/seed0 [RUN_DIR ...]
     python experiments/count_directions.py RUN_DIR --n-trajectories 100   # smaller, faster
+    python experiments/count_directions.py RUN_DIR --snr-threshold 2      # the weak ones too
 """
 
 from __future__ import annotations
@@ -30,9 +34,12 @@ import pandas as pd
 import gym_hp_envs  # noqa: F401  (registers the HP-* ids)
 
 
-def directions_of_run(run_dir: Path, n_trajectories: int) -> pd.DataFrame:
-    """The signal directions of every feature set of the run in ``run_dir`` and the R^2 of
-    each from the three sources, one row per (features, direction)."""
+def directions_of_run(
+    run_dir: Path, n_trajectories: int, snr_threshold: float = 20.0
+) -> pd.DataFrame:
+    """The directions of every feature set of the run in ``run_dir`` with a signal-to-noise
+    ratio above ``snr_threshold`` (the count's: 20) and the R^2 of each from the three
+    sources, one row per (features, direction)."""
     from sb3_hiddenparam.analysis import (
         feature_sets,
         observed_constants,
@@ -68,7 +75,11 @@ def directions_of_run(run_dir: Path, n_trajectories: int) -> pd.DataFrame:
     tables = []
     for name in views[0]:
         table = signal_sources(
-            views[0][name][:, -1], views[1][name][:, -1], sources, seed=config.seed
+            views[0][name][:, -1],
+            views[1][name][:, -1],
+            sources,
+            snr_threshold=snr_threshold,
+            seed=config.seed,
         )
         tables.append(table.assign(run=str(run_dir), features=name))
     return pd.concat(tables, ignore_index=True)
@@ -79,11 +90,19 @@ def main(argv: Sequence[str] | None = None) -> pd.DataFrame:
     parser.add_argument("runs", nargs="+", type=Path, help="report folders of hp-analyze run")
     parser.add_argument("--n-trajectories", type=int, default=1000, help="as the count (1000)")
     parser.add_argument("--out", type=Path, help="also write the table as CSV")
+    parser.add_argument(
+        "--snr-threshold",
+        type=float,
+        default=20.0,
+        help="list the directions above this ratio (the count's: 20; lower shows the weak ones)",
+    )
     args = parser.parse_args(argv)
     import torch
 
     torch.set_num_threads(1)
-    table = pd.concat([directions_of_run(run, args.n_trajectories) for run in args.runs])
+    table = pd.concat(
+        [directions_of_run(run, args.n_trajectories, args.snr_threshold) for run in args.runs]
+    )
     columns = ["run", "features", "direction", "snr", *[c for c in table if c.startswith("r2_")]]
     table = table[columns]
     if args.out is not None:

@@ -8,7 +8,10 @@ the stateless models of the state effects) per configuration and seed, then thre
 - the disentanglement scores per feature set, mean ± sd over the training seeds.
 
 Runs that are finished are reused (delete a run's folder to redo it), and an interrupted one
-continues from its checkpoints, so the script can be stopped and started again.
+continues from its checkpoints, so the script can be stopped and started again. ``--recount``
+counts the finished runs again from their saved models (``sb3_hiddenparam.explain.count_run``,
+a few seconds each) and rewrites their ``count.csv``, e.g. after a change of the count; their
+``report.md`` keeps the count of the run.
 
 Run: ``python experiments/count_parameters.py --out runs/count`` (about an hour on 2 cores);
 ``--quick`` is a tiny smoke test (a test runs it).
@@ -84,6 +87,25 @@ def run_one(name: str, seed: int, out: Path, quick: bool) -> Path:
     run_pipeline(config, folder, progress_bar=False, resume=True)  # a killed run continues
     print(f"{name} seed {seed}: {time.perf_counter() - start:.0f} s", flush=True)
     return folder
+
+
+def recount(out: Path, names: list[str], seeds: list[int]) -> None:
+    """Count every finished run under ``out`` again from its saved models."""
+    from sb3_hiddenparam.explain import count_run, load_run, load_run_models
+    from sb3_hiddenparam.io import atomic_write_text
+
+    for name in names:
+        for seed in seeds:
+            folder = out / name / f"seed{seed}"
+            if not (folder / "count.csv").is_file():
+                continue
+            start = time.perf_counter()
+            _, config = load_run(folder)
+            count = count_run(config, *load_run_models(folder))
+            atomic_write_text(folder / "count.csv", count.to_csv(index=False))
+            ours = count.set_index("features").loc["Time-Invariant + Embedding", "count"]
+            seconds = time.perf_counter() - start
+            print(f"{name} seed {seed}: count {ours} ({seconds:.0f} s)", flush=True)
 
 
 def summarize(out: Path, names: list[str], seeds: list[int]) -> dict[str, pd.DataFrame]:
@@ -162,8 +184,15 @@ def main(argv: list[str] | None = None) -> dict[str, pd.DataFrame]:
     parser.add_argument(
         "--summarize-only", action="store_true", help="only print the tables of finished runs"
     )
+    parser.add_argument(
+        "--recount",
+        action="store_true",
+        help="count the finished runs again from their saved models, then print the tables",
+    )
     args = parser.parse_args(argv)
-    if not args.summarize_only:
+    if args.recount:
+        recount(args.out, args.configs, args.seeds)
+    elif not args.summarize_only:
         for seed in args.seeds:  # every configuration once before the next seed
             for name in args.configs:
                 run_one(name, seed, args.out, args.quick)

@@ -110,6 +110,61 @@ def _hidden_params_from_info(info: Mapping[str, Any], num_envs: int) -> dict[str
     return out
 
 
+class HiddenParamsNotTaken(ValueError):
+    """An env did not set the hidden parameters that ``collect_trajectories(hidden_params=...)``
+    gave its resets (``reset(options={"hidden_params": ...})``)."""
+
+
+def _check_given_params(hidden_params: Any, n_trajectories: int) -> pd.DataFrame | None:
+    """``collect_trajectories``' ``hidden_params`` as a float DataFrame with a row per
+    trajectory, or a ``ValueError`` naming what is wrong."""
+    if hidden_params is None:
+        return None
+    if not isinstance(hidden_params, pd.DataFrame):
+        raise TypeError(
+            "hidden_params must be a pandas DataFrame (one row per trajectory, one column per "
+            f"hidden parameter), got {type(hidden_params).__name__}"
+        )
+    if len(hidden_params) != n_trajectories:
+        raise ValueError(
+            f"hidden_params must have one row per trajectory ({n_trajectories}), got "
+            f"{len(hidden_params)}"
+        )
+    values = hidden_params.reset_index(drop=True).astype(np.float64)
+    if not np.all(np.isfinite(values.to_numpy())):
+        raise ValueError("hidden_params must hold finite numbers")
+    return values
+
+
+def _reset_options(given: pd.DataFrame, first: int, num_envs: int) -> dict[str, Any]:
+    """The reset options that give sub-envs ``0..num_envs-1`` the parameters of trajectories
+    ``first, first + 1, ...`` (the last one repeated past the end): arrays for a native vector
+    env, numbers for one sub-env."""
+    rows = np.minimum(first + np.arange(num_envs), len(given) - 1)
+    values = {name: given[name].to_numpy()[rows] for name in given.columns}
+    if num_envs == 1:
+        return {"hidden_params": {name: float(v[0]) for name, v in values.items()}}
+    return {"hidden_params": values}
+
+
+def _check_given_taken(
+    given: pd.DataFrame, at_reset: Mapping[str, np.ndarray], first: int, count: int, env_id: str
+) -> None:
+    """Raise a ``ValueError`` unless the env reports the given parameters after the reset."""
+    if set(given.columns) != set(at_reset):
+        raise ValueError(
+            f"hidden_params has the columns {sorted(given.columns)}, but {env_id} reports the "
+            f"hidden parameters {sorted(at_reset)}: give a value for each of these"
+        )
+    for name in given.columns:
+        wanted = given[name].to_numpy()[first : first + count]
+        if not np.allclose(at_reset[name][:count], wanted, rtol=1e-6, atol=0.0):
+            raise HiddenParamsNotTaken(
+                f"{env_id} did not take the given hidden_params[{name!r}] at reset (its "
+                "reset(options={'hidden_params': ...}) must set them)"
+            )
+
+
 def _check_step_params(
     info: Mapping[str, Any],
     at_reset: Mapping[str, np.ndarray],
@@ -212,6 +267,7 @@ def collect_trajectories(
     hold_probability: float = DEFAULT_HOLD_PROBABILITY,
     use_rollout: bool = True,
     progress_bar: bool = True,
+    hidden_params: pd.DataFrame | None = None,
 ) -> TrajectoryDataset:
     """
     Collect ``n_trajectories`` trajectories of up to ``horizon`` transitions each.
@@ -236,6 +292,11 @@ def collect_trajectories(
     :param use_rollout: for open-loop policies (``"random"``, ``"sticky"``), use the vector env's
         batched ``rollout_open_loop(actions)`` when it has one (same trajectories as ``step``)
     :param progress_bar: show a tqdm progress bar
+    :param hidden_params: the hidden parameters of each trajectory (one row per trajectory, one
+        column per parameter the env reports, e.g. another dataset's ``hidden_params``: the
+        same systems run again from other starts), given to every reset as
+        ``options={"hidden_params": ...}``; ``None``: drawn from the env's prior. An env that
+        does not set them raises :class:`HiddenParamsNotTaken` (a ``ValueError``)
     :return: the dataset, with ``metadata`` recording env id, kwargs, prior, policy and seed,
         and the ``observation_names`` that the env declares (``gym_hp_envs.observation_names``:
         its ``metadata["observation_names"]``; ``x0``, ``x1``, ... for an env without them)
@@ -256,11 +317,17 @@ def collect_trajectories(
     use_rollout = check_bool(use_rollout, "use_rollout")
     progress_bar = check_bool(progress_bar, "progress_bar")
     env_kwargs = dict(env_kwargs or {})
+    given = _check_given_params(hidden_params, n_trajectories)
     if num_envs is not None:
         num_envs = check_int(num_envs, "num_envs", low=1)
     num_envs = int(num_envs or default_num_envs(env_id, n_trajectories))
     try:
         envs = gym.make_vec(env_id, num_envs=num_envs, **env_kwargs)
+        if given is not None and isinstance(envs, gym.vector.SyncVectorEnv) and num_envs > 1:
+            # a SyncVectorEnv gives every sub-env the same options: one sub-env at a time
+            envs.close()
+            num_envs = 1
+            envs = gym.make_vec(env_id, num_envs=1, **env_kwargs)
     except TypeError as error:  # a keyword argument the env does not take
         raise ValueError(
             f"env_kwargs {sorted(env_kwargs)} are not all accepted by {env_id!r}: {error}"
@@ -307,8 +374,11 @@ def collect_trajectories(
             for batch in range(n_batches):
                 first = batch * num_envs
                 count = min(num_envs, n_trajectories - first)
-                obs, info = envs.reset(seed=int(reset_seeds[batch]))
+                options = None if given is None else _reset_options(given, first, num_envs)
+                obs, info = envs.reset(seed=int(reset_seeds[batch]), options=options)
                 at_reset = _hidden_params_from_info(info, num_envs)
+                if given is not None:
+                    _check_given_taken(given, at_reset, first, count, env_id)
                 for name, values in at_reset.items():
                     hidden.setdefault(name, np.empty(n_trajectories))[first : first + count] = (
                         values[:count]

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,7 +37,7 @@ from sb3_hiddenparam.analysis.state_effects import (
     state_effects,
     summarize_state_effects,
 )
-from sb3_hiddenparam.collect import collect_trajectories
+from sb3_hiddenparam.collect import HiddenParamsNotTaken, collect_trajectories
 from sb3_hiddenparam.concurrency import fit_concurrently
 from sb3_hiddenparam.config import PipelineConfig
 from sb3_hiddenparam.data import TrajectoryDataset
@@ -331,9 +332,11 @@ def structure_trajectories(config: PipelineConfig) -> int:
 
 
 def count_window(config: PipelineConfig) -> int:
-    """Transitions per view of the count: half the training horizon, or a third of the env's
-    episode limit (``gymnasium.spec(env_id).max_episode_steps``) where the two views and the
-    gap between them (``3 * window``) would not fit in an episode."""
+    """Transitions per part of a trajectory of the count's ``views="within"`` (for an env
+    whose resets do not take the hidden parameters): half the training horizon, or a third
+    of the env's episode limit (``gymnasium.spec(env_id).max_episode_steps``) where the two
+    parts and the gap between them (``3 * window``) would not fit in an episode. The count's
+    two episodes (``views="episodes"``) each last the training horizon."""
     window = max(1, config.horizon // 2)
     try:
         limit = gym.spec(config.env_id).max_episode_steps
@@ -342,6 +345,40 @@ def count_window(config: PipelineConfig) -> int:
     if limit is not None and 3 * window > limit:
         window = max(1, limit // 3)
     return window
+
+
+def count_run(
+    config: PipelineConfig,
+    baseline: TimeInvariantWorldModel,
+    time_invariant: TimeInvariantWorldModel,
+    embedder: LatentBisimEmbedder,
+) -> pd.DataFrame:
+    """
+    The count of a run (:func:`structure_models`' ``count.csv``): two episodes of each of
+    :func:`structure_trajectories` systems, each as long as the training trajectories
+    (``views="episodes"``), or two parts of one trajectory (:func:`count_window`) for an env
+    whose resets do not take the hidden parameters (with a warning).
+
+    :param config: the run's settings
+    :param baseline: the baseline world model
+    :param time_invariant: the time-invariant world model
+    :param embedder: the embedder
+    :return: :func:`~sb3_hiddenparam.analysis.count.count_for_models`' table
+    """
+    models = (config.env_id, baseline, time_invariant, embedder)
+    settings: dict[str, Any] = {
+        "n_trajectories": structure_trajectories(config),
+        "seed": config.seed,
+        "env_kwargs": config.env_kwargs,
+    }
+    try:
+        return count_for_models(*models, window=config.horizon, views="episodes", **settings)
+    except HiddenParamsNotTaken as error:
+        warnings.warn(
+            f"{error}; the count reads two parts of one trajectory instead (views='within')",
+            stacklevel=2,
+        )
+        return count_for_models(*models, window=count_window(config), views="within", **settings)
 
 
 def structure_models(
@@ -366,16 +403,7 @@ def structure_models(
     out = Path(out_dir)
     n = structure_trajectories(config)
     start = time.perf_counter()
-    count = count_for_models(
-        config.env_id,
-        baseline,
-        time_invariant,
-        embedder,
-        window=count_window(config),
-        n_trajectories=n,
-        seed=config.seed,
-        env_kwargs=config.env_kwargs,
-    )
+    count = count_run(config, baseline, time_invariant, embedder)
     atomic_write_text(out / "count.csv", count.to_csv(index=False))
     timings = {"count": time.perf_counter() - start}
     start = time.perf_counter()
@@ -414,17 +442,30 @@ def _count_lines(count: pd.DataFrame, n_true: int) -> list[str]:
         "## How many hidden parameters",
         "",
         f"Estimated from the features alone (no label): **{ours}** with Time-Invariant + "
-        f"Embedding (the env reports {n_true}). Two views of each of "
-        f"{int(count['n_trajectories'].iloc[0])} fresh trajectories (the first part and a "
-        "later part, the memory started afresh) share what the hidden parameters set; the "
-        "count is the number of nonlinear coordinates that explain what they share, beyond "
-        "the observation entries that are constant within a trajectory (see the docs' How "
-        "many hidden parameters). TwoNN is scikit-dimension's intrinsic dimension of the "
-        "features at the last step, the naive estimate, for comparison.",
+        f"Embedding (the env reports {n_true}). {_views_sentence(count)} The count is the "
+        "number of nonlinear coordinates that explain what the two views share (see the docs' "
+        "How many hidden parameters); null_snr is the chance level of the signal-to-noise "
+        "ratios (the views paired at random). TwoNN is scikit-dimension's intrinsic dimension "
+        "of the features at the last step, the naive estimate, for comparison.",
         "",
         table.round(2).to_markdown(),
         "",
     ]
+
+
+def _views_sentence(count: pd.DataFrame) -> str:
+    n = int(count["n_trajectories"].iloc[0])
+    if count["views"].iloc[0] == "episodes":
+        return (
+            f"Two episodes of each of {n} systems (the second from another start, with the "
+            "first one's hidden parameters given to the reset) share what the hidden "
+            "parameters set, and nothing else."
+        )
+    return (
+        f"Two views of each of {n} fresh trajectories (the first part and a later part, the "
+        "memory started afresh) share what the hidden parameters set, and what persists "
+        "between them; the observation entries constant within a trajectory are set aside."
+    )
 
 
 def _disentanglement_lines(scores: pd.DataFrame, parameters: Sequence[str]) -> list[str]:

@@ -233,3 +233,23 @@ def load_experiment(name):
     sys.modules.setdefault(name, module)  # dataclasses look their module up there
     spec.loader.exec_module(module)
     return module
+
+
+class IgnoresResetOptions(gym.Wrapper):
+    """HP-MountainCar-v0 whose reset drops its options: an env without the reset option
+    ``options={"hidden_params": ...}`` (it still reports its parameters in ``info``)."""
+
+    def __init__(self):
+        super().__init__(gym.make("HP-MountainCar-v0"))
+        self.hidden_param_prior = self.env.unwrapped.hidden_param_prior
+
+    def reset(self, *, seed=None, options=None):
+        return self.env.reset(seed=seed)
+
+
+def ignores_reset_options_id() -> str:
+    """The id of :class:`IgnoresResetOptions`, registered on the first call."""
+    env_id = "test/IgnoresResetOptions-v0"
+    if env_id not in gym.registry:
+        gym.register(id=env_id, entry_point=IgnoresResetOptions, max_episode_steps=200)
+    return env_id

@@ -381,6 +381,8 @@ def test_quick_run_with_two_hidden_parameters(tmp_path):
     assert report.count("the probe's best") == 2 and set(meta["probe_floor"]) == set(names)
     count = pd.read_csv(tmp_path / "count.csv")
     assert list(count["features"]) == list(FEATURE_SETS)
+    assert (count["views"] == "episodes").all()  # two episodes of each system
+    assert "Two episodes of each of" in report
     scores = pd.read_csv(tmp_path / "disentanglement.csv")
     assert scores["dci_disentanglement"].notna().all()  # defined for two parameters
     effects = pd.read_csv(tmp_path / "state_effects.csv")

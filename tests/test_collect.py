@@ -4,6 +4,7 @@ import gymnasium as gym
 import numpy as np
 import pandas as pd
 import pytest
+from env_helpers import ignores_reset_options_id
 from gymnasium import spaces
 from gymnasium.envs.classic_control.cartpole import CartPoleEnv
 from gymnasium.envs.registration import register, registry
@@ -444,3 +445,46 @@ def test_hidden_params_that_change_within_an_episode_are_refused(drop, match):
         register(id=env_id, entry_point=lambda drop=drop: _DriftingParams(drop))
     with pytest.raises(ValueError, match=match):
         collect_trajectories(env_id, 4, 5, seed=0, num_envs=2, progress_bar=False)
+
+
+@pytest.mark.parametrize(
+    ("env_id", "num_envs"),
+    [(ENV_ID, None), (ENV_ID, 4), (SYNC_HP_ID, 4), ("HP-PuckPush-v0", 3)],
+)
+def test_given_hidden_params_run_the_same_systems_again(env_id, num_envs):
+    """hidden_params= gives every trajectory its own values (native vector env: arrays per
+    sub-env; a SyncVectorEnv: one sub-env at a time), from other starts than the first run."""
+    first = collect(env_id, n=10, horizon=4, seed=0, num_envs=num_envs)
+    again = collect(
+        env_id, n=10, horizon=4, seed=1, num_envs=num_envs, hidden_params=first.hidden_params
+    )
+    pd.testing.assert_frame_equal(again.hidden_params, first.hidden_params)
+    assert not np.allclose(again.observations[:, 0], first.observations[:, 0])
+    # the same values as a fresh collection with that seed would draw otherwise: only the
+    # parameters changed, not the random stream of the starts
+    fresh = collect(env_id, n=10, horizon=4, seed=1, num_envs=num_envs)
+    if env_id == "HP-PuckPush-v0":
+        np.testing.assert_array_equal(again.observations[:, 0], fresh.observations[:, 0])
+
+
+def test_given_hidden_params_bad_input():
+    first = collect(n=6, horizon=3, seed=0)
+    with pytest.raises(TypeError, match="hidden_params must be a pandas DataFrame"):
+        collect(n=6, horizon=3, hidden_params=first.hidden_params.to_numpy())
+    with pytest.raises(ValueError, match=r"one row per trajectory \(5\), got 6"):
+        collect(n=5, horizon=3, hidden_params=first.hidden_params)
+    with pytest.raises(ValueError, match="finite"):
+        collect(n=6, horizon=3, hidden_params=first.hidden_params * np.nan)
+    wrong = first.hidden_params.rename(columns={"gravity_scale": "mass"})
+    with pytest.raises(ValueError, match=r"unknown hidden parameter\(s\) \['mass'\]"):
+        collect(n=6, horizon=3, hidden_params=wrong)  # the env refuses an unknown name
+    both = collect("HP-PuckPush-v0", n=6, horizon=3, seed=0)
+    with pytest.raises(ValueError, match=r"columns \['puck_mass'\], but HP-PuckPush-v0 reports"):
+        collect("HP-PuckPush-v0", n=6, horizon=3, hidden_params=both.hidden_params[["puck_mass"]])
+    from sb3_hiddenparam.collect import HiddenParamsNotTaken
+
+    with pytest.raises(HiddenParamsNotTaken, match="did not take the given hidden_params"):
+        # 0.9 is none of the prior's values, so the env's own draws cannot match it
+        collect(
+            ignores_reset_options_id(), n=6, horizon=3, hidden_params=first.hidden_params * 0 + 0.9
+        )

@@ -6,8 +6,13 @@ import pandas as pd
 import pytest
 
 from sb3_hiddenparam.analysis.count import (
+    COUNT_COLUMNS,
+    EPISODE_SNR_THRESHOLD,
+    chance_snr,
+    count_for_models,
     count_hidden_parameters,
     observed_constants,
+    paired_episodes,
     signal_sources,
     split_views,
 )
@@ -166,3 +171,68 @@ def test_count_window_fits_the_views_in_an_episode():
     # the whole 100-step episode as the horizon: a third of it
     long = default_config("HP-PuckPush-v0", overrides={"horizon": 100})
     assert count_window(long) == 33
+
+
+def test_the_chance_level_keeps_few_systems_from_counting_noise():
+    """With few systems per feature dimension, views that share nothing still have large
+    ratios: the chance level (views paired at random) rises with them, and nothing counts."""
+    rng = np.random.default_rng(7)
+    a, b = rng.normal(size=(100, 45)), rng.normal(size=(100, 45))
+    found = count_hidden_parameters(a, b, snr_threshold=EPISODE_SNR_THRESHOLD)
+    assert found.snr[0] > EPISODE_SNR_THRESHOLD and found.count == 0
+    assert found.null_snr == chance_snr(a, b) > EPISODE_SNR_THRESHOLD
+    unguarded = count_hidden_parameters(a, b, snr_threshold=EPISODE_SNR_THRESHOLD, n_null=0)
+    assert unguarded.n_signal_directions > 0 and np.isnan(unguarded.null_snr)
+    # many systems: the chance level is near 1, and a shared parameter stands far above it
+    a, b = views(rng.uniform(-1, 1, size=(N, 1)), seed=7)
+    found = count_hidden_parameters(a, b, snr_threshold=EPISODE_SNR_THRESHOLD)
+    assert found.count == 1 and found.null_snr < 1.5 < found.snr[0]
+
+
+def test_paired_episodes_share_the_parameters_and_not_the_starts(baseline_model):
+    first, second, kept = paired_episodes(
+        "HP-MountainCar-v0", baseline_model, n_trajectories=30, horizon=5, seed=0
+    )
+    assert len(first) == len(second) == len(kept) <= 30
+    np.testing.assert_array_equal(first.hidden_params, second.hidden_params)
+    assert not np.allclose(first.observations[:, 0], second.observations[:, 0])
+    assert first.horizon == second.horizon == 5
+
+
+@pytest.mark.parametrize("views_kind", ["episodes", "within"])
+def test_count_for_models_reads_either_kind_of_views(
+    baseline_model, ti_model, embedder, views_kind
+):
+    table = count_for_models(
+        "HP-MountainCar-v0",
+        baseline_model,
+        ti_model,
+        embedder,
+        window=4,
+        views=views_kind,
+        n_trajectories=100,
+    )
+    assert list(table.columns) == list(COUNT_COLUMNS) and len(table) == 3
+    assert (table["views"] == views_kind).all() and (table["null_snr"] > 1).all()
+    with pytest.raises(ValueError, match="views must be one of"):
+        count_for_models(
+            "HP-MountainCar-v0", baseline_model, ti_model, embedder, window=4, views="both"
+        )
+
+
+def test_a_run_on_an_env_without_the_reset_option_is_counted_within_trajectories(
+    baseline_model, ti_model, embedder
+):
+    from env_helpers import ignores_reset_options_id
+
+    from sb3_hiddenparam.explain import count_run
+    from sb3_hiddenparam.pipeline import default_config
+
+    config = default_config(ignores_reset_options_id(), quick=True)
+    with pytest.warns(UserWarning, match="did not take the given hidden_params"):
+        table = count_run(config, baseline_model, ti_model, embedder)
+    assert (table["views"] == "within").all()
+    table = count_run(
+        default_config("HP-MountainCar-v0", quick=True), baseline_model, ti_model, embedder
+    )
+    assert (table["views"] == "episodes").all()

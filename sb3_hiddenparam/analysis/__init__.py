@@ -2,9 +2,11 @@
 
 from sb3_hiddenparam.analysis.count import (
     ParameterCount,
+    chance_snr,
     count_for_models,
     count_hidden_parameters,
     observed_constants,
+    paired_episodes,
     signal_directions,
     signal_sources,
     split_views,
@@ -64,6 +66,7 @@ __all__ = [
     "MIGResult",
     "ParameterCount",
     "axis_correlations",
+    "chance_snr",
     "check_imagination",
     "count_for_models",
     "count_hidden_parameters",
@@ -81,6 +84,7 @@ __all__ = [
     "memories_by_value",
     "mig",
     "observed_constants",
+    "paired_episodes",
     "parameter_task",
     "parameter_tasks",
     "plot_feature_maps",

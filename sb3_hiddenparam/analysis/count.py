@@ -1,21 +1,39 @@
 """
 How many hidden parameters: an estimate from unlabelled trajectory features alone.
 
-A hidden parameter is constant within a trajectory and varies between trajectories. So the
-features of the *first* part of a trajectory and of a *later* part (with a gap between them,
-the memory started afresh) share what the parameters set, and differ by what the states
-visited set (the noise of the estimate). The count works on those two views of each
-trajectory:
+A hidden parameter is constant within a trajectory and varies between trajectories. So two
+*views* of the same system, the features of two stretches of its motion each read by a memory
+started afresh, share what the parameters set, and differ by what the states visited set (the
+noise of the estimate). The count works on two such views per system, of one of two kinds:
+
+- **Two episodes** (``views="episodes"``, the default of :func:`count_for_models`): each
+  system is run twice from independent starts (the env's ``reset(options={"hidden_params":
+  ...})`` gives the second episode the first one's values, which the count never reads). The
+  two episodes share the parameters and nothing else: a goal, a visible parameter or a body
+  that comes to rest is drawn or reached anew in each, so the views share no nuisance, and a
+  direction counts as soon as its shared part is as large as one episode's noise
+  (``snr_threshold`` 3, :data:`EPISODE_SNR_THRESHOLD`).
+- **Two parts of one trajectory** (``views="within"``; for an env without that reset
+  option): the first ``window`` transitions and a later ``window``, after a gap. They also
+  share what persists over the gap (a visible constant, a slow state such as a puck at rest),
+  so the bar is higher (``snr_threshold`` 20, :data:`WITHIN_SNR_THRESHOLD`), and a
+  parameter that shows mostly at the start (the towed puck's first free slide) is weak in the
+  later part.
+
+The count itself, on either kind of views:
 
 1. **Signal directions.** With ``m`` the mean of the two views and ``d`` half their
    difference, the generalised eigenvalues of ``Cov(m)`` against ``Cov(d)`` are
-   signal-to-noise ratios, one per direction (1 where the two views share nothing). The
-   directions with a ratio above ``snr_threshold`` hold the trajectory constants; an env with
-   no varying parameter has none, and the count is 0. The coordinates ``y`` of ``m`` on them
-   have unit noise variance.
+   signal-to-noise ratios, one per direction (1 where the two views share nothing; with
+   finitely many systems the largest of them still exceeds 1, by more the more feature
+   dimensions per system there are). The directions with a ratio above ``snr_threshold`` and
+   above the largest ratio of the views paired at random (systems shuffled, ``n_null``
+   times: the chance level) hold the system constants; an env with no varying parameter has
+   none, and the count is 0. The coordinates ``y`` of ``m`` on them have unit noise variance.
 2. **Observed constants** (observation entries that never change within any trajectory,
-   e.g. a visible parameter or a target position) are trajectory constants too, but not
-   hidden ones: the features may encode them. Their part of ``y`` is taken as given.
+   e.g. a visible parameter or a target position; ``views="within"`` only) are trajectory
+   constants too, but not hidden ones: the features may encode them. Their part of ``y`` is
+   taken as given.
 3. **Nonlinear count.** One parameter traces a curve through several directions, so the
    directions are not the count. The principal directions ``u`` of what the observed
    constants leave of ``y`` are added one at a time as regressors (with the constants) of a
@@ -43,7 +61,8 @@ from sklearn.neighbors import KNeighborsRegressor
 
 from sb3_hiddenparam.analysis.probe import feature_sets, training_policy
 from sb3_hiddenparam.analysis.state_effects import held_out_trajectories
-from sb3_hiddenparam.common import check_int
+from sb3_hiddenparam.collect import collect_trajectories
+from sb3_hiddenparam.common import check_choice, check_int
 from sb3_hiddenparam.data import TrajectoryDataset
 from sb3_hiddenparam.embedding import LatentBisimEmbedder
 from sb3_hiddenparam.world_model import TimeInvariantWorldModel
@@ -51,23 +70,36 @@ from sb3_hiddenparam.world_model import TimeInvariantWorldModel
 __all__ = [
     "COUNT_COLUMNS",
     "ParameterCount",
+    "chance_snr",
     "count_for_models",
     "count_hidden_parameters",
     "observed_constants",
+    "paired_episodes",
     "signal_directions",
     "signal_sources",
     "split_views",
     "twonn_dimension",
 ]
 
-#: The trajectories of the count are collected with seed ``seed + COUNT_SEED_OFFSET``.
+#: The trajectories of the count are collected with seed ``seed + COUNT_SEED_OFFSET`` (the
+#: second episodes of :func:`paired_episodes` with ``seed + COUNT_PAIR_SEED_OFFSET``).
 COUNT_SEED_OFFSET = 50_000
+COUNT_PAIR_SEED_OFFSET = 70_000
+#: The kinds of views of :func:`count_for_models`.
+COUNT_VIEWS = ("episodes", "within")
+#: The signal-to-noise ratio above which a direction counts, per kind of views: two episodes
+#: share only the parameters (3: a shared part as large as one episode's noise); two parts of
+#: one trajectory also share what persists between them.
+EPISODE_SNR_THRESHOLD = 3.0
+WITHIN_SNR_THRESHOLD = 20.0
 #: Columns of :func:`count_for_models`' table.
 COUNT_COLUMNS = (
     "features",
     "count",
+    "views",
     "n_signal_directions",
     "top_snr",
+    "null_snr",
     "n_observed_constants",
     "twonn_dimension",
     "n_trajectories",
@@ -86,6 +118,7 @@ class ParameterCount:
         signal direction (noise units) after regressing on the observed constants and ``k``
         coordinates
     :param n_observed_constants: observation entries constant within every trajectory
+    :param null_snr: the chance level: the largest ratio of the views paired at random
     """
 
     count: int
@@ -93,6 +126,7 @@ class ParameterCount:
     n_signal_directions: int
     residual_variance: list[float]
     n_observed_constants: int
+    null_snr: float = float("nan")
 
 
 def split_views(
@@ -135,6 +169,65 @@ def split_views(
     return view(0), view(window + gap), kept
 
 
+def paired_episodes(
+    env_id: str,
+    world_model: TimeInvariantWorldModel,
+    *,
+    n_trajectories: int,
+    horizon: int,
+    seed: int = 0,
+    env_kwargs: dict[str, Any] | None = None,
+) -> tuple[TrajectoryDataset, TrajectoryDataset, np.ndarray]:
+    """
+    Two episodes of each of ``n_trajectories`` systems, collected as the world model's
+    training data was (policy): the first with seed ``seed + COUNT_SEED_OFFSET``, the second
+    from other starts (seed ``seed + COUNT_PAIR_SEED_OFFSET``) with the first one's hidden
+    parameters, through ``reset(options={"hidden_params": ...})``.
+
+    :param env_id: the env (its resets must take ``options={"hidden_params": ...}``, as
+        every ``gym_hp_envs`` env does)
+    :param world_model: the fitted stateful model (its training data's policy and kwargs)
+    :param n_trajectories: systems
+    :param horizon: transitions per episode
+    :param seed: the seed (offset as above)
+    :param env_kwargs: env keyword arguments (default: the training data's)
+    :return: ``(first, second, kept)``: the episodes of the systems whose two episodes both
+        last ``horizon`` transitions, and the indices of those systems
+    :raises ValueError: if the env does not take the parameters at reset, or fewer than 20
+        systems have two full episodes
+    """
+    first = held_out_trajectories(
+        env_id,
+        world_model,
+        n_trajectories=check_int(n_trajectories, "n_trajectories", low=20),
+        horizon=check_int(horizon, "horizon", low=1),
+        seed=check_int(seed, "seed", low=0),
+        env_kwargs=env_kwargs,
+        seed_offset=COUNT_SEED_OFFSET,
+    )
+    facts = world_model.data_metadata_ or {}
+    policy, hold = training_policy(world_model)
+    given = first.hidden_params if len(first.hidden_params.columns) else None
+    second = collect_trajectories(
+        env_id,
+        len(first),
+        horizon,
+        policy=policy,
+        seed=seed + COUNT_PAIR_SEED_OFFSET,
+        env_kwargs=env_kwargs if env_kwargs is not None else facts.get("env_kwargs"),
+        hold_probability=hold,
+        progress_bar=False,
+        hidden_params=given,
+    )
+    kept = np.flatnonzero((first.lengths == horizon) & (second.lengths == horizon))
+    if len(kept) < 20:
+        raise ValueError(
+            f"the count needs at least 20 systems whose two episodes last {horizon} "
+            f"transitions, got {len(kept)} of {len(first)}"
+        )
+    return first[kept], second[kept], kept
+
+
 def observed_constants(data: TrajectoryDataset) -> np.ndarray:
     """
     The observation entries that never change within a trajectory but differ between
@@ -155,24 +248,29 @@ def count_hidden_parameters(
     second: Any,
     constants: Any | None = None,
     *,
-    snr_threshold: float = 20.0,
+    snr_threshold: float = WITHIN_SNR_THRESHOLD,
     relative_threshold: float = 0.1,
     n_neighbors: int = 15,
+    n_null: int = 5,
     seed: int = 0,
 ) -> ParameterCount:
     """
-    The number of hidden parameters that two views of the same trajectories share (see the
-    module docstring for the method).
+    The number of hidden parameters that two views of the same systems share (see the module
+    docstring for the method).
 
-    :param first: ``(N, D)`` features of the first view of each trajectory
-    :param second: ``(N, D)`` features of the second view (same trajectories, same order)
+    :param first: ``(N, D)`` features of the first view of each system
+    :param second: ``(N, D)`` features of the second view (same systems, same order)
     :param constants: ``(N, C)`` observed trajectory constants (:func:`observed_constants`)
     :param snr_threshold: signal-to-noise ratio above which a direction holds a trajectory
-        constant, and residual variance (noise units) above which one is left unexplained
+        constant (if it is also above the chance level), and residual variance (noise units)
+        above which one is left unexplained; :data:`WITHIN_SNR_THRESHOLD` (the default) for
+        two parts of one trajectory, :data:`EPISODE_SNR_THRESHOLD` for two episodes
     :param relative_threshold: a residual counts only above this fraction of the residual
         with no hidden coordinate
     :param n_neighbors: k of the nearest-neighbour regressions
-    :param seed: the folds of the cross-validation
+    :param n_null: random pairings of the views whose largest ratio is the chance level
+        (0: none, the threshold alone)
+    :param seed: the folds of the cross-validation and the random pairings
     :return: the count and what it was read from
     """
     a, b = _view_pair(first, second)
@@ -180,16 +278,18 @@ def count_hidden_parameters(
     if len(c) != len(a):
         raise ValueError(f"constants must have one row per trajectory ({len(a)}), got {len(c)}")
     n_neighbors = check_int(n_neighbors, "n_neighbors", low=1, high=len(a) // 5)
+    n_null = check_int(n_null, "n_null", low=0)
     if not (snr_threshold > 1 and 0 <= relative_threshold < 1):
         raise ValueError(
             "snr_threshold must be > 1 and relative_threshold in [0, 1), got "
             f"{snr_threshold!r} and {relative_threshold!r}"
         )
     snr, coordinates = _signal_directions(a, b)
-    strong = snr > snr_threshold
+    null = chance_snr(a, b, n_null, seed)
+    strong = snr > (snr_threshold if np.isnan(null) else max(snr_threshold, null))
     y = coordinates[:, strong]
     if not strong.any():
-        return ParameterCount(0, snr, 0, [], c.shape[1])
+        return ParameterCount(0, snr, 0, [], c.shape[1], null)
 
     def residual(regressors: np.ndarray) -> np.ndarray:
         return y - _knn_prediction(regressors, y, n_neighbors, seed)
@@ -204,7 +304,28 @@ def count_hidden_parameters(
         tried.append(worst)
         if worst <= max(snr_threshold, relative_threshold * tried[0]):
             break
-    return ParameterCount(k, snr, int(strong.sum()), tried, c.shape[1])
+    return ParameterCount(k, snr, int(strong.sum()), tried, c.shape[1], null)
+
+
+def chance_snr(first: Any, second: Any, n_null: int = 5, seed: int = 0) -> float:
+    """
+    The chance level of the signal-to-noise ratios: the largest ratio of any direction when
+    the second views are paired with the first views of other systems (a random
+    permutation), the largest over ``n_null`` permutations; ``nan`` for ``n_null = 0``.
+
+    :param first: ``(N, D)`` features of the first view of each system
+    :param second: ``(N, D)`` features of the second view
+    :param n_null: permutations
+    :param seed: their seed
+    :return: the chance level (about 1.4 for 1000 systems of 16 features, 2 for 64)
+    """
+    a, b = _view_pair(first, second)
+    if n_null == 0:
+        return float("nan")
+    rng = np.random.default_rng(seed)
+    return float(
+        max(_signal_directions(a, b[rng.permutation(len(b))])[0][0] for _ in range(n_null))
+    )
 
 
 def signal_directions(first: Any, second: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -328,6 +449,7 @@ def count_for_models(
     *,
     window: int,
     gap: int | None = None,
+    views: str = "episodes",
     n_trajectories: int = 1000,
     seed: int = 0,
     env_kwargs: dict[str, Any] | None = None,
@@ -335,46 +457,72 @@ def count_for_models(
 ) -> pd.DataFrame:
     """
     The count of hidden parameters from each of the three feature sets, on fresh
-    trajectories of ``2 * window + gap`` transitions collected as the world models' training
-    data was (policy; seed ``seed + COUNT_SEED_OFFSET``). No label is read.
+    trajectories collected as the world models' training data was (policy; seed ``seed +
+    COUNT_SEED_OFFSET``). No label is read.
 
     :param env_id: the env
     :param baseline: the baseline world model
     :param time_invariant: the time-invariant world model
     :param embedder: its embedder
-    :param window: transitions per view (e.g. half the training horizon)
-    :param gap: transitions between the views (default: ``window``)
-    :param n_trajectories: trajectories to collect
+    :param window: transitions per view: per episode with ``views="episodes"`` (e.g. the
+        training horizon), per part with ``"within"`` (e.g. half of it)
+    :param gap: ``"within"``: transitions between the two parts (default: ``window``)
+    :param views: ``"episodes"``: two episodes of each system (:func:`paired_episodes`);
+        ``"within"``: two parts of one trajectory of ``2 * window + gap`` transitions
+        (:func:`split_views`), with the observed constants taken as given
+    :param n_trajectories: systems (trajectories) to collect
     :param seed: the seed (offset as above)
     :param env_kwargs: env keyword arguments (default: the training data's)
-    :param count_kwargs: settings of :func:`count_hidden_parameters`
+    :param count_kwargs: settings of :func:`count_hidden_parameters` (its ``snr_threshold``
+        defaults to the views' own, :data:`EPISODE_SNR_THRESHOLD` or
+        :data:`WITHIN_SNR_THRESHOLD`)
     :return: one row per feature set, :data:`COUNT_COLUMNS`
+    :raises ValueError: with ``views="episodes"``, if the env does not take the hidden
+        parameters at reset (count with ``views="within"`` then)
     """
     window = check_int(window, "window", low=1)
-    gap = window if gap is None else check_int(gap, "gap", low=0)
+    views = check_choice(views, "views", COUNT_VIEWS)
     training_policy(baseline, time_invariant)  # both fitted on data of one policy
-    data = held_out_trajectories(
-        env_id,
-        baseline,
-        n_trajectories=check_int(n_trajectories, "n_trajectories", low=20),
-        horizon=2 * window + gap,
-        seed=check_int(seed, "seed", low=0),
-        env_kwargs=env_kwargs,
-        seed_offset=COUNT_SEED_OFFSET,
-    )
-    first, second, kept = split_views(data, window, gap)
-    constants = observed_constants(data)[kept]
-    views = [feature_sets(view, baseline, time_invariant, embedder) for view in (first, second)]
+    n_trajectories = check_int(n_trajectories, "n_trajectories", low=20)
+    seed = check_int(seed, "seed", low=0)
+    if views == "episodes":
+        first, second, kept = paired_episodes(
+            env_id,
+            baseline,
+            n_trajectories=n_trajectories,
+            horizon=window,
+            seed=seed,
+            env_kwargs=env_kwargs,
+        )
+        constants = None
+        count_kwargs.setdefault("snr_threshold", EPISODE_SNR_THRESHOLD)
+    else:
+        gap = window if gap is None else check_int(gap, "gap", low=0)
+        data = held_out_trajectories(
+            env_id,
+            baseline,
+            n_trajectories=n_trajectories,
+            horizon=2 * window + gap,
+            seed=seed,
+            env_kwargs=env_kwargs,
+            seed_offset=COUNT_SEED_OFFSET,
+        )
+        first, second, kept = split_views(data, window, gap)
+        constants = observed_constants(data)[kept]
+        count_kwargs.setdefault("snr_threshold", WITHIN_SNR_THRESHOLD)
+    pair = [feature_sets(view, baseline, time_invariant, embedder) for view in (first, second)]
     rows = []
-    for name in views[0]:
-        a, b = views[0][name][:, -1], views[1][name][:, -1]
+    for name in pair[0]:
+        a, b = pair[0][name][:, -1], pair[1][name][:, -1]
         found = count_hidden_parameters(a, b, constants, seed=seed, **count_kwargs)
         rows.append(
             {
                 "features": name,
                 "count": found.count,
+                "views": views,
                 "n_signal_directions": found.n_signal_directions,
                 "top_snr": float(found.snr[0]),
+                "null_snr": found.null_snr,
                 "n_observed_constants": found.n_observed_constants,
                 "twonn_dimension": twonn_dimension(a),
                 "n_trajectories": len(kept),

@@ -50,6 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--env-kwargs",
         nargs="*",
+        action="extend",  # repeated, the pairs add up
         default=[],
         metavar="KEY=VALUE",
         help="env keyword arguments, values as JSON, e.g. "
@@ -58,10 +59,11 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--set",
         nargs="*",
+        action="extend",
         default=[],
         metavar="KEY=VALUE",
         help="override pipeline settings (PipelineConfig fields, JSON values), e.g. "
-        "n_epochs=200 decoder_sizes='[128, 128]'",
+        "n_epochs=200 decoder_sizes='[128, 128]' (repeated, the pairs add up)",
     )
     run.add_argument(
         "--resume",

@@ -263,6 +263,11 @@ def test_set_overrides_settings(tmp_path, monkeypatch):
     assert config.n_state_action_pairs == 4  # the old name still reads
     assert config.n_train == QUICK_OVERRIDES["n_train"]
     assert kwargs == {"progress_bar": False, "resume": True}
+    # repeated --set and --env-kwargs add up (the last one used to win alone)
+    again = [*argv, "--set", "n_epochs=9", "--env-kwargs", "x=1", "--set", "probe=linear"]
+    assert main([*again, "--env-kwargs", "y=2"]) == 2
+    config, _ = calls[1]
+    assert (config.n_epochs, config.probe, config.env_kwargs) == (9, "linear", {"x": 1, "y": 2})
 
 
 def test_parse_env_kwargs():

@@ -61,7 +61,6 @@ from sklearn.neighbors import KNeighborsRegressor
 
 from sb3_hiddenparam.analysis.probe import feature_sets, training_policy
 from sb3_hiddenparam.analysis.state_effects import held_out_trajectories
-from sb3_hiddenparam.collect import collect_trajectories
 from sb3_hiddenparam.common import check_choice, check_int
 from sb3_hiddenparam.data import TrajectoryDataset
 from sb3_hiddenparam.embedding import LatentBisimEmbedder
@@ -196,28 +195,16 @@ def paired_episodes(
     :raises ValueError: if the env does not take the parameters at reset, or fewer than 20
         systems have two full episodes
     """
-    first = held_out_trajectories(
-        env_id,
-        world_model,
-        n_trajectories=check_int(n_trajectories, "n_trajectories", low=20),
-        horizon=check_int(horizon, "horizon", low=1),
-        seed=check_int(seed, "seed", low=0),
-        env_kwargs=env_kwargs,
-        seed_offset=COUNT_SEED_OFFSET,
-    )
-    facts = world_model.data_metadata_ or {}
-    policy, hold = training_policy(world_model)
+    settings: dict[str, Any] = {
+        "n_trajectories": check_int(n_trajectories, "n_trajectories", low=20),
+        "horizon": check_int(horizon, "horizon", low=1),
+        "seed": check_int(seed, "seed", low=0),
+        "env_kwargs": env_kwargs,
+    }
+    first = held_out_trajectories(env_id, world_model, seed_offset=COUNT_SEED_OFFSET, **settings)
     given = first.hidden_params if len(first.hidden_params.columns) else None
-    second = collect_trajectories(
-        env_id,
-        len(first),
-        horizon,
-        policy=policy,
-        seed=seed + COUNT_PAIR_SEED_OFFSET,
-        env_kwargs=env_kwargs if env_kwargs is not None else facts.get("env_kwargs"),
-        hold_probability=hold,
-        progress_bar=False,
-        hidden_params=given,
+    second = held_out_trajectories(
+        env_id, world_model, seed_offset=COUNT_PAIR_SEED_OFFSET, hidden_params=given, **settings
     )
     kept = np.flatnonzero((first.lengths == horizon) & (second.lengths == horizon))
     if len(kept) < 20:

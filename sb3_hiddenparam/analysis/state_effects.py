@@ -383,6 +383,7 @@ def held_out_trajectories(
     seed: int = 0,
     env_kwargs: dict[str, Any] | None = None,
     seed_offset: int = STATE_EFFECTS_SEED_OFFSET,
+    hidden_params: pd.DataFrame | None = None,
 ) -> TrajectoryDataset:
     """
     Fresh trajectories collected as the world model's training data was (policy, horizon),
@@ -395,6 +396,8 @@ def held_out_trajectories(
     :param seed: the seed (offset as above)
     :param env_kwargs: env keyword arguments (default: the training data's)
     :param seed_offset: added to ``seed`` (each analysis its own, so their trajectories differ)
+    :param hidden_params: the hidden parameters of each trajectory
+        (:func:`~sb3_hiddenparam.collect_trajectories`' ``hidden_params``; default: drawn)
     :return: the trajectories
     """
     facts = world_model.data_metadata_ or {}
@@ -409,6 +412,7 @@ def held_out_trajectories(
         env_kwargs=env_kwargs if env_kwargs is not None else facts.get("env_kwargs"),
         hold_probability=DEFAULT_HOLD_PROBABILITY if hold is None else hold,
         progress_bar=False,
+        hidden_params=hidden_params,
     )
 
 

@@ -71,23 +71,37 @@ def normalised_errors(model: Any, data: Any, delta_std: np.ndarray) -> np.ndarra
     return np.nanmean(errors.reshape(-1, delta_std.size), axis=0) / delta_std
 
 
-def measure(name: str, seed: int, quick: bool) -> pd.DataFrame:
-    """The three models of configuration ``name``, fitted and scored: one row per variable
-    and one ``all`` row."""
-    from sb3_hiddenparam import TimeInvariantWorldModel, collect_trajectories
+def training_and_held_out(name: str, seed: int, quick: bool) -> tuple[Any, Any, Any]:
+    """The pipeline's settings, training data and held-out trajectories of configuration
+    ``name`` (the held-out ones with the state effects' seed offset): ``(config, train,
+    held_out)``."""
+    from sb3_hiddenparam import collect_trajectories
+    from sb3_hiddenparam.analysis.state_effects import STATE_EFFECTS_SEED_OFFSET
     from sb3_hiddenparam.config import default_config
-    from sb3_hiddenparam.mlp_world_model import MLPWorldModel
 
     env_id, env_kwargs, _ = CONFIGS[name]
     config = default_config(env_id, quick=quick, seed=seed, env_kwargs=env_kwargs)
     collection = config.collection_kwargs()
-    start = time.perf_counter()
     train = collect_trajectories(env_id, **collection, progress_bar=False)
+    held_out_size = 64 if quick else N_HELD_OUT
     held_out = collect_trajectories(
         env_id,
-        **(collection | {"n_trajectories": 64 if quick else N_HELD_OUT, "seed": seed + 30_000}),
+        **(
+            collection | {"n_trajectories": held_out_size, "seed": seed + STATE_EFFECTS_SEED_OFFSET}
+        ),
         progress_bar=False,
     )
+    return config, train, held_out
+
+
+def measure(name: str, seed: int, quick: bool) -> pd.DataFrame:
+    """The three models of configuration ``name``, fitted and scored: one row per variable
+    and one ``all`` row."""
+    from sb3_hiddenparam import TimeInvariantWorldModel
+    from sb3_hiddenparam.mlp_world_model import MLPWorldModel
+
+    start = time.perf_counter()
+    config, train, held_out = training_and_held_out(name, seed, quick)
     world_model = TimeInvariantWorldModel(
         train.observation_space,
         train.action_space,

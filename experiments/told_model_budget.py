@@ -27,13 +27,11 @@ import pandas as pd
 import torch as th
 
 import gym_hp_envs  # noqa: F401  (registers the HP-* ids)
-from sb3_hiddenparam import collect_trajectories
-from sb3_hiddenparam.config import default_config
 from sb3_hiddenparam.mlp_world_model import MLPWorldModel
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # the other experiments' helpers
 from count_parameters import CONFIGS
-from parameter_loss_value import N_HELD_OUT, normalised_errors, with_parameters
+from parameter_loss_value import normalised_errors, training_and_held_out, with_parameters
 
 #: (decoder sizes, epochs, learning rate) per variant; ``None`` takes the pipeline's value.
 VARIANTS: tuple[tuple[tuple[int, ...] | None, int | None, float | None], ...] = (
@@ -45,15 +43,7 @@ VARIANTS: tuple[tuple[tuple[int, ...] | None, int | None, float | None], ...] = 
 
 def measure(name: str, seed: int, quick: bool) -> pd.DataFrame:
     """The told model of configuration ``name`` per variant: one row per (variant, variable)."""
-    env_id, env_kwargs, _ = CONFIGS[name]
-    config = default_config(env_id, quick=quick, seed=seed, env_kwargs=env_kwargs)
-    collection = config.collection_kwargs()
-    train = collect_trajectories(env_id, **collection, progress_bar=False)
-    held_out = collect_trajectories(
-        env_id,
-        **(collection | {"n_trajectories": 64 if quick else N_HELD_OUT, "seed": seed + 30_000}),
-        progress_bar=False,
-    )
+    config, train, held_out = training_and_held_out(name, seed, quick)
     told, held_out_told = with_parameters(train), with_parameters(held_out)
     names = list(train.observation_names)
     rows = []

@@ -8,9 +8,9 @@ One table, every row measured in the same run:
    MuJoCo) stepped one env at a time with random actions; env-steps/s. Target: >= 3x.
 2. **HP-Pusher-v0 step() vs Pusher-v5 step()**: the reference path, one env at a time.
 3. **HP-UAV-v0 native vector env** (1024 sub-envs) vs the single env stepped in a loop.
-4. **HP-PuckPush-v0 native vector env** (every table in one pymunk ``Space``, 64 and 256
-   sub-envs) vs Gymnasium's ``SyncVectorEnv`` of as many single envs; random actions,
-   env-steps/s. Target: >= 10x.
+4. **HP-PuckPush-v0 and HP-PuckTow-v0 native vector envs** (every table in one pymunk
+   ``Space``, 64 and 256 sub-envs; the towed puck, 256) vs Gymnasium's ``SyncVectorEnv`` of as
+   many single envs; random actions, env-steps/s. Target: >= 10x.
 5. **Collection at paper scale** (5000 trajectories) for every env: seconds and env-steps/s.
 
 Run: ``make bench`` or ``.venv/bin/python benchmarks/bench_envs.py [--quick] [--out FILE]``.
@@ -36,6 +36,7 @@ PAPER_SCALE = [
     ("HP-MountainCar-v0", 50, {}),
     ("HP-Pusher-v0", 30, {}),
     ("HP-PuckPush-v0", 50, {}),
+    ("HP-PuckTow-v0", 50, {}),
     ("HP-UAV-v0", 50, {"hidden": "payload_mass"}),
     ("HP-UAV-v0", 50, {"hidden": "ambient_temperature"}),
 ]
@@ -158,18 +159,19 @@ def main() -> None:
         uav_single,
         None,
     )
-    for num_envs in (16,) if quick else (64, 256):
-        native = best_rate(
-            vector_env_rate("HP-PuckPush-v0", num_envs, 20 if quick else 300), repeats
-        )
+    puck_cases = (
+        [("HP-PuckPush-v0", 16), ("HP-PuckTow-v0", 16)]
+        if quick
+        else [("HP-PuckPush-v0", 64), ("HP-PuckPush-v0", 256), ("HP-PuckTow-v0", 256)]
+    )
+    for puck_id, num_envs in puck_cases:
+        native = best_rate(vector_env_rate(puck_id, num_envs, 20 if quick else 300), repeats)
         sync = best_rate(
-            vector_env_rate(
-                "HP-PuckPush-v0", num_envs, 5 if quick else 40, vectorization_mode="sync"
-            ),
+            vector_env_rate(puck_id, num_envs, 5 if quick else 40, vectorization_mode="sync"),
             repeats,
         )
         row(
-            f"HP-PuckPush-v0 native vector env ({num_envs} sub-envs, one pymunk Space) vs "
+            f"{puck_id} native vector env ({num_envs} sub-envs, one pymunk Space) vs "
             f"SyncVectorEnv of {num_envs} single envs",
             native,
             sync,

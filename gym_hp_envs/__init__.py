@@ -31,6 +31,7 @@ _ENVS = (
     ),
     ("HP-Pusher-v0", "pusher:HPPusherEnv", "pusher_vector:HPPusherVectorEnv", 100),
     ("HP-PuckPush-v0", "puck_push:HPPuckPushEnv", "puck_push:HPPuckPushVectorEnv", 100),
+    ("HP-PuckTow-v0", "puck_tow:HPPuckTowEnv", "puck_tow:HPPuckTowVectorEnv", 100),
     ("HP-UAV-v0", "uav:HPUAVEnv", "uav:HPUAVVectorEnv", 400),
     ("HP-UAVHover-v0", "uav_hover:HPUAVHoverEnv", "uav_hover:HPUAVHoverVectorEnv", 200),
 )

@@ -23,6 +23,7 @@ from gym_hp_envs.puck_push_physics import (
     PUSHER_RADIUS,
     STATE_DIM,
     TABLE_HALF,
+    TETHER_LENGTH,
     PuckTables,
     observations,
     reward_terms,
@@ -74,11 +75,12 @@ _OBSERVATION_METADATA = {
 _RENDER_FPS: Final = round(1 / DT)
 
 
-def check_hidden(hidden: Any) -> tuple[str, ...]:
+def check_hidden(hidden: Any, env_id: str = ENV_ID) -> tuple[str, ...]:
     """The names of the varying parameters, in draw order, or a ``ValueError``.
 
     :param hidden: a tuple, list or set of names from ``PARAM_NAMES`` (one name may be given
         as a string).
+    :param env_id: the env the message names.
     """
     names = (hidden,) if isinstance(hidden, str) else hidden
     if not isinstance(names, tuple | list | set | frozenset):
@@ -89,7 +91,7 @@ def check_hidden(hidden: Any) -> tuple[str, ...]:
     for name in names:
         if not isinstance(name, str) or name not in PARAM_NAMES:
             raise ValueError(
-                f"hidden names an unknown parameter {name!r}: the parameters of {ENV_ID} are "
+                f"hidden names an unknown parameter {name!r}: the parameters of {env_id} are "
                 f"{list(PARAM_NAMES)}, got hidden={hidden!r}"
             )
     if len(set(names)) != len(names):
@@ -123,14 +125,22 @@ def check_override_limits(override: Mapping[str, Any]) -> None:
 
 
 def build_prior(
-    hidden: Any, hidden_param_values: Any, hidden_param_range: Any
+    hidden: Any,
+    hidden_param_values: Any,
+    hidden_param_range: Any,
+    default_ranges: Mapping[str, tuple[float, float]] = DEFAULT_HIDDEN_PARAM_RANGES,
+    env_id: str = ENV_ID,
 ) -> tuple[tuple[str, ...], HiddenParamPrior]:
-    """Validate the constructor kwargs: ``(varying names, their prior)``."""
-    names = check_hidden(hidden)
+    """Validate the constructor kwargs: ``(varying names, their prior)``.
+
+    :param default_ranges: the priors of the varying parameters that the kwargs do not set.
+    :param env_id: the env the messages name.
+    """
+    names = check_hidden(hidden, env_id)
     _check_not_fixed("hidden_param_values", hidden_param_values, names)
     _check_not_fixed("hidden_param_range", hidden_param_range, names)
     prior = HiddenParamPrior.from_range_kwargs(
-        {name: DEFAULT_HIDDEN_PARAM_RANGES[name] for name in names},
+        {name: default_ranges[name] for name in names},
         hidden_param_values,
         hidden_param_range,
     )
@@ -148,18 +158,24 @@ _TABLE = (236, 236, 228)
 _GOAL = (40, 160, 60)
 _PUCK = (200, 50, 40)
 _PUSHER = (40, 70, 190)
+_TETHER_TAUT = (60, 60, 60)
+_TETHER_SLACK = (170, 170, 160)
 
 
 class PuckPushRenderer(PygameCanvas):
     """Draws HP-PuckPush-v0 frames, top-down: the table inside its walls, the goal (a green
-    ring), the puck (red) and the pusher (blue), with their velocities as short lines.
+    ring), the puck (red) and the pusher (blue), with their velocities as short lines, and
+    the tether (if any) between them: dark where it pulls, light where it is slack.
 
     :param render_mode: ``"human"`` (a pygame window at ``render_fps``) or ``"rgb_array"``
         (an offscreen surface; no display needed).
+    :param caption: the window's title (the env id).
+    :param tethered: draw the tether.
     """
 
-    def __init__(self, render_mode: str) -> None:
-        super().__init__(render_mode, (_SIZE, _SIZE), ENV_ID, _RENDER_FPS)
+    def __init__(self, render_mode: str, caption: str = ENV_ID, tethered: bool = False) -> None:
+        super().__init__(render_mode, (_SIZE, _SIZE), caption, _RENDER_FPS)
+        self.tethered = tethered
 
     def draw(self, obs: np.ndarray) -> np.ndarray:
         """Draw one table from its observation (10,); return the frame, uint8 (400, 400, 3)."""
@@ -173,6 +189,10 @@ class PuckPushRenderer(PygameCanvas):
             return round(_SIZE / 2 + x * _SCALE), round(_SIZE / 2 - y * _SCALE)
 
         pygame.draw.circle(surface, _GOAL, screen(obs[8], obs[9]), PUCK_RADIUS * _SCALE, 3)
+        if self.tethered:
+            taut = math.hypot(obs[0] - obs[4], obs[1] - obs[5]) > TETHER_LENGTH
+            color = _TETHER_TAUT if taut else _TETHER_SLACK
+            pygame.draw.line(surface, color, screen(obs[0], obs[1]), screen(obs[4], obs[5]), 2)
         for start, color, radius in ((4, _PUCK, PUCK_RADIUS), (0, _PUSHER, PUSHER_RADIUS)):
             x, y, vx, vy = (float(v) for v in obs[start : start + 4])
             centre = screen(x, y)
@@ -191,6 +211,10 @@ class _PuckPushSetup(CanvasRenderingMixin):
     """
 
     metadata: dict[str, Any]
+    #: The env's id (in messages and the window's title).
+    env_id: str = ENV_ID
+    #: The priors of the varying parameters that the kwargs do not set.
+    default_hidden_param_ranges: Mapping[str, tuple[float, float]] = DEFAULT_HIDDEN_PARAM_RANGES
     render_mode: str | None
     hidden: tuple[str, ...]
     hidden_param_prior: HiddenParamPrior
@@ -213,7 +237,11 @@ class _PuckPushSetup(CanvasRenderingMixin):
         """Validate the shared kwargs, build ``n`` tables; return the single-env spaces."""
         check_render_mode(render_mode, self.metadata["render_modes"])
         self.hidden, self.hidden_param_prior = build_prior(
-            hidden, hidden_param_values, hidden_param_range
+            hidden,
+            hidden_param_values,
+            hidden_param_range,
+            self.default_hidden_param_ranges,
+            self.env_id,
         )
         self.param_prior = self.hidden_param_prior
         self.render_mode = render_mode
@@ -287,7 +315,7 @@ class _PuckPushSetup(CanvasRenderingMixin):
 
     def _make_renderer(self) -> PuckPushRenderer:
         assert self.render_mode is not None
-        return PuckPushRenderer(self.render_mode)
+        return PuckPushRenderer(self.render_mode, self.env_id, self.tether_stiffness > 0)
 
 
 def _check_actions(actions: Any, shape: tuple[int, ...], field: str) -> np.ndarray:
@@ -445,8 +473,9 @@ class HPPuckPushEnv(_PuckPushSetup, Env):
 
     `render_mode="rgb_array"` draws a 400 x 400 top-down picture on an offscreen pygame
     surface (no display needed): the walls (grey), the table, the goal (a green ring), the
-    puck (red) and the pusher (blue), each with its velocity as a short line.
-    `render_mode="human"` shows it in a pygame window at 20 frames per second.
+    puck (red) and the pusher (blue), each with its velocity as a short line, and the tether
+    (with `tether_stiffness > 0`) as a line between them, dark where it pulls, light where it
+    is slack. `render_mode="human"` shows it in a pygame window at 20 frames per second.
 
     ## Arguments
 
@@ -474,7 +503,8 @@ class HPPuckPushEnv(_PuckPushSetup, Env):
     drag and the friction before each substep; slack when they are closer). The puck is then
     towed along as the pusher moves, and its mass shows in every pull as an acceleration
     `force / puck_mass`, over the whole episode instead of the first slide; 10 N/m
-    (`puck_push_physics.TETHER_STIFFNESS`) is the variant measured in `docs/environments.md`.
+    (`puck_push_physics.TETHER_STIFFNESS`) with the friction in [0.05, 0.25] is registered
+    as [HP-PuckTow-v0](HP-PuckTow-v0.md), with its own pipeline preset.
 
     ```python
     >>> import gymnasium as gym
@@ -577,7 +607,7 @@ class HPPuckPushEnv(_PuckPushSetup, Env):
             ``"human"`` (shown in a window) or without a render mode.
         """
         if self.render_mode is None:
-            warn_no_render_mode(ENV_ID)
+            warn_no_render_mode(self.env_id)
             return None
         if self._obs is None:
             raise ResetNeeded("Cannot call render() before reset(); call env.reset() first.")
@@ -615,6 +645,7 @@ class HPPuckPushVectorEnv(_PuckPushSetup, NextStepAutoreset, VectorEnv):
     :param reward_near_weight: as for :class:`HPPuckPushEnv`.
     :param reward_dist_weight: as for :class:`HPPuckPushEnv`.
     :param reward_control_weight: as for :class:`HPPuckPushEnv`.
+    :param tether_stiffness: as for :class:`HPPuckPushEnv` (N/m; 0: no tether).
     """
 
     metadata = {  # noqa: RUF012  (Gymnasium's convention: a plain class-level dict)
@@ -718,7 +749,7 @@ class HPPuckPushVectorEnv(_PuckPushSetup, NextStepAutoreset, VectorEnv):
             render mode.
         """
         if self.render_mode is None:
-            warn_no_render_mode(ENV_ID, "make_vec")
+            warn_no_render_mode(self.env_id, "make_vec")
             return None
         if self._obs is None:
             raise ResetNeeded("Cannot call render() before reset(); call envs.reset() first.")

@@ -27,6 +27,7 @@ FRAMES = [
     ("HP-MountainCar-v0", 60, 1),
     ("HP-Pusher-v0", 25, 2),
     ("HP-PuckPush-v0", 3, 1),
+    ("HP-PuckTow-v0", 20, 1),
     ("HP-UAV-v0", 180, 4),
     ("HP-UAVHover-v0", 150, 4),
 ]

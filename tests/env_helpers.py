@@ -43,7 +43,8 @@ ENV_IDS = registered_env_ids()
 #: Env-specific constructor kwargs, each tested like the defaults (an env not listed: none).
 EXTRA_KWARGS = {
     "HP-MountainCar-v0": [{"start_distribution": "classic"}],
-    "HP-PuckPush-v0": [{"hidden": ("puck_mass",)}, {"tether_stiffness": 10.0}],
+    "HP-PuckPush-v0": [{"hidden": ("puck_mass",)}],
+    "HP-PuckTow-v0": [{"hidden": ("puck_mass",)}],  # tethered by default
     "HP-UAV-v0": [
         {"hidden": "ambient_temperature"},
         {"hidden": ("payload_mass", "ambient_temperature")},

@@ -41,6 +41,12 @@ CONFIGS: dict[str, tuple[str, dict[str, Any], int]] = {
     "pusher": ("HP-Pusher-v0", {}, 1),
     "uav_payload": ("HP-UAV-v0", {"hidden": "payload_mass"}, 1),
     "uav_both": ("HP-UAV-v0", {"hidden": ["payload_mass", "ambient_temperature"]}, 2),
+    # the pymunk env of the count: the towed puck (its own preset: batches of 64)
+    "tow_both": ("HP-PuckTow-v0", {}, 2),
+    "tow_mass": ("HP-PuckTow-v0", {"hidden": ["puck_mass"]}, 1),
+    "tow_none": ("HP-PuckTow-v0", {"hidden": []}, 0),
+    # the served puck (HP-PuckPush-v0's default), and the towed variants it was measured with
+    # before HP-PuckTow-v0 had its own id and preset (the UAV's: batches of 256)
     "puck_both": ("HP-PuckPush-v0", {"hidden": ["puck_mass", "table_friction"]}, 2),
     "puck_mass": ("HP-PuckPush-v0", {"hidden": ["puck_mass"]}, 1),
     "puck_none": ("HP-PuckPush-v0", {"hidden": []}, 0),
@@ -178,7 +184,7 @@ def main(argv: list[str] | None = None) -> dict[str, pd.DataFrame]:
     parser.add_argument("--out", type=Path, default=Path("runs/count"))
     parser.add_argument(
         "--configs", nargs="+", default=list(CONFIGS)[:7], choices=list(CONFIGS)
-    )  # the seven of the count; puck_tether and puck_tether_long on request
+    )  # the seven of the count; the served and older towed variants on request
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     parser.add_argument("--quick", action="store_true", help="tiny budget: a smoke test")
     parser.add_argument(

@@ -233,6 +233,10 @@ ENV_PRESETS: dict[str, dict[str, Any]] = {
 ENV_PRESETS["HP-UAVHover-v0"] = dict(ENV_PRESETS["HP-UAV-v0"])
 #: The puck's settings are the UAV's (a small decoder kept transient state in the memory).
 ENV_PRESETS["HP-PuckPush-v0"] = dict(ENV_PRESETS["HP-UAV-v0"])
+#: The towed puck: the same, in batches of 64 trajectories for 60 epochs. Its models were still
+#: learning at 80 epochs of batches of 256 (1440 steps; 240 epochs, 4320 steps, read the
+#: parameters better); 60 epochs of 64 take those 4320 steps in a quarter of the time.
+ENV_PRESETS["HP-PuckTow-v0"] = {**ENV_PRESETS["HP-UAV-v0"], "batch_size": 64, "n_epochs": 60}
 
 #: A tiny budget for smoke tests (``--quick``).
 QUICK_OVERRIDES: dict[str, Any] = {

@@ -53,9 +53,24 @@ class HPPuckTowEnv(HPPuckPushEnv):
 
     ## Observation Space
 
-    The observation is a `float32` `ndarray` with shape `(10,)`: the pusher's position and
-    velocity, the puck's, and the goal (HP-PuckPush-v0's table; the names and units are in
-    `metadata["observation_names"]` and `metadata["observation_units"]`).
+    The observation is a `float32` `ndarray` with shape `(10,)`, HP-PuckPush-v0's:
+
+    | Num | Observation                              | Min  | Max | Unit |
+    |-----|------------------------------------------|------|-----|------|
+    | 0   | pusher x                                 | -1   | 1   | m    |
+    | 1   | pusher y                                 | -1   | 1   | m    |
+    | 2   | pusher velocity x                        | -Inf | Inf | m/s  |
+    | 3   | pusher velocity y                        | -Inf | Inf | m/s  |
+    | 4   | puck x                                   | -1   | 1   | m    |
+    | 5   | puck y                                   | -1   | 1   | m    |
+    | 6   | puck velocity x                          | -Inf | Inf | m/s  |
+    | 7   | puck velocity y                          | -Inf | Inf | m/s  |
+    | 8   | goal x                                   | -1   | 1   | m    |
+    | 9   | goal y                                   | -1   | 1   | m    |
+
+    Positions are the centres', in the table's frame (origin at its centre, walls at
+    x, y = +-1 m); the names and units are in `metadata["observation_names"]` and
+    `metadata["observation_units"]`.
 
     ## Rewards
 

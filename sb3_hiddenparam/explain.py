@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 import time
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -28,7 +28,16 @@ from sb3_hiddenparam.analysis.imagine import (
     plot_imagined_trajectories,
 )
 from sb3_hiddenparam.analysis.maps import maps_for_models, plot_feature_maps
-from sb3_hiddenparam.analysis.probe import FEATURE_SETS, feature_sets, parameter_task
+from sb3_hiddenparam.analysis.probe import (
+    FEATURE_SETS,
+    PROBES,
+    compare_probes,
+    evaluate_hidden_param_estimation,
+    feature_sets,
+    parameter_task,
+    probe_floor,
+    summarize_estimation,
+)
 from sb3_hiddenparam.analysis.state_effects import (
     check_same_training_data,
     convergence,
@@ -533,11 +542,55 @@ def _imagination(
     return results["summary"]
 
 
+def compare_probes_for_models(
+    config: PipelineConfig,
+    tasks: Mapping[str, Any],
+    summary: pd.DataFrame,
+    baseline: TimeInvariantWorldModel,
+    time_invariant: TimeInvariantWorldModel,
+    embedder: LatentBisimEmbedder,
+) -> pd.DataFrame:
+    """
+    The run's probe and the other one on the same evaluation trajectories (the same seeds),
+    at the last step, with their floors (:func:`~sb3_hiddenparam.analysis.probe.compare_probes`).
+
+    :param config: the run's settings (its ``probe`` is the one that gave ``summary``)
+    :param tasks: ``{parameter: task}`` of the run
+    :param summary: the run's ``summarize_estimation`` (``results.csv``)
+    :param baseline: the run's baseline world model
+    :param time_invariant: its time-invariant world model
+    :param embedder: its embedder
+    :return: the comparison table (``probe_comparison.csv``)
+    """
+    other = next(probe for probe in PROBES if probe != config.probe)
+    other_results = evaluate_hidden_param_estimation(
+        config.env_id,
+        baseline,
+        time_invariant,
+        embedder,
+        progress_bar=False,
+        **{**config.evaluation_kwargs(), "probe": other},
+    )
+    floor_kwargs = {
+        "n_labelled": config.n_labelled,
+        "n_test": config.n_test,
+        "n_neighbors": config.n_neighbors,
+        "seed": config.seed,
+    }
+    floors = {
+        probe: probe_floor(tasks, probe=probe, **floor_kwargs).to_dict()
+        for probe in (config.probe, other)
+    }
+    return compare_probes(
+        {config.probe: summary, other: summarize_estimation(other_results)}, floors
+    )
+
+
 def explain_run(run_dir: PathLike, *, progress_bar: bool = True) -> ExplainResult:
     """
     ``hp-analyze explain RUN_DIR``: the structure and understanding stages from a finished
     run's saved models, fitting only what is missing (the stateless models, saved into
-    ``models/``), then
+    ``models/``; with several parameters, ``probe_comparison.csv`` if the run has none), then
     ``report.md`` and ``report.html`` written again with its sections.
 
     :param run_dir: the report folder of a finished ``hp-analyze run``
@@ -546,6 +599,7 @@ def explain_run(run_dir: PathLike, *, progress_bar: bool = True) -> ExplainResul
     """
     from sb3_hiddenparam.report import (
         estimation_figure_name,
+        probe_comparison_lines,
         report_tasks,
         write_html_report,
         write_report,
@@ -573,6 +627,16 @@ def explain_run(run_dir: PathLike, *, progress_bar: bool = True) -> ExplainResul
     tasks = report_tasks(meta)
     figure = meta.get("figure", estimation_figure_name(tasks) if tasks else "")
     sections = structure.sections + result.sections
+    if len(tasks) > 1:  # several parameters: both probes (scored here for an older run)
+        path = run / "probe_comparison.csv"
+        if path.is_file():
+            comparison = pd.read_csv(path)
+        else:
+            comparison = compare_probes_for_models(
+                config, tasks, summary, baseline, time_invariant, embedder
+            )
+            atomic_write_text(path, comparison.to_csv(index=False))
+        sections = probe_comparison_lines(comparison, config.probe) + sections
     write_report(run / "report.md", summary, meta, history, figure, extra=sections)
     write_html_report(run / "report.md", run / "report.html")
     return result

@@ -34,6 +34,7 @@ from sb3_hiddenparam.explain import (
     STATELESS_MODEL,
     ExplainResult,
     StructureResult,
+    compare_probes_for_models,
     explain_models,
     structure_models,
 )
@@ -43,6 +44,7 @@ from sb3_hiddenparam.report import (
     estimation_figure_name,
     package_versions,
     plot_estimation,
+    probe_comparison_lines,
     write_html_report,
     write_report,
 )
@@ -201,6 +203,8 @@ class PipelineResult:
     stateless: list[MLPWorldModel] = field(default_factory=list)
     understanding: ExplainResult | None = None
     structure: StructureResult | None = None
+    #: With several parameters: both probes' last-step scores (:func:`compare_probes`).
+    probe_comparison: pd.DataFrame | None = None
 
 
 def run_pipeline(
@@ -276,6 +280,14 @@ def run_pipeline(
         ),
     )
     summary = summarize_estimation(results)
+    comparison = None
+    if len(tasks) > 1:  # several parameters: the other probe on the same trajectories too
+        comparison = timed(
+            "evaluate_other_probe",
+            lambda: compare_probes_for_models(
+                config, tasks, summary, baseline, time_invariant, embedder
+            ),
+        )
     out.mkdir(parents=True, exist_ok=True)
     structure = timed(
         "structure",
@@ -304,6 +316,8 @@ def run_pipeline(
         model.save(out / "models" / STATELESS_MODEL.format(seed=model.seed))
     atomic_write_text(out / "results.csv", summary.to_csv(index=False))
     atomic_write_text(out / "results_per_seed.csv", results.to_csv(index=False))
+    if comparison is not None:
+        atomic_write_text(out / "probe_comparison.csv", comparison.to_csv(index=False))
     history = pd.concat(
         [
             baseline.history_.assign(model="Baseline"),
@@ -342,6 +356,8 @@ def run_pipeline(
         meta["explain_timings_s"] = understanding.timings
     atomic_write_text(out / "config.json", json.dumps(meta, indent=2))
     sections = structure.sections + (understanding.sections if understanding is not None else [])
+    if comparison is not None:
+        sections = probe_comparison_lines(comparison, config.probe) + sections
     write_report(out / "report.md", summary, meta, history, figure, extra=sections)
     write_html_report(out / "report.md", out / "report.html")
     folder.finish()
@@ -358,6 +374,7 @@ def run_pipeline(
         stateless,
         understanding,
         structure,
+        comparison,
     )
 
 

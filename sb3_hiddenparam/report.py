@@ -284,6 +284,62 @@ def _results_lines(
     return lines
 
 
+#: How the report names the probes.
+PROBE_LABELS = {"knn": "kNN", "linear": "linear"}
+
+
+def probe_comparison_lines(table: pd.DataFrame, run_probe: str) -> list[str]:
+    """
+    The report's section on both probes (a run with several parameters): the last step's
+    scores of the run's probe and of the other one, on the same features, labelled and test
+    trajectories, with each probe's floor.
+
+    :param table: from :func:`~sb3_hiddenparam.analysis.probe.compare_probes`
+    :param run_probe: the run's probe (the one of the figures and the tables above)
+    :return: Markdown lines
+    """
+    probes = list(dict.fromkeys(table["probe"]))
+    cells = table.assign(
+        score=[
+            f"{m:.3f} ± {0 if pd.isna(sd) else sd:.3f}"
+            for m, sd in zip(table["mean"], table["std"], strict=True)
+        ],
+        probe=table["probe"].map(PROBE_LABELS),
+    )
+    wide = cells.pivot_table(
+        index=["parameter", "features"],
+        columns="probe",
+        values="score",
+        aggfunc="first",
+        sort=False,
+    )[[PROBE_LABELS[probe] for probe in probes]]
+    floors = (
+        cells.drop_duplicates(["parameter", "probe"])
+        .pivot_table(index="parameter", columns="probe", values="floor", sort=False)
+        .round(3)[[PROBE_LABELS[probe] for probe in probes]]
+    )
+    step = int(table["step"].max())
+    return [
+        "## Both probes",
+        "",
+        f"The same features, labelled and test trajectories scored by both probes at the last "
+        f"step ({step}), mean ± sd over the evaluation seeds; this run's probe is the "
+        f"{PROBE_LABELS[run_probe]}. With several parameters the kNN's neighbours must be close "
+        "in all of them, which few labels rarely are, and the parameter that moves the features "
+        "most chooses them: even perfect features leave it the floor below; the linear probe "
+        "reads each parameter along its own direction (beyond the paper; "
+        "`probe_comparison.csv`).",
+        "",
+        wide.reset_index().to_markdown(index=False),
+        "",
+        "Floor (each probe's score with the true values of every parameter as features, "
+        "`probe_floor`):",
+        "",
+        floors.to_markdown(),
+        "",
+    ]
+
+
 def _resumed_lines(stages: dict[str, str]) -> list[str]:
     """A note on the stages a resumed run took over (none for an uninterrupted run)."""
     taken = [f"{stage} {how}" for stage, how in stages.items() if how in ("resumed", "reused")]

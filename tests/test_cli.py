@@ -361,6 +361,8 @@ def test_quick_run_with_the_linear_probe(tmp_path):
     assert "linear probe (ridge regression" in report and "nearest-neighbour probe" not in report
     assert result.results["value"].between(0, 1).all()
     assert meta["probe_floor"] == {"gravity_scale": 1.0}  # the true values: all read right
+    assert not (tmp_path / "probe_comparison.csv").exists()  # one parameter: one probe
+    assert "## Both probes" not in report and result.probe_comparison is None
 
 
 def test_quick_run_with_two_hidden_parameters(tmp_path):
@@ -384,6 +386,25 @@ def test_quick_run_with_two_hidden_parameters(tmp_path):
         assert (tmp_path / f"maps_{name}.png").is_file()
     assert "## How many hidden parameters" in report and "## Disentanglement" in report
     assert report.count("the probe's best") == 2 and set(meta["probe_floor"]) == set(names)
+    # both probes on the same trajectories, side by side, with their floors
+    both = pd.read_csv(tmp_path / "probe_comparison.csv")
+    assert (
+        set(both["probe"]) == {"knn", "linear"} and list(dict.fromkeys(both["parameter"])) == names
+    )
+    assert len(both) == 2 * 3 * 2 and (both["step"] == QUICK_OVERRIDES["horizon"]).all()
+    knn = both[both["probe"] == "knn"].set_index(["parameter", "features"])["mean"]
+    last = summary[summary["step"] == summary["step"].max()]
+    assert knn.to_dict() == last.set_index(["parameter", "features"])["mean"].to_dict()
+    assert both[both["probe"] == "knn"]["floor"].tolist() == [
+        meta["probe_floor"][name] for name in names for _ in range(3)
+    ]
+    assert "## Both probes" in report and "this run's probe is the kNN" in report
+    assert result.probe_comparison is not None
+    # explain writes the report again; for a run made before the comparison, it scores it
+    (tmp_path / "probe_comparison.csv").unlink()
+    assert main(["explain", str(tmp_path), "--no-progress"]) == 0
+    assert "## Both probes" in (tmp_path / "report.md").read_text()
+    pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "probe_comparison.csv"), both)
     count = pd.read_csv(tmp_path / "count.csv")
     assert list(count["features"]) == list(FEATURE_SETS)
     assert (count["views"] == "episodes").all()  # two episodes of each system

@@ -6,6 +6,7 @@ from sklearn.base import clone
 from sb3_hiddenparam import TimeInvariantWorldModel, TrajectoryDataset, collect_trajectories
 from sb3_hiddenparam.analysis import (
     FEATURE_SETS,
+    compare_probes,
     evaluate_hidden_param_estimation,
     feature_sets,
     knn_scores,
@@ -324,6 +325,57 @@ def test_summarize_synthetic():
     np.testing.assert_allclose(summary["std"], 0.2)
     np.testing.assert_allclose(summary["min"], expected_mean - 0.2)
     np.testing.assert_allclose(summary["max"], expected_mean + 0.2)
+
+
+def _two_parameter_summary(offset):
+    """A summary of two parameters x three feature sets x steps 0-2, values set by hand."""
+    rows = [
+        {
+            "seed": seed,
+            "parameter": p,
+            "features": f,
+            "step": t,
+            "metric": "normalised_mae",
+            "value": offset + 0.1 * i + 0.01 * t + 0.001 * seed,
+        }
+        for seed in (0, 2)
+        for i, (p, f) in enumerate((p, f) for p in ("mass", "friction") for f in FEATURE_SETS)
+        for t in range(3)
+    ]
+    return summarize_estimation(pd.DataFrame(rows))
+
+
+def test_compare_probes_puts_the_last_steps_side_by_side():
+    knn, linear = _two_parameter_summary(0.5), _two_parameter_summary(0.0)
+    floors = {"knn": {"mass": 0.07, "friction": 0.06}, "linear": {"mass": 0.0, "friction": 0.01}}
+    table = compare_probes({"knn": knn, "linear": linear}, floors)
+    assert list(table.columns) == "parameter features step metric probe mean std floor".split()
+    assert list(table["parameter"]) == ["mass"] * 6 + ["friction"] * 6
+    assert list(table["features"]) == [f for f in FEATURE_SETS for _ in range(2)] * 2
+    assert list(table["probe"]) == ["knn", "linear"] * 6 and (table["step"] == 2).all()
+    # the last step's mean over seeds 0 and 2, and the sd of 0.000 and 0.002
+    means = table["mean"].to_numpy()
+    np.testing.assert_allclose(means[0::2] - means[1::2], 0.5)
+    np.testing.assert_allclose(table["mean"][1], 0.02 + 0.001)
+    np.testing.assert_allclose(table["std"], np.std([0.0, 0.002], ddof=1))
+    assert table.set_index(["parameter", "probe"])["floor"].groupby(
+        level=[0, 1]
+    ).first().to_dict() == {
+        ("friction", "knn"): 0.06,
+        ("friction", "linear"): 0.01,
+        ("mass", "knn"): 0.07,
+        ("mass", "linear"): 0.0,
+    }
+
+
+def test_compare_probes_refuses_mismatched_summaries():
+    knn = _two_parameter_summary(0.5)
+    with pytest.raises(ValueError, match=r"floors has no entry for the probes \['linear'\]"):
+        compare_probes({"knn": knn, "linear": knn}, {"knn": {"mass": 0, "friction": 0}})
+    shorter = knn[knn["step"] < 2]
+    floors = {probe: {"mass": 0, "friction": 0} for probe in ("knn", "linear")}
+    with pytest.raises(ValueError, match="the same parameters, feature sets and last step"):
+        compare_probes({"knn": knn, "linear": shorter}, floors)
 
 
 def test_summarize_evaluation(results):

@@ -42,6 +42,7 @@ from sb3_hiddenparam.analysis.maps import (
 from sb3_hiddenparam.analysis.probe import (
     FEATURE_SETS,
     PROBES,
+    compare_probes,
     evaluate_hidden_param_estimation,
     feature_sets,
     knn_scores,
@@ -68,6 +69,7 @@ __all__ = [
     "axis_correlations",
     "chance_snr",
     "check_imagination",
+    "compare_probes",
     "count_for_models",
     "count_hidden_parameters",
     "dci",

@@ -442,6 +442,60 @@ def summarize_estimation(results: pd.DataFrame) -> pd.DataFrame:
     return summary.reset_index(drop=True)
 
 
+#: The columns of :func:`compare_probes`.
+PROBE_COMPARISON_COLUMNS = (
+    "parameter",
+    "features",
+    "step",
+    "metric",
+    "probe",
+    "mean",
+    "std",
+    "floor",
+)
+
+
+def compare_probes(
+    summaries: Mapping[str, pd.DataFrame], floors: Mapping[str, Mapping[str, float]]
+) -> pd.DataFrame:
+    """
+    The last step of several probes' scores on the same features and labels, side by side.
+
+    :param summaries: probe name -> :func:`summarize_estimation` of its results (each from
+        :func:`evaluate_hidden_param_estimation` with the same settings but ``probe``)
+    :param floors: probe name -> its :func:`probe_floor` per parameter
+    :return: one row per (parameter, features, probe): the last step's ``mean`` and ``std``
+        over the evaluation seeds and the probe's ``floor`` (columns
+        :data:`PROBE_COMPARISON_COLUMNS`)
+    :raises ValueError: if a probe has no floor, or the summaries disagree on the parameters,
+        feature sets or last step
+    """
+    missing = sorted(set(summaries) - set(floors))
+    if missing:
+        raise ValueError(f"floors has no entry for the probes {missing}")
+    tables, shapes = [], set()
+    for probe, summary in summaries.items():
+        last = summary[summary["step"] == summary["step"].max()]
+        shapes.add(tuple(zip(last["parameter"], last["features"], last["step"], strict=True)))
+        floor = last["parameter"].map(dict(floors[probe]))
+        tables.append(last.assign(probe=probe, floor=floor)[list(PROBE_COMPARISON_COLUMNS)])
+    if len(shapes) > 1:
+        raise ValueError(
+            "the summaries must hold the same parameters, feature sets and last step for every "
+            f"probe, got {len(shapes)} different ones"
+        )
+    order = {name: i for i, name in enumerate(summaries)}
+    table = pd.concat(tables, ignore_index=True)
+    first = {name: i for i, name in enumerate(dict.fromkeys(table["parameter"]))}
+    features = {name: i for i, name in enumerate(FEATURE_SETS)}
+    table = table.sort_values(
+        ["parameter", "features", "probe"],
+        key=lambda c: c.map({"parameter": first, "features": features, "probe": order}[c.name]),
+        kind="stable",
+    )
+    return table.reset_index(drop=True)
+
+
 def _check_models(baseline: Any, time_invariant: Any, embedder: Any) -> None:
     """Raise unless the three are fitted models and the embedder belongs to ``time_invariant``."""
     for name, model, kind in (

@@ -24,6 +24,7 @@ PAGES = [ROOT / "README.md", *sorted(DOCS.glob("*.md"))]
 REPORT_OUTPUTS = {
     "results.csv",
     "results_per_seed.csv",
+    "probe_comparison.csv",
     "accuracy.png",
     "error.png",
     "estimation.png",
@@ -223,8 +224,9 @@ def test_report_page_lists_every_file_the_pipeline_writes(tmp_path):
             inner = re.findall(r"`(\w+\.\w+)`", row[1])
             documented.update(folder + name for name in inner)
     assert written - documented == set(), "docs/report.md does not list these files"
-    # the other figure names: a continuous parameter's, several parameters' (not this run's)
-    others = {"error.png", "estimation.png", "maps_<parameter>.png"}
+    # the other figure names: a continuous parameter's, several parameters' (not this run's),
+    # and the comparison of the probes that a run with several parameters writes
+    others = {"error.png", "estimation.png", "maps_<parameter>.png", "probe_comparison.csv"}
     assert documented - written <= others, "docs/report.md lists files not written"
 
 

@@ -542,10 +542,34 @@ def _imagination(
     return results["summary"]
 
 
+def run_probe_floor(
+    config: PipelineConfig, tasks: Mapping[str, Any], probe: str | None = None
+) -> dict[str, float]:
+    """
+    :func:`~sb3_hiddenparam.analysis.probe.probe_floor` with a run's labelled and test sizes,
+    k and seed (``config.json``'s ``probe_floor``).
+
+    :param config: the run's settings
+    :param tasks: ``{parameter: task}`` of the run
+    :param probe: the probe (default: the run's)
+    :return: the floor per parameter
+    """
+    floor = probe_floor(
+        tasks,
+        n_labelled=config.n_labelled,
+        n_test=config.n_test,
+        n_neighbors=config.n_neighbors,
+        seed=config.seed,
+        probe=config.probe if probe is None else probe,
+    )
+    return {name: float(value) for name, value in floor.items()}
+
+
 def compare_probes_for_models(
     config: PipelineConfig,
     tasks: Mapping[str, Any],
     summary: pd.DataFrame,
+    floor: Mapping[str, float],
     baseline: TimeInvariantWorldModel,
     time_invariant: TimeInvariantWorldModel,
     embedder: LatentBisimEmbedder,
@@ -557,6 +581,7 @@ def compare_probes_for_models(
     :param config: the run's settings (its ``probe`` is the one that gave ``summary``)
     :param tasks: ``{parameter: task}`` of the run
     :param summary: the run's ``summarize_estimation`` (``results.csv``)
+    :param floor: the run's probe's floor per parameter (:func:`run_probe_floor`)
     :param baseline: the run's baseline world model
     :param time_invariant: its time-invariant world model
     :param embedder: its embedder
@@ -571,16 +596,7 @@ def compare_probes_for_models(
         progress_bar=False,
         **{**config.evaluation_kwargs(), "probe": other},
     )
-    floor_kwargs = {
-        "n_labelled": config.n_labelled,
-        "n_test": config.n_test,
-        "n_neighbors": config.n_neighbors,
-        "seed": config.seed,
-    }
-    floors = {
-        probe: probe_floor(tasks, probe=probe, **floor_kwargs).to_dict()
-        for probe in (config.probe, other)
-    }
+    floors = {config.probe: floor, other: run_probe_floor(config, tasks, other)}
     return compare_probes(
         {config.probe: summary, other: summarize_estimation(other_results)}, floors
     )
@@ -632,8 +648,9 @@ def explain_run(run_dir: PathLike, *, progress_bar: bool = True) -> ExplainResul
         if path.is_file():
             comparison = pd.read_csv(path)
         else:
+            floor = meta.get("probe_floor") or run_probe_floor(config, tasks)
             comparison = compare_probes_for_models(
-                config, tasks, summary, baseline, time_invariant, embedder
+                config, tasks, summary, floor, baseline, time_invariant, embedder
             )
             atomic_write_text(path, comparison.to_csv(index=False))
         sections = probe_comparison_lines(comparison, config.probe) + sections

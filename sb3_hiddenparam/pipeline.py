@@ -15,7 +15,6 @@ import pandas as pd
 from sb3_hiddenparam.analysis.probe import (
     evaluate_hidden_param_estimation,
     parameter_tasks,
-    probe_floor,
     summarize_estimation,
 )
 from sb3_hiddenparam.collect import collect_trajectories
@@ -36,6 +35,7 @@ from sb3_hiddenparam.explain import (
     StructureResult,
     compare_probes_for_models,
     explain_models,
+    run_probe_floor,
     structure_models,
 )
 from sb3_hiddenparam.io import atomic_write_text
@@ -280,12 +280,13 @@ def run_pipeline(
         ),
     )
     summary = summarize_estimation(results)
+    floor = run_probe_floor(config, tasks) if tasks else {}
     comparison = None
     if len(tasks) > 1:  # several parameters: the other probe on the same trajectories too
         comparison = timed(
             "evaluate_other_probe",
             lambda: compare_probes_for_models(
-                config, tasks, summary, baseline, time_invariant, embedder
+                config, tasks, summary, floor, baseline, time_invariant, embedder
             ),
         )
     out.mkdir(parents=True, exist_ok=True)
@@ -340,15 +341,7 @@ def run_pipeline(
         "data": {"n_trajectories": len(data), "mean_length": float(data.lengths.mean())},
     }
     if tasks:
-        floor = probe_floor(
-            tasks,
-            n_labelled=config.n_labelled,
-            n_test=config.n_test,
-            n_neighbors=config.n_neighbors,
-            seed=config.seed,
-            probe=config.probe,
-        )
-        meta["probe_floor"] = {name: float(value) for name, value in floor.items()}
+        meta["probe_floor"] = floor
     if len(tasks) == 1:  # as in runs of 0.1, which had one parameter
         meta["parameter"], meta["task"] = next(iter(tasks.items()))
     meta["structure_timings_s"] = structure.timings

@@ -4,7 +4,11 @@ from gymnasium.envs.registration import register, registry
 
 from gym_hp_envs.headless import default_mujoco_gl
 from gym_hp_envs.hidden_params import HiddenParamPrior
-from gym_hp_envs.observation_metadata import observation_names, observation_units
+from gym_hp_envs.observation_metadata import (
+    observation_names,
+    observation_periods,
+    observation_units,
+)
 
 __version__ = "0.1.0"
 
@@ -13,6 +17,7 @@ __all__ = [
     "HiddenParamPrior",
     "__version__",
     "observation_names",
+    "observation_periods",
     "observation_units",
 ]
 

@@ -5,22 +5,29 @@ The contract, for any Gymnasium env with a 1-D ``Box`` observation space (not on
 - ``metadata["observation_names"]``: a tuple of short, human-readable names, one per entry of
   the observation, all different and non-empty (e.g. ``("position", "velocity")``);
 - ``metadata["observation_units"]`` (optional): a tuple of as many units, strings, ``""``
-  where an entry is unitless or its unit unknown (e.g. ``("m", "m/step")``).
+  where an entry is unitless or its unit unknown (e.g. ``("m", "m/step")``);
+- ``metadata["observation_periods"]`` (optional): a tuple of as many numbers, the period of
+  an entry that wraps around (an angle kept in ``[-period/2, period/2]``: ``2 * pi`` for a yaw
+  in ``[-pi, pi]``), ``0`` for an entry that does not. Two values of a periodic entry are as
+  far apart as their difference wrapped into ``[-period/2, period/2]``, which is how the
+  understanding tools measure errors on it (a heading of ``3.1`` and one of ``-3.1`` are
+  ``0.08`` apart, not ``6.2``).
 
 Gymnasium envs carry a class-level ``metadata`` dict, so an env declares them there; an env
 whose observation depends on its kwargs sets an instance attribute in ``__init__`` instead:
 ``self.metadata = {**type(self).metadata, "observation_names": ...}``.
 
-:func:`observation_names` and :func:`observation_units` read them from an env, a wrapped env
-(Gymnasium wrappers pass their env's ``metadata`` on; one that changes the observation must
-declare its own), a vector env (Gymnasium's ``SyncVectorEnv`` and ``AsyncVectorEnv`` copy
-their sub-env's) or an SB3 ``VecEnv`` (its first sub-env's), check them against the
-observation space and fall back to ``("x0", ..., "x{n-1}")`` and ``""`` where an env declares
-none.
+:func:`observation_names`, :func:`observation_units` and :func:`observation_periods` read
+them from an env, a wrapped env (Gymnasium wrappers pass their env's ``metadata`` on; one
+that changes the observation must declare its own), a vector env (Gymnasium's
+``SyncVectorEnv`` and ``AsyncVectorEnv`` copy their sub-env's) or an SB3 ``VecEnv`` (its
+first sub-env's), check them against the observation space and fall back to
+``("x0", ..., "x{n-1}")``, ``""`` and ``0`` where an env declares none.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -30,9 +37,11 @@ from gymnasium.vector import VectorEnv
 
 __all__ = [
     "OBSERVATION_NAMES_KEY",
+    "OBSERVATION_PERIODS_KEY",
     "OBSERVATION_UNITS_KEY",
     "default_observation_names",
     "observation_names",
+    "observation_periods",
     "observation_units",
 ]
 
@@ -40,6 +49,8 @@ __all__ = [
 OBSERVATION_NAMES_KEY = "observation_names"
 #: The ``metadata`` key of their units.
 OBSERVATION_UNITS_KEY = "observation_units"
+#: The ``metadata`` key of their periods (``0``: not periodic).
+OBSERVATION_PERIODS_KEY = "observation_periods"
 
 
 def default_observation_names(n: int) -> tuple[str, ...]:
@@ -89,26 +100,41 @@ def _size_and_metadata(env: Any) -> tuple[int, Mapping[str, Any], str]:
     return int(space.shape[0]), metadata, owner
 
 
-def _declared(key: str, n: int, metadata: Mapping[str, Any], owner: str) -> tuple[str, ...] | None:
-    """``metadata[key]`` checked: a sequence of ``n`` strings (``None`` if absent).
+def _declared_sequence(
+    key: str, n: int, metadata: Mapping[str, Any], owner: str, items: str
+) -> tuple[Any, ...] | None:
+    """``metadata[key]`` checked to be a list or tuple of ``n`` entries (``None`` if absent).
 
-    :raises ValueError: on a value that is not a list or tuple of ``n`` strings.
+    :raises ValueError: on a value that is not a list or tuple, or not of length ``n`` (the
+        message names the field, the ``items`` it must hold and both lengths).
     """
     value = metadata.get(key)
     if value is None:
         return None
     field = f"{owner}: metadata[{key!r}]"
     if not isinstance(value, (tuple, list)):
-        raise ValueError(f"{field} must be a tuple of strings, got {type(value).__name__}")
+        raise ValueError(f"{field} must be a tuple of {items}, got {type(value).__name__}")
     if len(value) != n:
         raise ValueError(
             f"{field} must have one entry per observation entry: expected {n} (the observation "
             f"space's length), got {len(value)}"
         )
+    return tuple(value)
+
+
+def _declared(key: str, n: int, metadata: Mapping[str, Any], owner: str) -> tuple[str, ...] | None:
+    """``metadata[key]`` checked: a sequence of ``n`` strings (``None`` if absent).
+
+    :raises ValueError: on a value that is not a list or tuple of ``n`` strings.
+    """
+    value = _declared_sequence(key, n, metadata, owner, "strings")
+    if value is None:
+        return None
     bad = [item for item in value if not isinstance(item, str)]
     if bad:
+        field = f"{owner}: metadata[{key!r}]"
         raise ValueError(f"{field} must hold strings, got {bad[0]!r} ({type(bad[0]).__name__})")
-    return tuple(value)
+    return value
 
 
 def observation_names(env: gym.Env | VectorEnv | Any) -> tuple[str, ...]:
@@ -156,3 +182,31 @@ def observation_units(env: gym.Env | VectorEnv | Any) -> tuple[str, ...]:
     n, metadata, owner = _size_and_metadata(env)
     units = _declared(OBSERVATION_UNITS_KEY, n, metadata, owner)
     return ("",) * n if units is None else units
+
+
+def observation_periods(env: gym.Env | VectorEnv | Any) -> tuple[float, ...]:
+    """The periods of the entries of ``env``'s observations (``0.0``: not periodic).
+
+    Reads ``env.metadata["observation_periods"]`` as :func:`observation_names` reads the names:
+    as many numbers as entries, each ``0`` or positive and finite (a periodic entry, e.g. an
+    angle in ``[-pi, pi]`` with period ``2 * pi``).
+
+    :param env: as for :func:`observation_names`.
+    :return: one period per observation entry, floats; all ``0.0`` if ``env`` declares none.
+    :raises ValueError: if the declared periods are not ``n`` numbers that are ``0`` or
+        positive and finite.
+    :raises TypeError: as :func:`observation_names`.
+    """
+    n, metadata, owner = _size_and_metadata(env)
+    value = _declared_sequence(OBSERVATION_PERIODS_KEY, n, metadata, owner, "numbers")
+    if value is None:
+        return (0.0,) * n
+    field = f"{owner}: metadata[{OBSERVATION_PERIODS_KEY!r}]"
+    for i, item in enumerate(value):
+        number = isinstance(item, (int, float)) and not isinstance(item, bool)
+        if not number or not math.isfinite(item) or item < 0:
+            raise ValueError(
+                f"{field} must hold 0 (not periodic) or a positive finite period, got {item!r} "
+                f"at {i}"
+            )
+    return tuple(float(item) for item in value)

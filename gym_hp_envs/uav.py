@@ -15,7 +15,11 @@ from gymnasium.vector.utils import batch_space
 from gym_hp_envs.checks import check_positive_int, check_render_mode, warn_no_render_mode
 from gym_hp_envs.hidden_params import HiddenParamPrior, NextStepAutoreset, hidden_params_option
 from gym_hp_envs.initial_state import initial_state_option
-from gym_hp_envs.observation_metadata import OBSERVATION_NAMES_KEY, OBSERVATION_UNITS_KEY
+from gym_hp_envs.observation_metadata import (
+    OBSERVATION_NAMES_KEY,
+    OBSERVATION_PERIODS_KEY,
+    OBSERVATION_UNITS_KEY,
+)
 from gym_hp_envs.uav_dynamics import (
     DT,
     N_CONSTS,
@@ -25,6 +29,7 @@ from gym_hp_envs.uav_dynamics import (
     UAV_BATTERY,
     observation_bounds,
     observation_labels,
+    observation_periods,
     observations,
     sample_starts,
     simulate,
@@ -161,6 +166,7 @@ class _UAVSetup(UAVRenderingMixin):
             **type(self).metadata,
             OBSERVATION_NAMES_KEY: names,
             OBSERVATION_UNITS_KEY: units,
+            OBSERVATION_PERIODS_KEY: observation_periods(self.visible_param_name),
         }
         self.render_mode = render_mode
         self._params = {}
@@ -252,7 +258,9 @@ class HPUAVEnv(_UAVSetup, Env):
     the remarks in brackets) and the units (`""` for a `-`) are the env's
     `metadata["observation_names"]` and `metadata["observation_units"]`, set per instance
     (those of observation 13 depend on `hidden`; read them with
-    `gym_hp_envs.observation_names(env)` and `observation_units(env)`).
+    `gym_hp_envs.observation_names(env)` and `observation_units(env)`). Roll and yaw are
+    angles that wrap around at ±π (yaw does in flight): `metadata["observation_periods"]`
+    gives them the period 2π (`gym_hp_envs.observation_periods(env)`).
 
     The position bounds are those of the flight area (leaving it ends the episode, and the last
     observation is clipped to them); roll and pitch never reach their bounds (beyond 1 rad is a

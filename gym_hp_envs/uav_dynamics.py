@@ -31,6 +31,7 @@ __all__ = [
     "moments_of_inertia",
     "observation_bounds",
     "observation_labels",
+    "observation_periods",
     "observations",
     "sample_starts",
     "simulate",
@@ -474,6 +475,14 @@ def observation_labels(visible: str | None) -> tuple[tuple[str, ...], tuple[str,
         return STATE_LABELS, STATE_UNITS
     name, unit = PARAM_LABELS[visible]
     return (*STATE_LABELS, name), (*STATE_UNITS, unit)
+
+
+def observation_periods(visible: str | None) -> tuple[float, ...]:
+    """The periods of the observation entries (``metadata["observation_periods"]``): ``2 pi``
+    for roll and yaw (angles in ``[-pi, pi]``; yaw wraps around in flight), ``0`` for the
+    rest; 14 numbers (13 without a visible parameter)."""
+    periods = tuple(2 * math.pi if label in ("roll", "yaw") else 0.0 for label in STATE_LABELS)
+    return periods if visible is None else (*periods, 0.0)
 
 
 def observation_bounds(visible: str | None) -> tuple[np.ndarray, np.ndarray]:

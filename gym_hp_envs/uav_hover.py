@@ -201,7 +201,8 @@ class HPUAVHoverEnv(_HoverTask, HPUAVEnv):
     both hidden (`hidden=("payload_mass", "ambient_temperature")`) there is no observation 13
     (shape `(13,)`). As in HP-UAV-v0, the names (without the remarks in brackets) and the
     units (`""` for a `-`) are the env's `metadata["observation_names"]` and
-    `metadata["observation_units"]`.
+    `metadata["observation_units"]`, and roll and yaw have the period 2π
+    (`metadata["observation_periods"]`).
 
     ## Rewards
 

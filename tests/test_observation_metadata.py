@@ -14,7 +14,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import gym_hp_envs
-from gym_hp_envs import observation_names, observation_units
+from gym_hp_envs import observation_names, observation_periods, observation_units
 from gym_hp_envs.observation_metadata import default_observation_names
 
 
@@ -128,6 +128,38 @@ def test_bad_units_are_rejected(units, message):
     env = with_metadata(observation_units=("", "m", "m"))
     assert observation_units(env) == ("", "m", "m")
     assert observation_names(env) == ("x0", "x1", "x2")
+
+
+def test_declared_periods_are_read_and_checked():
+    assert observation_periods(PlainEnv()) == (0.0, 0.0, 0.0)
+    env = with_metadata(observation_periods=[2 * np.pi, 0, 0.0])  # a list (JSON), ints too
+    assert observation_periods(env) == (2 * np.pi, 0.0, 0.0)
+    assert observation_periods(SyncVectorEnv([lambda: env])) == (2 * np.pi, 0.0, 0.0)
+    for periods, message in [
+        ((1.0, 0.0), r"PlainEnv: metadata\['observation_periods'\] .* expected 3 .*, got 2"),
+        ("abc", r"must be a tuple of numbers, got str"),
+        ((1.0, -1.0, 0.0), r"0 \(not periodic\) or a positive finite period, got -1.0 at 1"),
+        ((1.0, 0.0, float("inf")), r"got inf at 2"),
+        ((True, 0.0, 0.0), r"got True at 0"),
+        ((1.0, "2", 0.0), r"got '2' at 1"),
+    ]:
+        with pytest.raises(ValueError, match=message):
+            observation_periods(with_metadata(observation_periods=periods))
+
+
+@pytest.mark.parametrize("env_id", ["HP-UAV-v0", "HP-UAVHover-v0"])
+@pytest.mark.parametrize("hidden", ["payload_mass", ("payload_mass", "ambient_temperature")])
+def test_the_uav_declares_roll_and_yaw_periodic(env_id, hidden):
+    env = gym.make(env_id, hidden=hidden)
+    names, periods = observation_names(env), observation_periods(env)
+    assert len(periods) == len(names)
+    assert {name for name, p in zip(names, periods, strict=True) if p} == {"roll", "yaw"}
+    assert periods[names.index("yaw")] == pytest.approx(2 * np.pi)
+    # the observation space keeps them in [-period/2, period/2]
+    space = env.observation_space
+    for i in (names.index("roll"), names.index("yaw")):
+        assert space.low[i] == pytest.approx(-np.pi) and space.high[i] == pytest.approx(np.pi)
+    env.close()
 
 
 def test_an_env_made_by_id_is_named_by_its_id():

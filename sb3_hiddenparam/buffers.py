@@ -188,27 +188,34 @@ def dataset_from_buffer(
     if not obs:
         what = "complete episode (from a reset to its end)" if complete_episodes else "episode"
         raise ValueError(f"the {kind} holds no {what} piece with at least {min_length} transitions")
-    if observation_names is None and isinstance(source, BaseAlgorithm):
-        observation_names = _env_observation_names(source, obs_space.shape[0])
+    if isinstance(source, BaseAlgorithm):
+        declared = _env_observation_facts(source, obs_space.shape[0])
+        if declared is not None:
+            names, periods = declared
+            observation_names = names if observation_names is None else observation_names
+            facts = {**facts, "observation_periods": list(periods)}
     return _assemble(
         cls, obs, act, horizon, obs_space, buffer.action_space, facts, metadata, observation_names
     )
 
 
-def _env_observation_names(model: BaseAlgorithm, size: int) -> tuple[str, ...] | None:
-    """The names that the algorithm's env declares for its observation entries (those of its
-    first sub-env, before VecEnv wrappers), if there are ``size`` of them; else ``None``."""
+def _env_observation_facts(
+    model: BaseAlgorithm, size: int
+) -> tuple[tuple[str, ...], tuple[float, ...]] | None:
+    """The names and periods that the algorithm's env declares for its observation entries
+    (those of its first sub-env, before VecEnv wrappers), if there are ``size`` of them; else
+    ``None``."""
     env = model.get_env()
     if env is None:
         return None
     # imported here: gym_hp_envs registers its envs on import, which a buffer needs not do
-    from gym_hp_envs.observation_metadata import observation_names
+    from gym_hp_envs.observation_metadata import observation_names, observation_periods
 
     try:
-        names = observation_names(env)
+        names, periods = observation_names(env), observation_periods(env)
     except (TypeError, ValueError, AttributeError):
         return None  # no 1-D Box observation, or names that do not fit it: the defaults
-    return names if len(names) == size else None
+    return (names, periods) if len(names) == size else None
 
 
 # ---------------------------------------------------------------------- normalisation

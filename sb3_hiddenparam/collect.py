@@ -205,13 +205,16 @@ def _prior_of(envs: gym.vector.VectorEnv) -> dict | None:
     return prior.to_dict() if hasattr(prior, "to_dict") else None
 
 
-def _observation_names_of(envs: gym.vector.VectorEnv) -> tuple[str, ...]:
-    """The names that the env declares for its observation entries (``x0``, ... if none)."""
+def _declared_observation_facts(
+    envs: gym.vector.VectorEnv,
+) -> tuple[tuple[str, ...], tuple[float, ...]]:
+    """The names and periods that the env declares for its observation entries (``x0``, ...
+    and ``0`` if none)."""
     # imported here, not with the module: gym_hp_envs registers its envs on import, which
     # importing sb3_hiddenparam should not do
-    from gym_hp_envs.observation_metadata import observation_names
+    from gym_hp_envs.observation_metadata import observation_names, observation_periods
 
-    return observation_names(envs)
+    return observation_names(envs), observation_periods(envs)
 
 
 def _jsonable(value: Any) -> Any:
@@ -299,7 +302,8 @@ def collect_trajectories(
         does not set them raises :class:`HiddenParamsNotTaken` (a ``ValueError``)
     :return: the dataset, with ``metadata`` recording env id, kwargs, prior, policy and seed,
         and the ``observation_names`` that the env declares (``gym_hp_envs.observation_names``:
-        its ``metadata["observation_names"]``; ``x0``, ``x1``, ... for an env without them)
+        its ``metadata["observation_names"]``; ``x0``, ``x1``, ... for an env without them);
+        ``metadata["observation_periods"]`` holds the periods it declares (0: not periodic)
     """
     if not isinstance(env_id, str) or not env_id:
         raise TypeError(f"env_id must be a registered Gymnasium env id, got {env_id!r}")
@@ -344,7 +348,8 @@ def collect_trajectories(
             raise TypeError(
                 f"{env_id} must have a 1-D Box observation space, got {single_obs_space}"
             )
-        names = _observation_names_of(envs)  # before collecting: bad names raise ValueError
+        # before collecting: bad names or periods raise ValueError
+        names, periods = _declared_observation_facts(envs)
         act = make_policy(policy, single_act_space, hold_probability=hold_probability)
         obs_dim = single_obs_space.shape[0]
         discrete = isinstance(single_act_space, spaces.Discrete)
@@ -425,6 +430,7 @@ def collect_trajectories(
         "hold_probability": hold_probability if policy == "sticky" else None,
         "seed": None if seed is None else int(seed),
         "horizon": int(horizon),
+        "observation_periods": list(periods),
     }
     return TrajectoryDataset(
         observations,

@@ -55,7 +55,12 @@ def test_dqn_replay_buffer_holds_the_stepped_trajectories():
     model = DQN("MlpPolicy", venv, learning_starts=1000, buffer_size=200, seed=0, device="cpu")
     model.learn(40)
     data = TrajectoryDataset.from_buffer(model)
-    assert data.metadata == {"algorithm": "DQN", "source": "replay_buffer"}
+    # the env's observation periods come with its names (none periodic here)
+    assert data.metadata == {
+        "algorithm": "DQN",
+        "source": "replay_buffer",
+        "observation_periods": [0.0, 0.0],
+    }
     assert_same_trajectories(data, stepped(recorder))
     assert data.lengths.sum() == 40
     # an algorithm's env names the observation entries; given names win
@@ -98,7 +103,14 @@ def test_ppo_rollout_buffer_holds_the_stepped_trajectories(env_id):
     model.learn(64)
     assert model.rollout_buffer.generator_ready
     data = TrajectoryDataset.from_buffer(model)
-    assert data.metadata == {"algorithm": "PPO", "source": "rollout_buffer"}
+    assert {key: data.metadata[key] for key in ("algorithm", "source")} == {
+        "algorithm": "PPO",
+        "source": "rollout_buffer",
+    }
+    # the algorithm's env's periods: the UAV's roll and yaw wrap around
+    names, periods = data.observation_names, data.observation_periods
+    periodic = {n for n, p in zip(names, periods, strict=True) if p}
+    assert periodic == (set() if env_id == ENV_ID else {"roll", "yaw"})
     assert_same_trajectories(data, stepped(recorder, last=16, rollout=True))
     if env_id != ENV_ID:
         assert np.abs(model.rollout_buffer.actions).max() > 1.0  # some were clipped

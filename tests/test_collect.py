@@ -194,9 +194,12 @@ def test_metadata(tmp_path):
         "hold_probability": 0.5,
         "seed": 5,
         "horizon": 3,
+        "observation_periods": [0.0, 0.0],
     }
     assert collect(n=4, horizon=3, policy="random").metadata["hold_probability"] is None
     data.save(tmp_path / "data.safetensors")  # JSON-serialisable
+    loaded = TrajectoryDataset.load(tmp_path / "data.safetensors")
+    np.testing.assert_array_equal(loaded.observation_periods, [0.0, 0.0])
 
 
 def test_numpy_integer_arguments_are_saved(tmp_path):

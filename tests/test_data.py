@@ -11,6 +11,7 @@ from gymnasium import spaces
 import gym_hp_envs  # noqa: F401  (registers HP-MountainCar-v0)
 from sb3_hiddenparam import TrajectoryDataset
 from sb3_hiddenparam.common import space_to_dict
+from sb3_hiddenparam.data import check_periods, periodic_difference, wrap_periodic
 from sb3_hiddenparam.io import save_archive
 
 ENV_ID = "HP-MountainCar-v0"
@@ -245,3 +246,40 @@ def test_invalid_arrays_in_archive_are_validated(tmp_path):
     save_archive(tmp_path / "x.safetensors", "TrajectoryDataset", arrays, GOOD_META)
     with pytest.raises(ValueError, match="lengths"):
         TrajectoryDataset.load(tmp_path / "x.safetensors")
+
+
+# ---------------------------------------------------------------- periodic entries
+def test_observation_periods_come_from_the_metadata():
+    np.testing.assert_array_equal(build().observation_periods, [0.0, 0.0])
+    data = build(metadata={"observation_periods": [0.0, 2 * np.pi]})
+    np.testing.assert_array_equal(data.observation_periods, [0.0, 2 * np.pi])
+    with pytest.raises(
+        ValueError, match=r"observation_periods.* expected shape \(2,\), got \(3,\)"
+    ):
+        _ = build(metadata={"observation_periods": [0.0, 1.0, 1.0]}).observation_periods
+    with pytest.raises(ValueError, match=r"positive finite period, got -1.0 at 0"):
+        _ = build(metadata={"observation_periods": [-1.0, 1.0]}).observation_periods
+    with pytest.raises(ValueError, match=r"must be 2 numbers, got"):
+        check_periods(["a", "b"], 2)
+
+
+def test_periodic_difference_takes_the_shorter_way_round():
+    periods = np.array([0.0, 2 * np.pi])
+    a = np.array([[3.1, 3.1], [0.5, -0.2]])
+    b = np.array([[-3.1, -3.1], [0.0, 0.3]])
+    diff = periodic_difference(a, b, periods)
+    np.testing.assert_allclose(diff, [[6.2, 6.2 - 2 * np.pi], [0.5, -0.5]])
+    # it broadcasts, and leaves its inputs alone
+    np.testing.assert_allclose(periodic_difference(a, b[0], periods)[1], [3.6, 2.9])
+    assert a[0, 1] == 3.1
+
+
+def test_wrap_periodic_keeps_periodic_entries_in_their_range():
+    periods = np.array([0.0, 2 * np.pi])
+    x = np.array([[4.0, 4.0], [-7.0, -7.0], [1.0, 1.0]], dtype=np.float32)
+    wrapped = wrap_periodic(x, periods)
+    assert wrapped.dtype == np.float32
+    np.testing.assert_allclose(wrapped[:, 0], x[:, 0])
+    np.testing.assert_allclose(wrapped[:, 1], [4.0 - 2 * np.pi, -7.0 + 2 * np.pi, 1.0], rtol=1e-6)
+    assert np.all((wrapped[:, 1] >= -np.pi) & (wrapped[:, 1] < np.pi))
+    np.testing.assert_array_equal(x[:, 1], [4.0, -7.0, 1.0])  # not in place

@@ -64,11 +64,12 @@ def with_parameters(data: Any) -> Any:
 def normalised_errors(model: Any, data: Any, delta_std: np.ndarray) -> np.ndarray:
     """Per state variable, the mean absolute one-step error over the valid transitions, in
     units of ``delta_std`` (the first ``len(delta_std)`` entries; appended parameters left
-    out)."""
+    out; an entry that never changes, ``delta_std`` 0, has no error and keeps it 0)."""
     from sb3_hiddenparam.analysis.state_effects import prediction_errors
+    from sb3_hiddenparam.common import change_divisor
 
     errors = prediction_errors(model, data)[..., : delta_std.size]
-    return np.nanmean(errors.reshape(-1, delta_std.size), axis=0) / delta_std
+    return np.nanmean(errors.reshape(-1, delta_std.size), axis=0) / change_divisor(delta_std)
 
 
 def training_and_held_out(name: str, seed: int, quick: bool) -> tuple[Any, Any, Any]:

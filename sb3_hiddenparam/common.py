@@ -246,3 +246,14 @@ def check_spaces(observation_space: spaces.Space, action_space: spaces.Space) ->
             raise TypeError(f"action_space must be a 1-D Box or a Discrete, got {action_space}")
     elif not isinstance(action_space, spaces.Discrete):
         raise TypeError(f"action_space must be a 1-D Box or a Discrete, got {action_space}")
+
+
+def change_divisor(delta_std: np.ndarray) -> np.ndarray:
+    """
+    What normalised state changes are divided by: ``delta_std_``, with 1 where it is 0 (an
+    entry whose change never varied; the model's predicted change there is ``delta_mean_``).
+
+    :param delta_std: a world model's ``delta_std_``
+    :return: float32, the same shape
+    """
+    return np.where(delta_std > 0, delta_std, 1.0).astype(np.float32)

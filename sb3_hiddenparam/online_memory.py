@@ -9,7 +9,7 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 
-from sb3_hiddenparam.common import as_float_array, check_int
+from sb3_hiddenparam.common import as_float_array, change_divisor, check_int
 from sb3_hiddenparam.torch_layers import WorldModelNetwork
 
 
@@ -294,8 +294,9 @@ class OnlineMemoryMixin:
         return next_obs
 
     def _normalisation_tensors(self) -> tuple[th.Tensor, th.Tensor, th.Tensor, th.Tensor]:
-        """``obs_mean_``, ``obs_std_``, ``delta_mean_``, ``delta_std_`` as tensors on the
-        device, built once and kept while those arrays and the device stay the same."""
+        """``obs_mean_``, ``obs_std_``, ``delta_mean_`` and the divisor of the state changes
+        (:func:`~sb3_hiddenparam.common.change_divisor`) as tensors on the device, built
+        once and kept while those arrays and the device stay the same."""
         arrays = (self.obs_mean_, self.obs_std_, self.delta_mean_, self.delta_std_)
         cache = self.__dict__.get("_normalisation_cache")
         if (
@@ -303,7 +304,9 @@ class OnlineMemoryMixin:
             or cache[1] != self.device
             or any(a is not b for a, b in zip(cache[0], arrays, strict=True))
         ):
-            mean, std, d_mean, d_std = (th.as_tensor(a, device=self.device) for a in arrays)
+            assert self.delta_std_ is not None  # the callers check that the model is fitted
+            divisors = (*arrays[:3], change_divisor(self.delta_std_))
+            mean, std, d_mean, d_std = (th.as_tensor(a, device=self.device) for a in divisors)
             tensors = (mean, std, d_mean, d_std)
             cache = (arrays, self.device, tensors)
             self._normalisation_cache = cache

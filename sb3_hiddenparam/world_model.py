@@ -17,6 +17,7 @@ from sb3_hiddenparam.buffers import BufferSource, as_trajectory_dataset
 from sb3_hiddenparam.checkpoint import NORMALISATION, FitState, load_checkpoint, save_checkpoint
 from sb3_hiddenparam.common import (
     as_float_array,
+    change_divisor,
     check_bool,
     check_choice,
     check_float,
@@ -70,7 +71,12 @@ def check_trajectory_data(
 def fit_transition_normalisation(data: TrajectoryDataset) -> dict[str, np.ndarray]:
     """
     The normalisation of a world model: mean and standard deviation of the observations and
-    of the state changes over the valid transitions (a constant entry gets std 1).
+    of the state changes over the valid transitions. An observation entry that is constant
+    gets ``obs_std_`` 1; an entry whose change is the same on every transition (a visible
+    parameter, a goal: constant within each trajectory) gets ``delta_std_`` 0, so that the
+    model predicts exactly that change for it (``delta_mean_``, 0 for a constant within a
+    trajectory) instead of a drift its decoder never learned to avoid; the targets are divided
+    by :func:`~sb3_hiddenparam.common.change_divisor` (1 for those entries).
 
     :param data: the training trajectories
     :return: ``NORMALISATION`` attribute name -> float32 array (obs_dim,)
@@ -79,15 +85,15 @@ def fit_transition_normalisation(data: TrajectoryDataset) -> dict[str, np.ndarra
     obs = data.observations[:, :-1][mask].astype(np.float64)
     delta = (data.observations[:, 1:] - data.observations[:, :-1])[mask].astype(np.float64)
 
-    def std(x: np.ndarray) -> np.ndarray:
+    def std(x: np.ndarray, constant: float) -> np.ndarray:
         s = x.std(axis=0)
-        return np.where(s > 1e-8, s, 1.0)
+        return np.where(s > 1e-8, s, constant)
 
     return {
         "obs_mean_": obs.mean(axis=0).astype(np.float32),
-        "obs_std_": std(obs).astype(np.float32),
+        "obs_std_": std(obs, 1.0).astype(np.float32),
         "delta_mean_": delta.mean(axis=0).astype(np.float32),
-        "delta_std_": std(delta).astype(np.float32),
+        "delta_std_": std(delta, 0.0).astype(np.float32),
     }
 
 
@@ -118,7 +124,8 @@ def transition_tensors(
     return {
         "obs": (obs[:, :-1] - stat("obs_mean_")) / stat("obs_std_"),
         "act": act,
-        "delta": (delta - stat("delta_mean_")) / stat("delta_std_"),
+        "delta": (delta - stat("delta_mean_"))
+        / th.as_tensor(change_divisor(normalisation["delta_std_"]), device=device),
         "lengths": th.as_tensor(data.lengths, device=device),
     }
 

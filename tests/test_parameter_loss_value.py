@@ -38,7 +38,11 @@ def test_quick_mode_writes_the_table(tmp_path):
     table = pd.read_csv(tmp_path / "loss_value.csv")
     assert list(table.variable)[-1] == "all" and len(table) == 11
     assert {"stateless", "oracle", "time_invariant", "oracle_gain", "memory_gain"} <= set(table)
-    assert (table[["stateless", "oracle", "time_invariant"]] > 0).all().all()
+    errors = table.set_index("variable")[["stateless", "oracle", "time_invariant"]]
+    # the goal never changes within an episode: every model predicts it exactly
+    goal = ["goal x", "goal y"]
+    assert (errors.loc[goal] == 0).all().all()
+    assert (errors.drop(index=goal) > 0).all().all()
     bad = subprocess.run(
         [sys.executable, str(SCRIPT), "--configs", "moon_car"],
         capture_output=True,

@@ -273,3 +273,31 @@ def test_box_action_env(pendulum_data, wm_kwargs, tmp_path):
     model.save(tmp_path / "model.safetensors")
     loaded = TimeInvariantWorldModel.load(tmp_path / "model.safetensors")
     np.testing.assert_array_equal(loaded.memory(pendulum_data), memory)
+
+
+# ---------------------------------------------------------------- entries that never change
+def test_an_entry_constant_within_trajectories_is_predicted_to_stay(wm_kwargs):
+    """HP-UAV-v0's visible parameter (observation 13) varies between trajectories and never
+    within one: its state change has no spread (``delta_std_`` 0), so both world models
+    predict it unchanged, exactly, instead of a drift (the decoder's small error there used to
+    be scaled by 1 and added at every imagined step)."""
+    from sb3_hiddenparam.mlp_world_model import MLPWorldModel
+
+    data = collect_trajectories("HP-UAV-v0", 12, 20, seed=4, progress_bar=False)
+    assert np.ptp(data.observations[:, 0, 13]) > 0  # it varies between trajectories
+    stateful = TimeInvariantWorldModel(
+        data.observation_space, data.action_space, **{**wm_kwargs, "n_epochs": 1}
+    ).fit(data)
+    stateless = MLPWorldModel(
+        data.observation_space, data.action_space, decoder_sizes=(16,), n_epochs=1,
+        progress_bar=False,
+    ).fit(data)  # fmt: skip
+    for model in (stateful, stateless):
+        assert model.delta_std_[13] == 0.0 and (model.delta_std_[:13] > 0).all()
+    obs, act = data.observations[:, :5], data.actions[:, :5]
+    memory = stateful.memory(data)[:, :5]
+    np.testing.assert_array_equal(stateful.predict(obs, act, memory)[..., 13], obs[..., 13])
+    np.testing.assert_array_equal(stateless.predict(obs, act)[..., 13], obs[..., 13])
+    imagined = stateful.imagine(obs[:, 0], act, memory[:, -1])
+    np.testing.assert_array_equal(imagined[..., 13], np.repeat(obs[:, :1, 13], 6, axis=1))
+    assert np.abs(imagined[:, -1, :13] - obs[:, 0, :13]).max() > 0  # the rest does move

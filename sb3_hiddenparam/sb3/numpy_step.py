@@ -10,6 +10,7 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 
+from sb3_hiddenparam.common import change_divisor
 from sb3_hiddenparam.embedding import LatentBisimEmbedder
 from sb3_hiddenparam.world_model import TimeInvariantWorldModel
 
@@ -87,7 +88,7 @@ class NumpyMemoryStep:
         self.obs_mean = world_model.obs_mean_.astype(np.float32)
         self.obs_inv_std = (1.0 / world_model.obs_std_).astype(np.float32)
         self.delta_mean = world_model.delta_mean_.astype(np.float32)
-        self.delta_inv_std = (1.0 / world_model.delta_std_).astype(np.float32)
+        self.delta_inv_std = (1.0 / change_divisor(world_model.delta_std_)).astype(np.float32)
         space = world_model.action_space
         self.discrete_n = int(space.n) if isinstance(space, spaces.Discrete) else None
         self.discrete_start = int(space.start) if isinstance(space, spaces.Discrete) else 0

@@ -174,3 +174,51 @@ def test_check_imagination_tables(ti_model, hp_data):
         check_imagination(ti_model, hp_data, hp_data, variable="speed", n_draws=1)
     with pytest.raises(ValueError, match="no held-out trajectory lasts horizon=50"):
         check_imagination(ti_model, hp_data, hp_data, variable="velocity", horizon=50)
+
+
+# ---------------------------------------------------------------- periodic entries
+@pytest.fixture(scope="module")
+def uav_data_and_model(wm_kwargs):
+    from sb3_hiddenparam import TimeInvariantWorldModel
+
+    data = collect_trajectories("HP-UAV-v0", 16, 12, seed=6, progress_bar=False)
+    model = TimeInvariantWorldModel(
+        data.observation_space, data.action_space, **{**wm_kwargs, "n_epochs": 1}
+    ).fit(data)
+    return data, model
+
+
+def test_imagined_headings_are_wrapped_and_compared_the_short_way(uav_data_and_model):
+    """HP-UAV-v0's yaw wraps around at ±π (``metadata["observation_periods"]``): imagined
+    trajectories are wrapped as the env wraps its observations, and errors on it are the
+    shorter way round."""
+    from sb3_hiddenparam.data import periodic_difference, wrap_periodic
+
+    data, model = uav_data_and_model
+    periods = data.observation_periods
+    yaw = data.observation_names.index("yaw")
+    assert periods[yaw] == pytest.approx(2 * np.pi)
+    obs = data.observations[0, 0].copy()
+    obs[yaw] = np.pi - 1e-3  # about to wrap
+    act = data.actions[0, :6]
+    frame = imagine_for_values(model, data, obs, act, run_real=False)
+    imagined = frame.pivot_table(index=["value", "step"], columns="variable", values="imagined")
+    _, memories = memories_by_value(model, data)
+    raw = model.imagine(
+        np.broadcast_to(obs, (5, model.obs_dim)), np.broadcast_to(act, (5, 6, 4)), memories
+    )
+    expected = wrap_periodic(raw, periods)[..., yaw].reshape(-1)
+    np.testing.assert_allclose(imagined["yaw"].to_numpy(), expected, rtol=1e-6)
+    assert np.all(np.abs(imagined["yaw"].to_numpy()) <= np.pi)
+
+    results = check_imagination(model, data, data, variable="battery", n_draws=2, horizon=4)
+    first, draw = results["pairs"].iloc[0], results["draws"].iloc[0]
+    i, t0 = int(draw["trajectory"]), int(draw["start_step"])
+    obs, act = data.observations[i, t0], data.actions[i, t0 : t0 + 4]
+    runs = [
+        real_rollout("HP-UAV-v0", obs, act, {"payload_mass": first[key]})[0]
+        for key in ("value", "farthest_value")
+    ]
+    gap = periodic_difference(runs[0][1:], runs[1][1:], periods)
+    expected = (np.abs(gap) / model.obs_std_).mean()
+    assert first["real_separation"] == pytest.approx(expected, rel=1e-6)

@@ -13,7 +13,12 @@ from matplotlib.figure import Figure
 
 from sb3_hiddenparam.analysis.probe import parameter_task
 from sb3_hiddenparam.common import check_bool, check_int
-from sb3_hiddenparam.data import TrajectoryDataset
+from sb3_hiddenparam.data import (
+    TrajectoryDataset,
+    check_periods,
+    periodic_difference,
+    wrap_periodic,
+)
 from sb3_hiddenparam.world_model import TimeInvariantWorldModel
 
 __all__ = [
@@ -139,6 +144,11 @@ def memories_by_value(
             rows = np.argsort(np.abs(labels - value), kind="stable")[:n_neighbors]
         out[i] = memory[rows].mean(axis=0)
     return vals, out
+
+
+def _periods(data: TrajectoryDataset, obs_dim: int) -> np.ndarray:
+    """The data's observation periods, checked against the model's observation size."""
+    return check_periods(data.observation_periods, obs_dim, "data.observation_periods")
 
 
 def _observation_names(data: TrajectoryDataset | None, obs_dim: int) -> tuple[str, ...]:
@@ -292,7 +302,8 @@ def imagine_for_values(
     :param env_kwargs: its kwargs (default: ``data.metadata["env_kwargs"]``)
     :param variables: the observation names to keep (default: all)
     :return: long DataFrame with columns ``value``, ``step`` (0 to T), ``variable``,
-        ``imagined``, and with ``run_real`` also ``real`` and ``real_length`` (the real
+        ``imagined`` (periodic entries, ``data.observation_periods``, wrapped into the range
+        the env keeps them in), and with ``run_real``  also ``real`` and ``real_length`` (the real
         episode's steps; past them ``real`` holds the last observation)
     :raises ValueError: on unknown variables, actions that do not fit the action space, or
         values outside the labelled range (see :func:`memories_by_value`)
@@ -321,6 +332,7 @@ def imagine_for_values(
         np.broadcast_to(act, (v, *act.shape)),
         memories,
     )
+    imagined = wrap_periodic(imagined, _periods(data, model.obs_dim))
     frame = _long_frame(vals, imagined, names, "imagined")
     if run_real:
         env_id = env_id or data.metadata.get("env_id")
@@ -376,7 +388,8 @@ def check_imagination(
     - the error of an imagined trajectory against a real one is the mean, over the steps
       1 to ``horizon`` and over the observation entries, of ``|imagined - real| / obs_std_``
       (the model's per-entry normalisation, so that entries in different units weigh alike;
-      the L1 of the model's training loss);
+      an L1 distance, as the model's training loss), where the difference of a periodic
+      entry (``labelled.observation_periods``, e.g. a heading) is the shorter way round;
     - ``matching_error`` uses the memory of ``v`` itself, ``farthest_error`` the memory of the
       value farthest from ``v`` in the sweep (of two as far, the lower one; so for the middle
       of three values the lowest); ``matching_closer`` says whether the first is
@@ -436,6 +449,7 @@ def check_imagination(
         )
     farthest = np.argmax(np.abs(vals[None, :] - vals[:, None]), axis=1)
     std = np.asarray(model.obs_std_, dtype=np.float64)
+    periods = _periods(labelled, model.obs_dim)
     rng = np.random.default_rng(seed)
     v = vals.size
     pair_rows: list[dict[str, Any]] = []
@@ -451,17 +465,20 @@ def check_imagination(
             np.broadcast_to(act, (v, *act.shape)),
             memories,
         ).astype(np.float64)
+        imagined = wrap_periodic(imagined, periods)
         real = np.empty_like(imagined)
         lengths = np.empty(v, dtype=np.int64)
         for j, value in enumerate(vals):
             r, lengths[j] = real_rollout(env_id, obs, act, {name: float(value)}, env_kwargs=kwargs)
             real[j] = r
         # error[j, k, t]: real with value j against imagined with memory k, at step t
-        error = (np.abs(imagined[None, :, 1:] - real[:, None, 1:]) / std).mean(axis=3)
+        gap = periodic_difference(imagined[None, :, 1:], real[:, None, 1:], periods)
+        error = (np.abs(gap) / std).mean(axis=3)
         for j in range(v):
             k = int(farthest[j])
             m, f = float(error[j, j].mean()), float(error[j, k].mean())
-            separation = float((np.abs(real[j, 1:] - real[k, 1:]) / std).mean())
+            real_gap = periodic_difference(real[j, 1:], real[k, 1:], periods)
+            separation = float((np.abs(real_gap) / std).mean())
             step_errors[0] += error[j, j]
             step_errors[1] += error[j, k]
             pair_rows.append(

@@ -42,7 +42,7 @@ from scipy import stats
 from sb3_hiddenparam.analysis.probe import parameter_task, training_policy
 from sb3_hiddenparam.collect import DEFAULT_HOLD_PROBABILITY, collect_trajectories
 from sb3_hiddenparam.common import check_int
-from sb3_hiddenparam.data import DATA_FACTS, TrajectoryDataset
+from sb3_hiddenparam.data import DATA_FACTS, TrajectoryDataset, periodic_difference
 from sb3_hiddenparam.io import save_figure
 from sb3_hiddenparam.mlp_world_model import MLPWorldModel
 from sb3_hiddenparam.world_model import TimeInvariantWorldModel
@@ -67,7 +67,9 @@ def prediction_errors(
     model: TimeInvariantWorldModel | MLPWorldModel, data: TrajectoryDataset
 ) -> np.ndarray:
     """
-    Absolute one-step prediction errors of every transition.
+    Absolute one-step prediction errors of every transition (of a periodic entry,
+    ``data.observation_periods``, the shorter way round: a heading predicted at ``pi - 0.01``
+    that wrapped round to ``-pi + 0.01`` is ``0.02`` off).
 
     :param model: a fitted stateful or stateless world model
     :param data: trajectories
@@ -85,7 +87,7 @@ def prediction_errors(
         predicted = model.predict(obs[:, :t], data.actions, memory)
     else:
         predicted = model.predict(obs[:, :t], data.actions)
-    errors = np.abs(predicted.astype(np.float64) - obs[:, 1:])
+    errors = np.abs(periodic_difference(predicted, obs[:, 1:], data.observation_periods))
     errors[~data.transition_mask] = np.nan
     return errors
 

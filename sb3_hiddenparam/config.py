@@ -7,7 +7,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from sb3_hiddenparam.analysis.probe import PROBES
+from sb3_hiddenparam.analysis.probe import PROBE_CHOICES
 from sb3_hiddenparam.collect import DEFAULT_HOLD_PROBABILITY, DEFAULT_POLICY
 from sb3_hiddenparam.common import check_choice, check_float, check_int, check_sizes
 
@@ -44,9 +44,13 @@ class PipelineConfig:
     :param n_labelled: labelled trajectories per evaluation seed (the paper: 30)
     :param n_test: test trajectories per evaluation seed (the paper: 100)
     :param n_neighbors: k of the kNN probe
-    :param probe: ``"knn"``, the paper's probe, or ``"linear"`` (ridge regression on the same
+    :param probe: ``"auto"`` (the default: the paper's kNN for an env with one hidden
+        parameter, the linear probe for several, see
+        :func:`~sb3_hiddenparam.analysis.probe.resolve_probe`; the run records the one it
+        used), ``"knn"``, the paper's probe, or ``"linear"`` (ridge regression on the same
         labels, rounded to the nearest value for a discrete parameter; beyond the paper: with
-        several parameters the kNN weighs them by how far each moves the features)
+        several parameters the kNN weighs them by how far each moves the features, and cannot
+        do better than 0.069 for each of two uniform ones with 30 labels)
     :param n_stateless_seeds: stateless (MLP) world models, one per seed, for the state-effect
         table (0: no understanding stage: no state effects, imagined trajectories or maps)
     :param n_effect_trajectories: held-out trajectories of the state-effect table
@@ -76,7 +80,7 @@ class PipelineConfig:
     n_labelled: int = 30
     n_test: int = 100
     n_neighbors: int = 5
-    probe: str = "knn"
+    probe: str = "auto"
     n_stateless_seeds: int = 3
     n_effect_trajectories: int = 500
     map_method: str = "tsne"
@@ -109,7 +113,7 @@ class PipelineConfig:
             check_int(getattr(self, size), name(size), low=low)
         check_choice(self.policy, name("policy"), ("random", "sticky"))
         check_choice(self.map_method, name("map_method"), ("tsne", "umap"))
-        check_choice(self.probe, name("probe"), PROBES)
+        check_choice(self.probe, name("probe"), PROBE_CHOICES)
         check_float(
             self.hold_probability, name("hold_probability"), low=0.0, high=1.0, high_open=True
         )

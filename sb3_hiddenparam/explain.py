@@ -36,6 +36,7 @@ from sb3_hiddenparam.analysis.probe import (
     feature_sets,
     parameter_task,
     probe_floor,
+    resolve_probe,
     summarize_estimation,
 )
 from sb3_hiddenparam.analysis.state_effects import (
@@ -587,7 +588,8 @@ def compare_probes_for_models(
     :param embedder: its embedder
     :return: the comparison table (``probe_comparison.csv``)
     """
-    other = next(probe for probe in PROBES if probe != config.probe)
+    used = resolve_probe(config.probe, len(tasks))
+    other = next(probe for probe in PROBES if probe != used)
     other_results = evaluate_hidden_param_estimation(
         config.env_id,
         baseline,
@@ -596,10 +598,8 @@ def compare_probes_for_models(
         progress_bar=False,
         **{**config.evaluation_kwargs(), "probe": other},
     )
-    floors = {config.probe: floor, other: run_probe_floor(config, tasks, other)}
-    return compare_probes(
-        {config.probe: summary, other: summarize_estimation(other_results)}, floors
-    )
+    floors = {used: floor, other: run_probe_floor(config, tasks, other)}
+    return compare_probes({used: summary, other: summarize_estimation(other_results)}, floors)
 
 
 def explain_run(run_dir: PathLike, *, progress_bar: bool = True) -> ExplainResult:

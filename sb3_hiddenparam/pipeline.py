@@ -6,7 +6,7 @@ from __future__ import annotations
 import contextlib
 import json
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -15,6 +15,7 @@ import pandas as pd
 from sb3_hiddenparam.analysis.probe import (
     evaluate_hidden_param_estimation,
     parameter_tasks,
+    resolve_probe,
     summarize_estimation,
 )
 from sb3_hiddenparam.collect import collect_trajectories
@@ -260,6 +261,8 @@ def run_pipeline(
 
     data = timed("collect", lambda: _training_data(config, folder, resuming, stages, progress_bar))
     tasks = parameter_tasks(data.metadata.get("hidden_param_prior"), data.hidden_params.columns)
+    # "auto" becomes the probe it stands for here: the report, config.json and explain see it
+    config = replace(config, probe=resolve_probe(config.probe, len(data.hidden_params.columns)))
     baseline, time_invariant, stateless = timed(
         "fit_world_models",
         lambda: _world_models(config, data, folder, stages, progress_bar, checkpoint_every),

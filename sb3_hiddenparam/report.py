@@ -236,9 +236,16 @@ def _results_lines(
             "",
         ]
     linear = config.get("probe", "knn") == "linear"
+    several = len(tasks) > 1
     probe = (
         "linear probe (ridge regression, rounded to the nearest value for a discrete parameter; "
-        "not the paper's)"
+        "not the paper's"
+        + (
+            ": the default with several parameters, where the paper's kNN cannot read each "
+            "one from 30 labels, see 'Both probes')"
+            if several
+            else ")"
+        )
         if linear
         else f"k={config['n_neighbors']} nearest-neighbour probe"
     ) + (
@@ -246,7 +253,6 @@ def _results_lines(
         f"sd over {config['n_eval_seeds']} evaluation seeds, each with fresh trajectories"
     )
     names = ", ".join(f"**{name}** ({task['kind']})" for name, task in tasks.items())
-    several = len(tasks) > 1
     lines = [
         f"Hidden parameter{'s' if several else ''} {names}; accuracy (discrete) or "
         f"normalised MAE (continuous) of a {probe}."

@@ -62,7 +62,7 @@ CONFIG_OTHERS = [
     ("decoder_sizes", 64, TypeError, r"PipelineConfig\.decoder_sizes must be a sequence of lay"),
     ("learning_rate", 0.0, ValueError, r"PipelineConfig\.learning_rate must be a finite number"),
     ("n_labelled", 4, ValueError, r"PipelineConfig\.n_labelled must be >= n_neighbors \(5\)"),
-    ("probe", "ridge", ValueError, r"PipelineConfig\.probe must be one of \('knn', 'linear'\)"),
+    ("probe", "ridge", ValueError, r"PipelineConfig\.probe must be one of \('knn', 'lin"),
 ]
 for field, value, error, message in CONFIG_OTHERS:
     if field == "env_id":

@@ -392,13 +392,20 @@ def test_quick_run_with_two_hidden_parameters(tmp_path):
         set(both["probe"]) == {"knn", "linear"} and list(dict.fromkeys(both["parameter"])) == names
     )
     assert len(both) == 2 * 3 * 2 and (both["step"] == QUICK_OVERRIDES["horizon"]).all()
-    knn = both[both["probe"] == "knn"].set_index(["parameter", "features"])["mean"]
+    # with several parameters the default probe ("auto") is the linear one; the kNN beside it
+    assert meta["config"]["probe"] == "linear"
+    linear = both[both["probe"] == "linear"].set_index(["parameter", "features"])["mean"]
     last = summary[summary["step"] == summary["step"].max()]
-    assert knn.to_dict() == last.set_index(["parameter", "features"])["mean"].to_dict()
-    assert both[both["probe"] == "knn"]["floor"].tolist() == [
+    assert linear.to_dict() == last.set_index(["parameter", "features"])["mean"].to_dict()
+    assert both[both["probe"] == "linear"]["floor"].tolist() == [
         meta["probe_floor"][name] for name in names for _ in range(3)
     ]
-    assert "## Both probes" in report and "this run's probe is the kNN" in report
+    knn_floor = both[both["probe"] == "knn"]["floor"]
+    assert (knn_floor > 0.05).all() and (
+        knn_floor > both[both["probe"] == "linear"]["floor"].max()
+    ).all()
+    assert "## Both probes" in report and "this run's probe is the linear" in report
+    assert "the default with several parameters" in report
     assert result.probe_comparison is not None
     # explain writes the report again; for a run made before the comparison, it scores it
     (tmp_path / "probe_comparison.csv").unlink()

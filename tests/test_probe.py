@@ -14,6 +14,7 @@ from sb3_hiddenparam.analysis import (
     parameter_task,
     probe_floor,
     probe_scores,
+    resolve_probe,
     summarize_estimation,
     training_policy,
 )
@@ -220,6 +221,24 @@ def test_evaluate_with_the_linear_probe(baseline_model, ti_model, embedder, resu
         evaluate_hidden_param_estimation(
             ENV_ID, baseline_model, ti_model, embedder, horizon=5, probe="ridge"
         )
+
+
+def test_auto_is_the_knn_for_one_parameter_and_the_linear_probe_for_several(
+    baseline_model, ti_model, embedder, results
+):
+    assert [resolve_probe("auto", n) for n in (0, 1, 2, 3)] == ["knn", "knn", "linear", "linear"]
+    assert resolve_probe("knn", 2) == "knn" and resolve_probe("linear", 1) == "linear"
+    with pytest.raises(ValueError, match=r"probe must be one of \('knn', 'linear', 'auto'\)"):
+        resolve_probe("ridge", 1)
+    auto = evaluate_hidden_param_estimation(
+        ENV_ID, baseline_model, ti_model, embedder, probe="auto", progress_bar=False,
+        **SMALL_EVALUATION,
+    )  # fmt: skip
+    pd.testing.assert_frame_equal(auto, results)  # the mountain car has one parameter
+    two = {name: {"kind": "regression", "low": 0.0, "high": 1.0} for name in ("a", "b")}
+    pd.testing.assert_series_equal(
+        probe_floor(two, n_draws=3, probe="auto"), probe_floor(two, n_draws=3, probe="linear")
+    )
 
 
 def test_evaluate_continuous_prior(baseline_model, ti_model, embedder):

@@ -41,6 +41,7 @@ from sb3_hiddenparam.analysis.maps import (
 )
 from sb3_hiddenparam.analysis.probe import (
     FEATURE_SETS,
+    PROBE_CHOICES,
     PROBES,
     compare_probes,
     evaluate_hidden_param_estimation,
@@ -51,6 +52,7 @@ from sb3_hiddenparam.analysis.probe import (
     parameter_tasks,
     probe_floor,
     probe_scores,
+    resolve_probe,
     summarize_estimation,
     training_policy,
 )
@@ -61,6 +63,7 @@ __all__ = [
     "MAP_METHODS",
     "MAP_STEPS",
     "PROBES",
+    "PROBE_CHOICES",
     "AxisFit",
     "AxisMatch",
     "DCIResult",
@@ -94,6 +97,7 @@ __all__ = [
     "probe_floor",
     "probe_scores",
     "real_rollout",
+    "resolve_probe",
     "signal_directions",
     "signal_sources",
     "split_views",

@@ -35,6 +35,30 @@ KNN_METRICS = {
 #: The probes of :func:`evaluate_hidden_param_estimation`: the paper's k nearest neighbours,
 #: and a linear one (ridge regression; for a discrete parameter rounded to its nearest value).
 PROBES = ("knn", "linear")
+#: The probe settings a run takes: a probe, or ``"auto"`` (:func:`resolve_probe`).
+PROBE_CHOICES = (*PROBES, "auto")
+
+
+def resolve_probe(probe: str, n_parameters: int) -> str:
+    """
+    The probe a setting stands for: ``"knn"`` or ``"linear"`` as given; ``"auto"`` is the
+    paper's kNN for an env with one hidden parameter (or none), the linear probe for several.
+
+    With several parameters the kNN's neighbours among the labelled trajectories are near in
+    every parameter at once, and with the paper's 30 labels they cannot be near in each: with
+    two uniform parameters its error is 0.069 of the range even when the features are the true
+    values (:func:`probe_floor`), against 0.027 with one, so it measures the labels' spread
+    more than the features. A linear probe reads each parameter along its own direction of the
+    features (its floor is about 0); a run scores the other probe too (``probe_comparison``).
+
+    :param probe: ``"knn"``, ``"linear"`` or ``"auto"``
+    :param n_parameters: the hidden parameters the env varies
+    :return: ``"knn"`` or ``"linear"``
+    """
+    check_choice(probe, "probe", PROBE_CHOICES)
+    if probe != "auto":
+        return probe
+    return "linear" if check_int(n_parameters, "n_parameters", low=0) > 1 else "knn"
 #: The ridge penalties the linear probe chooses from (by leave-one-out over the labels).
 RIDGE_ALPHAS = np.logspace(-4, 3, 15)
 
@@ -257,7 +281,8 @@ def evaluate_hidden_param_estimation(
     :param n_labelled: labelled trajectories per seed
     :param n_test: test trajectories per seed
     :param n_neighbors: k of the kNN
-    :param probe: ``"knn"`` (the paper's) or ``"linear"``
+    :param probe: ``"knn"`` (the paper's), ``"linear"`` or ``"auto"`` (:func:`resolve_probe`:
+        the kNN if the env varies one parameter, the linear probe if it varies several)
     :param seed: base seed; evaluation seed i collects with seed ``seed + EVAL_SEED_OFFSET +
         i`` (10 000)
     :param parameter: the hidden parameter(s) to estimate (default: every one the env reports;
@@ -281,7 +306,7 @@ def evaluate_hidden_param_estimation(
     n_labelled = check_int(n_labelled, "n_labelled", low=n_neighbors)
     n_test = check_int(n_test, "n_test", low=1)
     seed = check_int(seed, "seed", low=0)
-    check_choice(probe, "probe", PROBES)
+    check_choice(probe, "probe", PROBE_CHOICES)
     if policy is None:
         policy, trained_hold = training_policy(baseline, time_invariant)
         if hold_probability is None:
@@ -305,6 +330,7 @@ def evaluate_hidden_param_estimation(
         tasks = parameter_tasks(data.metadata.get("hidden_param_prior"), names)
         if not tasks:
             continue
+        used = resolve_probe(probe, len(data.hidden_params.columns))
         features = feature_sets(data, baseline, time_invariant, embedder)
         for name, task in tasks.items():
             values = data.hidden_params[name].to_numpy()
@@ -316,7 +342,7 @@ def evaluate_hidden_param_estimation(
                     array[n_labelled:],
                     values[n_labelled:],
                     task,
-                    probe=probe,
+                    probe=used,
                     n_neighbors=n_neighbors,
                     metric=KNN_METRICS[feature_set],
                 )
@@ -358,11 +384,12 @@ def probe_floor(
     :param n_neighbors: k
     :param n_draws: draws averaged
     :param seed: the seed of the draws
-    :param probe: ``"knn"`` or ``"linear"`` (:func:`probe_scores`)
+    :param probe: ``"knn"``, ``"linear"`` (:func:`probe_scores`) or ``"auto"``
+        (:func:`resolve_probe`, for ``len(tasks)`` parameters)
     :return: the score per parameter (accuracy or normalised MAE, as the probe's)
     """
     n_labelled = check_int(n_labelled, "n_labelled", low=n_neighbors)
-    check_choice(probe, "probe", PROBES)
+    probe = resolve_probe(probe, len(tasks))
     n_draws = check_int(n_draws, "n_draws", low=1)
     rng = np.random.default_rng(seed)
     names = list(tasks)

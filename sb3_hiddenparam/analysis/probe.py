@@ -59,6 +59,8 @@ def resolve_probe(probe: str, n_parameters: int) -> str:
     if probe != "auto":
         return probe
     return "linear" if check_int(n_parameters, "n_parameters", low=0) > 1 else "knn"
+
+
 #: The ridge penalties the linear probe chooses from (by leave-one-out over the labels).
 RIDGE_ALPHAS = np.logspace(-4, 3, 15)
 

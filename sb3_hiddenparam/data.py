@@ -545,11 +545,7 @@ def periodic_difference(a: Any, b: Any, periods: np.ndarray) -> np.ndarray:
     :return: float64 difference
     """
     diff = np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64)
-    periodic = periods > 0
-    if periodic.any():
-        p = periods[periodic]
-        diff[..., periodic] = (diff[..., periodic] + p / 2) % p - p / 2
-    return diff
+    return _wrap_in_place(diff, periods)
 
 
 def wrap_periodic(x: Any, periods: np.ndarray) -> np.ndarray:
@@ -562,9 +558,14 @@ def wrap_periodic(x: Any, periods: np.ndarray) -> np.ndarray:
     :param periods: (obs_dim,) periods, 0 where an entry does not wrap around
     :return: a float array of ``x``'s dtype
     """
-    out = np.array(x, copy=True)
+    return _wrap_in_place(np.array(x, copy=True), periods)
+
+
+def _wrap_in_place(x: np.ndarray, periods: np.ndarray) -> np.ndarray:
+    """``x`` (a float array, changed) with its entries of period ``p > 0`` wrapped into
+    ``[-p/2, p/2)``; returned."""
     periodic = periods > 0
     if periodic.any():
-        p = periods[periodic].astype(out.dtype)
-        out[..., periodic] = (out[..., periodic] + p / 2) % p - p / 2
-    return out
+        p = periods[periodic].astype(x.dtype)
+        x[..., periodic] = (x[..., periodic] + p / 2) % p - p / 2
+    return x

@@ -15,7 +15,6 @@ from sb3_hiddenparam.analysis.probe import parameter_task
 from sb3_hiddenparam.common import check_bool, check_int
 from sb3_hiddenparam.data import (
     TrajectoryDataset,
-    check_periods,
     periodic_difference,
     wrap_periodic,
 )
@@ -144,11 +143,6 @@ def memories_by_value(
             rows = np.argsort(np.abs(labels - value), kind="stable")[:n_neighbors]
         out[i] = memory[rows].mean(axis=0)
     return vals, out
-
-
-def _periods(data: TrajectoryDataset, obs_dim: int) -> np.ndarray:
-    """The data's observation periods, checked against the model's observation size."""
-    return check_periods(data.observation_periods, obs_dim, "data.observation_periods")
 
 
 def _observation_names(data: TrajectoryDataset | None, obs_dim: int) -> tuple[str, ...]:
@@ -303,7 +297,7 @@ def imagine_for_values(
     :param variables: the observation names to keep (default: all)
     :return: long DataFrame with columns ``value``, ``step`` (0 to T), ``variable``,
         ``imagined`` (periodic entries, ``data.observation_periods``, wrapped into the range
-        the env keeps them in), and with ``run_real``  also ``real`` and ``real_length`` (the real
+        the env keeps them in), and with ``run_real`` also ``real`` and ``real_length`` (the real
         episode's steps; past them ``real`` holds the last observation)
     :raises ValueError: on unknown variables, actions that do not fit the action space, or
         values outside the labelled range (see :func:`memories_by_value`)
@@ -332,7 +326,7 @@ def imagine_for_values(
         np.broadcast_to(act, (v, *act.shape)),
         memories,
     )
-    imagined = wrap_periodic(imagined, _periods(data, model.obs_dim))
+    imagined = wrap_periodic(imagined, data.observation_periods)
     frame = _long_frame(vals, imagined, names, "imagined")
     if run_real:
         env_id = env_id or data.metadata.get("env_id")
@@ -449,7 +443,7 @@ def check_imagination(
         )
     farthest = np.argmax(np.abs(vals[None, :] - vals[:, None]), axis=1)
     std = np.asarray(model.obs_std_, dtype=np.float64)
-    periods = _periods(labelled, model.obs_dim)
+    periods = labelled.observation_periods
     rng = np.random.default_rng(seed)
     v = vals.size
     pair_rows: list[dict[str, Any]] = []

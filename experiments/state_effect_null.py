@@ -32,7 +32,6 @@ import torch as th
 
 import gym_hp_envs  # noqa: F401  (registers the HP-* ids)
 from sb3_hiddenparam import TimeInvariantWorldModel, collect_trajectories
-from sb3_hiddenparam.analysis.probe import parameter_task
 from sb3_hiddenparam.analysis.state_effects import (
     held_out_trajectories,
     state_effects,
@@ -48,11 +47,11 @@ HELD_WIDTH = 1e-6
 
 
 def held_env_kwargs(
-    env_kwargs: dict, prior: dict, name: str, value: float | None
+    env_kwargs: dict, task: dict, name: str, value: float | None
 ) -> tuple[dict, float]:
-    """The run's env kwargs with ``name`` held at ``value`` (default: the middle of its prior:
-    the middle value of a discrete one), and that value."""
-    task = parameter_task(prior, name)
+    """The run's env kwargs with ``name`` held at ``value`` (default: the middle of its prior,
+    ``task`` as in the run's ``config.json``: the middle value of a discrete one), and that
+    value."""
     if task["kind"] == "classification":
         classes = sorted(task["classes"])
         low, high = float(classes[0]), float(classes[-1])
@@ -85,21 +84,18 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     th.set_num_threads(1)
     start = time.perf_counter()
-    _, config = load_run(args.run_dir)
+    meta, config = load_run(args.run_dir)
     models = args.run_dir / "models"
     run_gru = TimeInvariantWorldModel.load(models / "baseline_world_model.safetensors")
     run_table = pd.read_csv(args.run_dir / "state_effects.csv")
-    probe = collect_trajectories(
-        config.env_id, 1, 1, env_kwargs=config.env_kwargs, seed=0, progress_bar=False
-    )
-    prior = probe.metadata.get("hidden_param_prior")
-    if not prior or len(prior) != 1:
+    tasks = meta.get("tasks") or {}
+    if len(tasks) != 1:
         raise ValueError(
             f"{args.run_dir}: the null comparison needs a run with one hidden parameter and its "
-            f"prior, got {sorted(prior or {})}"
+            f"prior, got {sorted(tasks)}"
         )
-    (name,) = prior
-    env_kwargs, held = held_env_kwargs(dict(config.env_kwargs), prior, name, args.value)
+    ((name, task),) = tasks.items()
+    env_kwargs, held = held_env_kwargs(dict(config.env_kwargs), task, name, args.value)
     collection = {**config.collection_kwargs(), "env_kwargs": env_kwargs}
     if args.quick:
         collection["n_trajectories"] = 200

@@ -29,9 +29,9 @@ def test_quick_mode_compares_the_run_with_the_held_parameter(tmp_path, capsys):
 
 def test_the_held_value_must_lie_in_the_prior():
     module = load_experiment("state_effect_null")
-    prior = {"gravity_scale": {"kind": "discrete", "values": [0.75, 1.0, 1.25]}}
-    kwargs, held = module.held_env_kwargs({}, prior, "gravity_scale", None)
+    task = {"kind": "classification", "classes": [0.75, 1.0, 1.25]}  # as config.json has it
+    kwargs, held = module.held_env_kwargs({}, task, "gravity_scale", None)
     assert held == 1.0
     assert kwargs["hidden_param_range"]["gravity_scale"] == pytest.approx((1.0, 1.0 + 5e-7))
     with pytest.raises(ValueError, match=r"--value 2 lies outside gravity_scale's prior"):
-        module.held_env_kwargs({}, prior, "gravity_scale", 2.0)
+        module.held_env_kwargs({}, task, "gravity_scale", 2.0)

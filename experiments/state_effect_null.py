@@ -1,16 +1,17 @@
 """State effects with nothing to infer: what the GRU gains over the stateless model when the
 hidden parameter is held fixed.
 
-The state-effect table compares a stateful world model (the run's baseline GRU) with a
-stateless one (an MLP); a ratio above 1 says the memory helps. A variable the parameter
-cannot act on should then come out near 1, but the GRU also sees the trajectory's earlier
-transitions, which help predict the next one whatever the parameter does (a smoother
-target: the last change is a good first guess of the next). This script measures that part
-alone: it collects the run's training data again with the hidden parameter held at one value
-(``hidden_param_range`` of width ``1e-6`` of its prior's span), fits a GRU with the run's
-settings and a stateless model with its budget on it, and gives the state-effect ratio of
-each variable there (``null_ratio``) beside the run's (``run_ratio``). A variable whose run
-ratio is its null ratio owes it to the GRU, not to the parameter.
+The state-effect table compares a stateful world model (the run's ``state_effect_model``:
+the time-invariant GRU by default, or the baseline GRU) with a stateless one (an MLP); a ratio
+above 1 says the memory helps. A variable the parameter cannot act on should then come out
+near 1; but a memory that also sees the trajectory's earlier transitions (the baseline GRU's)
+can help predict the next one whatever the parameter does (a smoother target: the last change
+is a good first guess of the next). This script measures that part alone: it collects the
+run's training data again with the hidden parameter held at one value (``hidden_param_range``
+of width ``1e-6`` of its prior's span), fits the run's stateful model with its settings and a
+stateless model with its budget on it, and gives the state-effect ratio of each variable there
+(``null_ratio``) beside the run's (``run_ratio``, from the run's ``state_effects.csv``). A
+variable whose run ratio is its null ratio owes it to the memory, not to the parameter.
 
     python experiments/state_effect_null.py runs/uav_temperature
     python experiments/state_effect_null.py runs/mountain_car --quick   # a smoke test
@@ -38,7 +39,7 @@ from sb3_hiddenparam.analysis.state_effects import (
     summarize_state_effects,
 )
 from sb3_hiddenparam.concurrency import fit_concurrently
-from sb3_hiddenparam.explain import load_run
+from sb3_hiddenparam.explain import STATE_EFFECT_LABELS, load_run, state_effect_model_path
 from sb3_hiddenparam.io import atomic_write_text
 from sb3_hiddenparam.mlp_world_model import MLPWorldModel
 
@@ -85,8 +86,7 @@ def main(argv: list[str] | None = None) -> int:
     th.set_num_threads(1)
     start = time.perf_counter()
     meta, config = load_run(args.run_dir)
-    models = args.run_dir / "models"
-    run_gru = TimeInvariantWorldModel.load(models / "baseline_world_model.safetensors")
+    run_gru = TimeInvariantWorldModel.load(state_effect_model_path(args.run_dir, config))
     run_table = pd.read_csv(args.run_dir / "state_effects.csv")
     tasks = meta.get("tasks") or {}
     if len(tasks) != 1:
@@ -124,7 +124,8 @@ def main(argv: list[str] | None = None) -> int:
     atomic_write_text(out / "state_effect_null_compare.csv", table.to_csv())
     print(
         f"{config.env_id}: state-effect ratios of the run ({name} varying) and with {name} held "
-        f"at {held:g} (one GRU and one stateless model, {len(data)} trajectories)"
+        f"at {held:g} (one {STATE_EFFECT_LABELS[config.state_effect_model]} and one stateless "
+        f"model, {len(data)} trajectories)"
     )
     print(table.to_string(float_format="%.2f"))
     print(f"{time.perf_counter() - start:.0f} s; CSVs in {out}", file=sys.stderr)

@@ -1,7 +1,8 @@
 """State effects with the stateful model's seed varied too.
 
-``hp-analyze run`` compares the run's one baseline GRU with stateless models of three seeds, so
-its interval covers the stateless model's seed only. This script fits baseline GRUs of other
+``hp-analyze run`` compares the run's one stateful world model (its ``state_effect_model``: the
+time-invariant GRU by default) with stateless models of three seeds, so its interval covers
+the stateless model's seed only. This script fits stateful models of other
 seeds on the same training data (collected again with the run's settings: the same data),
 pairs each GRU seed ``s`` with the stateless model of seed ``s`` (the run's own where saved),
 and pools the pairs: the interval then covers both models' seeds.
@@ -32,7 +33,7 @@ from sb3_hiddenparam.analysis.state_effects import (
     summarize_state_effects,
 )
 from sb3_hiddenparam.concurrency import fit_concurrently
-from sb3_hiddenparam.explain import STATELESS_MODEL, load_run
+from sb3_hiddenparam.explain import STATELESS_MODEL, load_run, state_effect_model_path
 from sb3_hiddenparam.io import atomic_write_text
 from sb3_hiddenparam.mlp_world_model import MLPWorldModel
 
@@ -50,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     start = time.perf_counter()
     _, config = load_run(args.run_dir)
     models = args.run_dir / "models"
-    run_gru = TimeInvariantWorldModel.load(models / "baseline_world_model.safetensors")
+    run_gru = TimeInvariantWorldModel.load(state_effect_model_path(args.run_dir, config))
     data = collect_trajectories(config.env_id, **config.collection_kwargs(), progress_bar=False)
     overrides = {"n_epochs": 2} if args.quick else {}
     grus: dict[int, TimeInvariantWorldModel] = {}

@@ -53,6 +53,12 @@ class PipelineConfig:
         do better than 0.069 for each of two uniform ones with 30 labels)
     :param n_stateless_seeds: stateless (MLP) world models, one per seed, for the state-effect
         table (0: no understanding stage: no state effects, imagined trajectories or maps)
+    :param state_effect_model: the stateful world model of the state-effect table:
+        ``"time_invariant"`` (the default: its memory is trained to hold only what stays constant
+        along a trajectory, so it beats the stateless model only by knowing the parameters) or
+        ``"baseline"`` (the baseline GRU, whose memory also keeps the last transitions: that
+        helps it on variables no parameter acts on, up to 2x on the UAV's horizontal
+        velocities)
     :param n_effect_trajectories: held-out trajectories of the state-effect table
     :param map_method: ``"tsne"`` or ``"umap"`` (the optional ``maps`` extra), for the maps
     :param n_map_trajectories: fresh trajectories in the maps (one point each per panel)
@@ -82,6 +88,7 @@ class PipelineConfig:
     n_neighbors: int = 5
     probe: str = "auto"
     n_stateless_seeds: int = 3
+    state_effect_model: str = "time_invariant"
     n_effect_trajectories: int = 500
     map_method: str = "tsne"
     n_map_trajectories: int = 300
@@ -114,6 +121,7 @@ class PipelineConfig:
         check_choice(self.policy, name("policy"), ("random", "sticky"))
         check_choice(self.map_method, name("map_method"), ("tsne", "umap"))
         check_choice(self.probe, name("probe"), PROBE_CHOICES)
+        check_choice(self.state_effect_model, name("state_effect_model"), STATE_EFFECT_MODELS)
         check_float(
             self.hold_probability, name("hold_probability"), low=0.0, high=1.0, high_open=True
         )
@@ -196,6 +204,9 @@ class PipelineConfig:
             "hold_probability": self.hold_probability,
         }
 
+
+#: The choices of :attr:`PipelineConfig.state_effect_model`.
+STATE_EFFECT_MODELS = ("time_invariant", "baseline")
 
 #: Integer fields of :class:`PipelineConfig` and their smallest allowed values.
 _INT_FIELDS = {

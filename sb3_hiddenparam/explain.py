@@ -227,6 +227,40 @@ def _check_training_data(world_model: TimeInvariantWorldModel, data: TrajectoryD
         )
 
 
+#: The report's name of each :attr:`PipelineConfig.state_effect_model`.
+STATE_EFFECT_LABELS = {"time_invariant": "Time-Invariant (GRU)", "baseline": "Baseline (GRU)"}
+
+
+def state_effect_model(
+    config: PipelineConfig,
+    baseline: TimeInvariantWorldModel,
+    time_invariant: TimeInvariantWorldModel,
+) -> tuple[TimeInvariantWorldModel, str]:
+    """
+    The stateful world model of the state-effect table (``config.state_effect_model``) and
+    its name in the report.
+
+    :param config: the run's settings
+    :param baseline: the baseline world model
+    :param time_invariant: the time-invariant world model
+    :return: ``(model, label)``
+    """
+    choice = config.state_effect_model
+    model = time_invariant if choice == "time_invariant" else baseline
+    return model, STATE_EFFECT_LABELS[choice]
+
+
+def state_effect_model_path(run_dir: PathLike, config: PipelineConfig) -> Path:
+    """
+    Where a finished run keeps the stateful world model of its state-effect table.
+
+    :param run_dir: the report folder
+    :param config: the run's settings
+    :return: ``<run>/models/<state_effect_model>_world_model.safetensors``
+    """
+    return Path(run_dir) / "models" / f"{config.state_effect_model}_world_model.safetensors"
+
+
 def explain_models(
     out_dir: PathLike,
     config: PipelineConfig,
@@ -238,15 +272,16 @@ def explain_models(
     progress_bar: bool = False,
 ) -> ExplainResult:
     """
-    The understanding stage for fitted models: the state-effect table and figure (baseline
-    GRU against each stateless model, on ``n_effect_trajectories`` held-out trajectories,
+    The understanding stage for fitted models: the state-effect table and figure (the stateful
+    model of ``config.state_effect_model``, by default the time-invariant GRU, against each
+    stateless model, on ``n_effect_trajectories`` held-out trajectories,
     split by the value of each hidden parameter), the imagined-vs-real check (for one hidden
     parameter) and the maps of the three feature sets (one figure per parameter:
     ``maps_<name>.png`` for several); files (:data:`EXPLAIN_FILES`) into ``out_dir``.
 
     :param out_dir: the report folder
     :param config: the run's settings
-    :param baseline: the baseline world model (the stateful model of the state effects)
+    :param baseline: the baseline world model
     :param time_invariant: the time-invariant world model
     :param embedder: the embedder
     :param stateless: fitted stateless models (at least one)
@@ -258,14 +293,15 @@ def explain_models(
     out = Path(out_dir)
     timings: dict[str, float] = {}
     start = time.perf_counter()
+    stateful, stateful_label = state_effect_model(config, baseline, time_invariant)
     test = held_out_trajectories(
         config.env_id,
-        baseline,
+        stateful,
         n_trajectories=config.n_effect_trajectories,
         seed=config.seed,
         env_kwargs=config.env_kwargs,
     )
-    tables = [state_effects(baseline, model, test).assign(seed=model.seed) for model in stateless]
+    tables = [state_effects(stateful, model, test).assign(seed=model.seed) for model in stateless]
     per_seed = pd.concat(tables, ignore_index=True)
     per_seed.attrs.update(tables[0].attrs)
     summary = summarize_state_effects(per_seed)
@@ -275,12 +311,12 @@ def explain_models(
     plot_state_effects(
         summary, out / "state_effects.png", title=f"{config.env_id}: state effects of {parameter}"
     )
-    conv = {"Baseline (GRU)": convergence(baseline)}
+    conv = {stateful_label: convergence(stateful)}
     conv.update({f"MLP seed {m.seed}": convergence(m) for m in stateless})
     timings["state_effects"] = time.perf_counter() - start
 
     parameters = [str(name) for name in test.hidden_params.columns]
-    sections = _state_effect_lines(summary, conv, config, len(stateless))
+    sections = _state_effect_lines(summary, conv, config, len(stateless), stateful_label)
     imagination = pd.DataFrame()
     if len(parameters) == 1:
         start = time.perf_counter()
@@ -660,7 +696,11 @@ def explain_run(run_dir: PathLike, *, progress_bar: bool = True) -> ExplainResul
 
 
 def _state_effect_lines(
-    summary: pd.DataFrame, conv: dict[str, float], config: PipelineConfig, n_seeds: int
+    summary: pd.DataFrame,
+    conv: dict[str, float],
+    config: PipelineConfig,
+    n_seeds: int,
+    stateful_label: str,
 ) -> list[str]:
     parameter = summary.attrs.get("parameter", "the parameter")
     groups = list(dict.fromkeys(summary["group"]))
@@ -690,9 +730,10 @@ def _state_effect_lines(
         "",
         f"Which state variables **{parameter}** acts on: per variable, the mean one-step "
         "prediction error of a stateless world model (an MLP with the same decoder and training "
-        "budget, which cannot know the parameter) divided by the stateful baseline GRU's, on "
-        f"{config.n_effect_trajectories} held-out trajectories (> 1: knowing the parameter "
-        f"helps predict it). Geometric mean over {n_seeds} stateless seeds [95 % t-interval]; "
+        f"budget, which cannot know the parameter) divided by the {stateful_label} world "
+        f"model's, on {config.n_effect_trajectories} held-out trajectories (> 1: knowing the "
+        f"parameter helps predict it). {_STATEFUL_WHY[config.state_effect_model]} Geometric "
+        f"mean over {n_seeds} stateless seeds [95 % t-interval]; "
         "split by value in the other columns. A variable that never changes has nothing to "
         "predict (*constant*).",
         "",
@@ -705,6 +746,16 @@ def _state_effect_lines(
         f"Validation loss drop over the last 20 % of the epochs (flat is 0): {conv_text}.",
         "",
     ]
+
+
+#: Why the report's stateful model of the state effects is the one it is.
+_STATEFUL_WHY = {
+    "time_invariant": "The time-invariant model's memory holds only what stays constant along "
+    "a trajectory, so it cannot gain from the last transitions where no parameter acts "
+    "(`state_effect_model`).",
+    "baseline": "The baseline GRU's memory also keeps the last transitions, which can help it "
+    "where no parameter acts (`state_effect_model=time_invariant` rules that out).",
+}
 
 
 def _imagination_lines(summary: pd.DataFrame) -> list[str]:

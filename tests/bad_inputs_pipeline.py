@@ -63,6 +63,13 @@ CONFIG_OTHERS = [
     ("learning_rate", 0.0, ValueError, r"PipelineConfig\.learning_rate must be a finite number"),
     ("n_labelled", 4, ValueError, r"PipelineConfig\.n_labelled must be >= n_neighbors \(5\)"),
     ("probe", "ridge", ValueError, r"PipelineConfig\.probe must be one of \('knn', 'lin"),
+    (
+        "state_effect_model",
+        "mlp",
+        ValueError,
+        r"PipelineConfig\.state_effect_model must be one of \('time_invariant', 'baseline'\), "
+        r"got 'mlp'",
+    ),
 ]
 for field, value, error, message in CONFIG_OTHERS:
     if field == "env_id":

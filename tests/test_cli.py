@@ -21,8 +21,14 @@ from sb3_hiddenparam import (
     collect_trajectories,
 )
 from sb3_hiddenparam.analysis import FEATURE_SETS, evaluate_hidden_param_estimation
+from sb3_hiddenparam.analysis.state_effects import (
+    held_out_trajectories,
+    state_effects,
+    summarize_state_effects,
+)
 from sb3_hiddenparam.cli import _parse_env_kwargs, main
-from sb3_hiddenparam.explain import EXPLAIN_FILES
+from sb3_hiddenparam.explain import EXPLAIN_FILES, load_run
+from sb3_hiddenparam.mlp_world_model import MLPWorldModel
 from sb3_hiddenparam.pipeline import QUICK_OVERRIDES, default_config, run_pipeline
 
 ENV_ID = "HP-MountainCar-v0"
@@ -532,6 +538,53 @@ def test_explain_fits_only_what_is_missing(quick_run, tmp_path):
     } == mtimes  # loaded, not refitted
     assert (run / "report.html").is_file()
     assert "explain: state_effects" in (run / "report.md").read_text()
+
+
+def _state_effects_of(run: Path, world_model: str) -> pd.DataFrame:
+    """The state-effect table ("all" rows) of ``world_model``'s archive against the run's
+    stateless models, on the run's held-out trajectories."""
+    _, config = load_run(run)
+    stateful = TimeInvariantWorldModel.load(run / "models" / f"{world_model}.safetensors")
+    stateless = [
+        MLPWorldModel.load(run / "models" / f"mlp_world_model_seed{s}.safetensors")
+        for s in range(config.n_stateless_seeds)
+    ]
+    test = held_out_trajectories(
+        config.env_id, stateful, n_trajectories=config.n_effect_trajectories, seed=config.seed
+    )
+    per_seed = pd.concat(
+        [state_effects(stateful, m, test).assign(seed=m.seed) for m in stateless],
+        ignore_index=True,
+    )
+    table = summarize_state_effects(per_seed)
+    return table[table["group"] == "all"].reset_index(drop=True)
+
+
+def test_state_effects_use_the_time_invariant_model_unless_told(quick_run, tmp_path):
+    """The state-effect table's stateful model is the time-invariant GRU by default (the report
+    names it) and the baseline GRU with state_effect_model="baseline"."""
+    _, _, result, out = quick_run
+    assert result.config.state_effect_model == "time_invariant"
+    saved = pd.read_csv(out / "state_effects.csv")
+    saved = saved[saved["group"] == "all"].reset_index(drop=True)
+    expected = _state_effects_of(out, "time_invariant_world_model")
+    pd.testing.assert_frame_equal(saved, expected, check_dtype=False)
+    assert "divided by the Time-Invariant (GRU) world model's" in (out / "report.md").read_text()
+
+    run = tmp_path / "run"
+    shutil.copytree(out, run)
+    meta = json.loads((run / "config.json").read_text())
+    meta["config"]["state_effect_model"] = "baseline"
+    (run / "config.json").write_text(json.dumps(meta))
+    assert main(["explain", str(run), "--no-progress"]) == 0
+    told = pd.read_csv(run / "state_effects.csv")
+    told = told[told["group"] == "all"].reset_index(drop=True)
+    baseline = _state_effects_of(run, "baseline_world_model")
+    pd.testing.assert_frame_equal(told, baseline, check_dtype=False)
+    assert not np.allclose(told["ratio"], saved["ratio"])  # another stateful model
+    report = (run / "report.md").read_text()
+    assert "divided by the Baseline (GRU) world model's" in report
+    assert "Baseline (GRU) " in report.split("Validation loss drop")[1]
 
 
 def test_explain_refuses_a_folder_without_a_run(tmp_path, capsys):

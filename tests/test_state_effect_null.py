@@ -24,7 +24,9 @@ def test_quick_mode_compares_the_run_with_the_held_parameter(tmp_path, capsys):
     )
     assert set(null[null["group"] == "all"]["variable"]) == {"position", "velocity"}
     # held at the discrete prior's middle value
-    assert "with gravity_scale held at 1 " in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "with gravity_scale held at 1 " in printed
+    assert "(one Time-Invariant (GRU) and one stateless model" in printed  # the run's model
 
 
 def test_the_held_value_must_lie_in_the_prior():

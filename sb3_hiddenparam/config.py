@@ -54,8 +54,9 @@ class PipelineConfig:
     :param n_stateless_seeds: stateless (MLP) world models, one per seed, for the state-effect
         table (0: no understanding stage: no state effects, imagined trajectories or maps)
     :param state_effect_model: the stateful world model of the state-effect table:
-        ``"time_invariant"`` (the default: its memory is trained to hold only what stays constant
-        along a trajectory, so it beats the stateless model only by knowing the parameters) or
+        ``"time_invariant"`` (the default: its memory is trained to serve every step of its
+        trajectory, so it keeps what stays constant along it and beats the stateless model by
+        knowing the parameters) or
         ``"baseline"`` (the baseline GRU, whose memory also keeps the last transitions: that
         helps it on variables no parameter acts on, up to 2x on the UAV's horizontal
         velocities)

@@ -750,9 +750,9 @@ def _state_effect_lines(
 
 #: Why the report's stateful model of the state effects is the one it is.
 _STATEFUL_WHY = {
-    "time_invariant": "The time-invariant model's memory holds only what stays constant along "
-    "a trajectory, so it cannot gain from the last transitions where no parameter acts "
-    "(`state_effect_model`).",
+    "time_invariant": "The time-invariant model's memory is trained to serve every step of its "
+    "trajectory, so it keeps what stays constant along it and gains little from the last "
+    "transitions where no parameter acts (`state_effect_model`).",
     "baseline": "The baseline GRU's memory also keeps the last transitions, which can help it "
     "where no parameter acts (`state_effect_model=time_invariant` rules that out).",
 }

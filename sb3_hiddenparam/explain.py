@@ -229,6 +229,11 @@ def _check_training_data(world_model: TimeInvariantWorldModel, data: TrajectoryD
 
 #: The report's name of each :attr:`PipelineConfig.state_effect_model`.
 STATE_EFFECT_LABELS = {"time_invariant": "Time-Invariant (GRU)", "baseline": "Baseline (GRU)"}
+#: The archive in ``<run>/models`` of each :attr:`PipelineConfig.state_effect_model`.
+_STATE_EFFECT_ARCHIVES = {
+    "time_invariant": "time_invariant_world_model",
+    "baseline": "baseline_world_model",
+}
 
 
 def state_effect_model(
@@ -256,9 +261,10 @@ def state_effect_model_path(run_dir: PathLike, config: PipelineConfig) -> Path:
 
     :param run_dir: the report folder
     :param config: the run's settings
-    :return: ``<run>/models/<state_effect_model>_world_model.safetensors``
+    :return: the time-invariant or the baseline world model's archive in ``<run>/models``
     """
-    return Path(run_dir) / "models" / f"{config.state_effect_model}_world_model.safetensors"
+    archive = _STATE_EFFECT_ARCHIVES[config.state_effect_model]
+    return Path(run_dir) / "models" / f"{archive}.safetensors"
 
 
 def explain_models(

@@ -27,7 +27,7 @@ from sb3_hiddenparam.analysis.state_effects import (
     summarize_state_effects,
 )
 from sb3_hiddenparam.cli import _parse_env_kwargs, main
-from sb3_hiddenparam.explain import EXPLAIN_FILES, load_run
+from sb3_hiddenparam.explain import EXPLAIN_FILES, STATELESS_MODEL, load_run
 from sb3_hiddenparam.mlp_world_model import MLPWorldModel
 from sb3_hiddenparam.pipeline import QUICK_OVERRIDES, default_config, run_pipeline
 
@@ -546,7 +546,7 @@ def _state_effects_of(run: Path, world_model: str) -> pd.DataFrame:
     _, config = load_run(run)
     stateful = TimeInvariantWorldModel.load(run / "models" / f"{world_model}.safetensors")
     stateless = [
-        MLPWorldModel.load(run / "models" / f"mlp_world_model_seed{s}.safetensors")
+        MLPWorldModel.load(run / "models" / STATELESS_MODEL.format(seed=s))
         for s in range(config.n_stateless_seeds)
     ]
     test = held_out_trajectories(

@@ -32,6 +32,7 @@ import numpy as np
 import pandas as pd
 
 import gym_hp_envs  # noqa: F401  (registers the HP-* ids)
+from sb3_hiddenparam.io import atomic_write_text
 
 
 def directions_of_run(
@@ -92,9 +93,7 @@ def main(argv: Sequence[str] | None = None) -> pd.DataFrame:
     columns = ["run", "features", "direction", "snr", *[c for c in table if c.startswith("r2_")]]
     table = table[columns]
     if args.out is not None:
-        tmp = args.out.with_name(f".{args.out.name}.tmp")
-        table.to_csv(tmp, index=False)
-        tmp.replace(args.out)
+        atomic_write_text(args.out, table.to_csv(index=False))
     with pd.option_context("display.width", 160, "display.max_rows", 200):
         print(table.round(2).to_string(index=False))
     return table

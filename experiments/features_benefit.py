@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures
-import csv
 import dataclasses
 import functools
 import itertools
@@ -49,10 +48,12 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import pandas as pd
 
 import gym_hp_envs  # noqa: F401  (registers the HP-* ids)
 from gym_hp_envs.uav import PHYSICAL_LIMITS
 from gym_hp_envs.wrappers import AppendHiddenParams, AppendPositionIntegral
+from sb3_hiddenparam.io import atomic_write_text, save_figure
 
 ARMS = ("blind", "oracle", "frame_stack", "recurrent_ppo", "ours", "baseline_memory")
 #: the diagnosis arms (not run by default): ``ours`` and ``baseline_memory`` with the features
@@ -414,12 +415,8 @@ def run_one(args: Args, arm: str, seed: int) -> dict[str, Any]:
 
 
 def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    with tmp.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    tmp.replace(path)
+    """Write ``rows`` (dicts with the same keys) as CSV to ``path``, atomically."""
+    atomic_write_text(path, pd.DataFrame(rows).to_csv(index=False))
 
 
 def per_seed_returns(episodes: Any, arm: str, split: str) -> np.ndarray:
@@ -599,10 +596,8 @@ def plot_curves(curves: Any, path: Path) -> None:
     ax.set_ylabel("training episode return")
     ax.set_title("HP-UAVHover-v0 (payload hidden): mean over seeds, 95% CI")
     fig.tight_layout()
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
-    fig.savefig(tmp, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
-    tmp.replace(path)
 
 
 def report(args: Args, facts: dict[str, float]) -> Any:

@@ -37,10 +37,12 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import pandas as pd
 
 import gym_hp_envs  # noqa: F401  (registers the HP-* ids)
 from gym_hp_envs.uav import PHYSICAL_LIMITS
 from gym_hp_envs.wrappers import AppendHiddenParams
+from sb3_hiddenparam.io import atomic_write_text
 
 ARMS = ("blind", "oracle")
 
@@ -217,10 +219,8 @@ def splits(args: Args) -> list[tuple[str, float]]:
 
 
 def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
-    with path.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    """Write ``rows`` (dicts with the same keys) as CSV to ``path``, atomically."""
+    atomic_write_text(path, pd.DataFrame(rows).to_csv(index=False))
 
 
 def _nan_mean(values: list[float]) -> float:

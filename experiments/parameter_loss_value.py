@@ -37,6 +37,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from sb3_hiddenparam.io import atomic_write_text
+
 #: The count's configurations (``hp-analyze count --configs``): name -> env, kwargs, settings.
 CONFIGS = {
     **json.loads((Path(__file__).resolve().parent / "count_configs.json").read_text()),
@@ -154,9 +156,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     for name in args.configs:
         tables.append(measure(name, args.seed, args.quick))
         table = pd.concat(tables, ignore_index=True)
-        tmp = args.out / ".loss_value.csv.tmp"
-        table.to_csv(tmp, index=False)
-        tmp.replace(args.out / "loss_value.csv")
+        atomic_write_text(args.out / "loss_value.csv", table.to_csv(index=False))
     with pd.option_context("display.width", 160, "display.max_rows", 200):
         print(table.round(3).to_string(index=False))
     return 0

@@ -48,6 +48,7 @@ from sb3_hiddenparam.analysis import (
     probe_floor,
     task_range,
 )
+from sb3_hiddenparam.io import atomic_write_text
 from sb3_hiddenparam.pipeline import SEED_OFFSETS, load_run, load_run_models
 
 #: Seed of the unlabelled trajectories that give the feature scales and the shifts.
@@ -141,8 +142,8 @@ def main(argv: list[str] | None = None) -> int:
     shift_table = pd.DataFrame(shift_rows)
     out = args.out or args.run_dir
     out.mkdir(parents=True, exist_ok=True)
-    table.to_csv(out / "probe_choice.csv", index=False)
-    shift_table.to_csv(out / "probe_shift.csv", index=False)
+    atomic_write_text(out / "probe_choice.csv", table.to_csv(index=False))
+    atomic_write_text(out / "probe_shift.csv", shift_table.to_csv(index=False))
     print(shift_table.pivot(index="features", columns="parameter", values="shift").round(3))
     print(table.to_string(index=False, float_format=lambda x: f"{x:.3f}"))
     print(f"{time.perf_counter() - start:.0f} s", file=sys.stderr)

@@ -28,6 +28,7 @@ import pandas as pd
 import torch as th
 
 import gym_hp_envs  # noqa: F401  (registers the HP-* ids)
+from sb3_hiddenparam.io import atomic_write_text
 from sb3_hiddenparam.models import MLPWorldModel
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # the other experiments' helpers
@@ -95,7 +96,7 @@ def main(argv: Sequence[str] | None = None) -> pd.DataFrame:
     th.set_num_threads(1)
     table = measure(args.config, args.seed, args.quick)
     args.out.mkdir(parents=True, exist_ok=True)
-    table.to_csv(args.out / "told_model_budget.csv", index=False)
+    atomic_write_text(args.out / "told_model_budget.csv", table.to_csv(index=False))
     print(table.pivot(index="variable", columns="variant", values="error").round(4).to_markdown())
     return table
 

@@ -41,6 +41,7 @@ import gym_hp_envs  # noqa: F401  (registers the HP-* ids)
 from gym_hp_envs.uav import STATE_DIM, thrust_and_current, vehicle_constants
 from sb3_hiddenparam import TimeInvariantWorldModel, TrajectoryDataset, collect_trajectories
 from sb3_hiddenparam.analysis import prediction_errors
+from sb3_hiddenparam.io import atomic_write_text
 from sb3_hiddenparam.models import MLPWorldModel
 from sb3_hiddenparam.pipeline import load_run
 
@@ -198,8 +199,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     out = args.out or args.run_dir
     out.mkdir(parents=True, exist_ok=True)
-    table.to_csv(out / "capped_regime.csv", index=False)
-    share.to_csv(out / "capped_share.csv", index=False)
+    atomic_write_text(out / "capped_regime.csv", table.to_csv(index=False))
+    atomic_write_text(out / "capped_share.csv", share.to_csv(index=False))
     print(share.to_string(index=False, float_format=lambda x: f"{x:.3f}"))
     print(table.to_string(index=False, float_format=lambda x: f"{x:.3f}"))
     print(

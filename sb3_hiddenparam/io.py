@@ -14,6 +14,17 @@ import numpy as np
 from safetensors import SafetensorError, safe_open
 from safetensors.numpy import load_file, save_file
 
+__all__ = [
+    "ARCHIVE_VERSION",
+    "archive_kind",
+    "arrays_digest",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "load_archive",
+    "save_archive",
+    "save_figure",
+]
+
 ARCHIVE_VERSION = 1
 
 

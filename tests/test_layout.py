@@ -145,6 +145,7 @@ def test_an_old_module_path_warns_and_names_the_new_one():
 #: package's ``__all__`` names it).
 PUBLIC = (
     "sb3_hiddenparam",
+    "sb3_hiddenparam.io",
     "sb3_hiddenparam.data",
     "sb3_hiddenparam.models",
     "sb3_hiddenparam.analysis",

@@ -5,10 +5,9 @@ shared with HP-UAV-v0). The contract every env keeps is tested in ``test_env_con
 import gymnasium as gym
 import numpy as np
 import pytest
+from env_helpers import load_script
 
 import gym_hp_envs  # noqa: F401
-from gym_hp_envs.uav import vehicle_constants
-from gym_hp_envs.uav.dynamics import simulate
 from gym_hp_envs.uav.hover import (
     MAX_EPISODE_STEPS,
     SET_POINT_ALTITUDE,
@@ -16,33 +15,11 @@ from gym_hp_envs.uav.hover import (
     trim_actions,
 )
 
-PAYLOADS = np.array([0.0, 0.125, 0.25, 0.375, 0.5])
-
-
-def hold(payloads, gains, trimmed, steps=300):
-    """Fly a linear position-hold policy from rest at the set point (heading 0, so body and
-    world axes agree) for every payload; the mean |error| per axis over the last 100 steps.
-
-    :param gains: ``(kz, kvz, kx, kvx)`` or ``(kz, kvz, kx, kvx, k_tilt)``: action units per
-        m, per m/s and per rad of roll and pitch (attitude feedback, 0 if not given).
-    :param trimmed: add the payload's trim (collective, pitch) to the actions: the oracle.
-    :return: ``(3, len(payloads))``: mean |x|, |y|, |z - set point| in m.
-    """
-    n = len(payloads)
-    consts = vehicle_constants(payloads, np.full(n, 15.0))
-    state = np.zeros((13, n))
-    state[2], state[12] = SET_POINT_ALTITUDE, 1.0
-    trim = np.array([trim_actions(p) for p in payloads]) if trimmed else np.zeros((n, 2))
-    kz, kvz, kx, kvx, k_tilt = (*gains, 0.0)[:5]
-    errors = []
-    for _ in range(steps):
-        a = np.zeros((n, 4))
-        a[:, 0] = trim[:, 0] + kz * (SET_POINT_ALTITUDE - state[2]) - kvz * state[8]
-        a[:, 1] = kx * state[1] + kvx * state[7] - k_tilt * state[3]  # roll right-down: -y
-        a[:, 2] = trim[:, 1] - kx * state[0] - kvx * state[6] - k_tilt * state[4]  # nose-down: +x
-        simulate(state, consts, np.clip(a, -1.0, 1.0))
-        errors.append(np.abs(state[:3] - np.array([[0.0], [0.0], [SET_POINT_ALTITUDE]])))
-    return np.mean(errors[-100:], axis=0)
+#: The physics checks of the docs' tables (``scripts/env_checks/uav_hover_checks.py``): its
+#: ``hold`` flies the linear policies these tests check.
+hover_checks = load_script("scripts/env_checks/uav_hover_checks.py")
+PAYLOADS = hover_checks.PAYLOADS
+hold = hover_checks.hold
 
 
 def test_trim_depends_on_the_payload_and_holds_the_hover():
@@ -66,12 +43,9 @@ def test_memoryless_feedback_holds_a_payload_dependent_offset():
     # off; fed back from position and velocity only, the attitude loop's lag caps the stable
     # gain, so the best such policy of a grid keeps >= 0.1 m at 0 and 0.5 kg; with the trim,
     # the same gains: ~0
-    worst = {}
-    for kx in (0.25, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0):
-        for kvx in (0.5, 1.0, 1.5, 2.0, 3.0):
-            worst[kx, kvx] = hold(PAYLOADS[[0, 4]], (10.0, 1.0, kx, kvx), trimmed=False)[0].max()
-    best = min(worst, key=worst.get)
-    assert worst[best] > 0.1, (best, worst[best])
+    scores = hover_checks.grid()  # kx 0.25-4 per m by kvx 0.5-3 per m/s, kz 10, at 0 and 0.5 kg
+    best = hover_checks.best_gains(scores)
+    assert scores[best][0] > 0.1, (best, scores[best])
     trimmed = hold(PAYLOADS[[0, 4]], (10.0, 1.0, *best), trimmed=True)
     assert trimmed[0].max() < 0.01
     assert hold(PAYLOADS[[2]], (10.0, 1.0, *best), trimmed=False)[0].max() < 0.01  # nominal
@@ -80,6 +54,17 @@ def test_memoryless_feedback_holds_a_payload_dependent_offset():
     for kx in (2.0, 4.0):
         offset = hold(PAYLOADS[[0, 4]], (10.0, 1.0, kx, 1.0, 8.0), trimmed=False)[0]
         np.testing.assert_allclose(offset, 0.19 / kx, rtol=0.05)
+
+
+def test_memoryless_feedback_figures_of_the_checks_script():
+    # the grid's best position-and-velocity gains oscillate, the next smaller one settles
+    scores = hover_checks.grid((1.0, 1.5), (0.5, 1.0))
+    assert hover_checks.best_gains(scores) == (1.5, 1.0)
+    assert hover_checks.oscillating_gains(scores) == (1.5, 1.0)
+    # at -20 degC a heavy vehicle cannot stay up even at full collective, but falls slower
+    # on a full pack (the cap sustains more thrust)
+    times = [hover_checks.time_to_ground(soc=soc) for soc in (0.8, 1.0)]
+    assert 5.0 < times[0] < times[1] < 20.0
 
 
 def test_reward_and_set_point():

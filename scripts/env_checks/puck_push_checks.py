@@ -1,10 +1,16 @@
 """HP-PuckPush-v0's physics checks under the sticky random policy: how often the pusher hits
 the puck, and how each hidden parameter shows in the motion.
 
-``tests/test_puck_push_env.py`` runs them on a few hundred episodes; run this file for the
-figures of ``docs/environments.md`` (4000 episodes, about half a minute):
+``tests/test_puck_push_env.py`` runs them on a few hundred episodes; this file measures the
+tables of ``docs/results/environments.md`` (HP-PuckPush-v0; 4000 episodes, 1000 per fixed
+value, about half a minute; ``--quick``: 400 and 100, a few seconds) and writes them:
 
-    python scripts/env_checks/puck_push_checks.py
+    python scripts/env_checks/puck_push_checks.py --csv-dir docs/results
+
+writes ``env_checks_puck_push.csv`` (columns ``check, measurement, value``),
+``env_checks_puck_push_friction.csv`` (the medians at fixed friction) and
+``env_checks_puck_push_mass.csv`` (at fixed mass) into ``docs/results``; without
+``--csv-dir`` it only prints them.
 
 - **Contacts and slides**: the share of 50-step episodes in which the pusher touches the
   puck (centres at most 1 mm further apart than the radii, after any substep), and the share
@@ -30,8 +36,11 @@ figures of ``docs/environments.md`` (4000 episodes, about half a minute):
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 
+import docs_tables  # this folder's shared command line
 import numpy as np
+import pandas as pd
 
 from gym_hp_envs.puck.physics import (
     DRAG,
@@ -48,6 +57,15 @@ from sb3_hiddenparam.data import DEFAULT_HOLD_PROBABILITY, make_policy
 
 #: How close the centres must come (beyond the sum of the radii) to count as a contact (m).
 CONTACT_TOLERANCE = 1e-3
+#: The files ``--csv-dir`` writes (the docs' tables).
+CSV_NAMES = {
+    "checks": "env_checks_puck_push.csv",
+    "friction": "env_checks_puck_push_friction.csv",
+    "mass": "env_checks_puck_push_mass.csv",
+}
+#: The fixed values of the tables, and the other parameter's value at each.
+FRICTIONS, FRICTION_TABLE_MASS = (0.02, 0.04, 0.06, 0.08, 0.1), 0.5
+MASSES, MASS_TABLE_FRICTION = (0.2, 0.4, 0.6, 0.8, 1.0), 0.05
 
 
 def sticky_rollouts(n, steps, seed, options=None, **kwargs):
@@ -201,56 +219,129 @@ def fixed_value_statistics(n, steps, params):
     return friction, slide_mass, mass
 
 
-def main(n=4000, steps=50):
+def percent(x, digits=1):
+    return f"{100 * x:.{digits}f} %"
+
+
+def measure(n=4000, steps=50, n_fixed=1000):
+    """The three tables: ``{"checks": ..., "friction": ..., "mass": ...}`` (DataFrames)."""
     start = time.perf_counter()
     obs, actions, contacts, params = sticky_rollouts(n, steps, 0)
     hit = contacts.any(axis=0)
     print(f"{n} episodes of {steps} steps, sticky random policy, default prior")
-    for t in (5, 10, 25, steps):
-        print(
-            f"  pusher-puck contact in the first {t} steps: {contacts[:t].any(axis=0).mean():.1%}"
-        )
-    print(
-        f"  contact steps per episode: {contacts.sum(axis=0).mean():.2f} (of those with one: "
-        f"{contacts.sum(axis=0)[hit].mean():.2f})"
+    rows = []
+
+    def row(check, measurement, value):
+        rows.append((check, measurement, value))
+        print(f"  {check} | {measurement} | {value}")
+
+    within = [t for t in (5, 10, 25, steps) if t <= steps]
+    row(
+        "contacts",
+        "episodes in which the pusher touches the puck within "
+        + " / ".join(str(t) for t in within)
+        + " steps",
+        " / ".join(percent(contacts[:t].any(axis=0).mean()) for t in within),
+    )
+    per_episode = contacts.sum(axis=0)
+    row(
+        "contacts",
+        "contact steps per episode (in the episodes with one)",
+        f"{per_episode.mean():.2f} ({per_episode[hit].mean():.2f})",
     )
     moving, free = moving_steps(obs, contacts)
-    print(f"  the puck moves in {moving:.1%} of the steps, {free:.1%} of them free slides")
+    row("slides", "steps in which the puck moves", percent(moving))
+    row("slides", "of those, free slides", percent(free))
     friction, slide_mass, _ = statistics(obs, actions, contacts)
-    mu, m = params["table_friction"], params["puck_mass"]
     c_obs, c_actions, c_contacts, c_params = sticky_rollouts(
         n, steps, 3, {"initial_state": contact_starts(n, 3)}
     )
-    hit = c_contacts.any(axis=0)
-    print(f"  from contact_starts: a contact in {hit.mean():.1%} of the episodes")
+    row(
+        "contacts from contact_starts",
+        "episodes with a contact",
+        percent(c_contacts.any(axis=0).mean()),
+    )
     mass = statistics(c_obs, c_actions, c_contacts)[2]
+    r2 = {}
     for label, stat, truth in (
-        ("slide fit's friction", friction, params),
-        ("slide fit's mass", slide_mass, params),
-        ("contact mass (contact_starts)", mass, c_params),
+        ("friction", friction, params),
+        ("slide mass", slide_mass, params),
+        ("contact mass", mass, c_params),
     ):
-        mu, m = truth["table_friction"], truth["puck_mass"]
-        for name, y in (("table_friction", mu), ("puck_mass", m)):
-            r2, share = heldout_r2(stat, y)
-            print(f"  R² of {name} from the {label}: {r2:.3f} ({share:.0%} of the episodes)")
-    print("\nfriction at puck_mass 0.5 (1000 episodes each): medians of the statistics")
-    for value in (0.02, 0.04, 0.06, 0.08, 0.1):
-        params = {"table_friction": value, "puck_mass": 0.5}
-        f, sm, cm = fixed_value_statistics(1000, steps, params)
-        print(
-            f"  {value:4}: friction {np.nanmedian(f):.4f}, slide mass {np.nanmedian(sm):.3f} kg, "
-            f"contact mass {np.nanmedian(cm):.3f} kg"
-        )
-    print("\nmass at table_friction 0.05 (1000 episodes each): medians of the statistics")
-    for value in (0.2, 0.4, 0.6, 0.8, 1.0):
-        params = {"puck_mass": value, "table_friction": 0.05}
-        f, sm, cm = fixed_value_statistics(1000, steps, params)
-        print(
-            f"  {value:4}: slide mass {np.nanmedian(sm):.3f} kg, contact mass "
-            f"{np.nanmedian(cm):.3f} kg, friction {np.nanmedian(f):.4f}"
-        )
-    print(f"\n{time.perf_counter() - start:.0f} s")
+        for name in ("table_friction", "puck_mass"):
+            r2[name, label] = heldout_r2(stat, truth[name])
+            print(
+                f"  R² of {name} from the {label}: {r2[name, label][0]:.3f} "
+                f"({r2[name, label][1]:.0%} of the episodes)"
+            )
+    row(
+        "contacts from contact_starts",
+        "episodes in which the contact mass exists",
+        percent(r2["puck_mass", "contact mass"][1], 0),
+    )
+    row(
+        "identifiability (held-out R²)",
+        "table_friction from the line's friction / from its mass",
+        f"{r2['table_friction', 'friction'][0]:.3f} / {r2['table_friction', 'slide mass'][0]:.3f}",
+    )
+    row(
+        "identifiability (held-out R²)",
+        "puck_mass from the line's mass / the contact mass / the line's friction",
+        " / ".join(
+            f"{r2['puck_mass', label][0]:.3f}"
+            for label in ("slide mass", "contact mass", "friction")
+        ),
+    )
+
+    medians = {}
+    for table, values, other in (
+        ("friction", FRICTIONS, {"puck_mass": FRICTION_TABLE_MASS}),
+        ("mass", MASSES, {"table_friction": MASS_TABLE_FRICTION}),
+    ):
+        name = "table_friction" if table == "friction" else "puck_mass"
+        print(f"\n{name} at {other} ({n_fixed} episodes each): medians of the statistics")
+        for value in values:
+            f, sm, cm = fixed_value_statistics(n_fixed, steps, {name: value, **other})
+            medians[table, value] = np.nanmedian(f), np.nanmedian(sm), np.nanmedian(cm)
+            print(
+                f"  {value:4}: friction {medians[table, value][0]:.4f}, slide mass "
+                f"{medians[table, value][1]:.3f} kg, contact mass {medians[table, value][2]:.3f} kg"
+            )
+    friction_table = pd.DataFrame(
+        [
+            ["median friction from the line"]
+            + [f"{medians['friction', v][0]:.4f}" for v in FRICTIONS],
+            ["median mass from the line (kg)"]
+            + [f"{medians['friction', v][1]:.3f}" for v in FRICTIONS],
+        ],
+        columns=[f"table_friction (mass {FRICTION_TABLE_MASS} kg)", *map(str, FRICTIONS)],
+    )
+    mass_table = pd.DataFrame(
+        [
+            ["median mass from the line (kg)"] + [f"{medians['mass', v][1]:.3f}" for v in MASSES],
+            ["median contact mass (kg)"] + [f"{medians['mass', v][2]:.3f}" for v in MASSES],
+            ["median friction from the line"] + [f"{medians['mass', v][0]:.4f}" for v in MASSES],
+        ],
+        columns=[f"puck_mass (kg; friction {MASS_TABLE_FRICTION})", *map(str, MASSES)],
+    )
+    row(
+        "run time",
+        f"{n} episodes of {steps} steps, twice, and {n_fixed} per fixed value (the whole script)",
+        f"{time.perf_counter() - start:.0f} s",
+    )
+    checks = pd.DataFrame(rows, columns=["check", "measurement", "value"])
+    return {"checks": checks, "friction": friction_table, "mass": mass_table}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return docs_tables.main(
+        argv,
+        __doc__,
+        CSV_NAMES,
+        lambda quick: measure(400, 50, 100) if quick else measure(),
+        "400 episodes, 100 per fixed value (seconds)",
+    )
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -16,11 +16,17 @@ parameter with the smaller effect is the one a bisimulation embedding spreads le
 kNN probe then estimates worse). On HP-UAV-v0 the payload's effect on the vertical velocity
 is about 1.8 over the prior's range.
 
-    python experiments/parameter_effect.py --configs puck_both puck_tether puck_tow uav_both
-    python experiments/parameter_effect.py --quick   # a smoke test
+The docs table ``docs/results/parameter_effect.csv`` (the largest effect per parameter, on
+the configurations of :data:`DOCS_CONFIGS`, the default) is written by
 
-Prints a table (the largest effect per parameter and the variable it is on) and writes
-``parameter_effect.csv`` into ``--out``.
+    OMP_NUM_THREADS=1 python experiments/parameter_effect.py --csv docs/results/parameter_effect.csv
+
+and a smoke test is ``python experiments/parameter_effect.py --quick``.
+
+Prints a table (the largest effect per parameter and the variable it is on) and writes the
+per-variable ``parameter_effect.csv`` into ``--out``; ``--csv PATH`` also writes the docs
+table (:func:`docs_table`: ``configuration``, ``parameter``, ``variable``, ``effect`` to 3
+significant digits, ``share of steps it moves``).
 """
 
 from __future__ import annotations
@@ -38,10 +44,24 @@ import pandas as pd
 import gym_hp_envs
 from sb3_hiddenparam.analysis import parameter_task, task_range
 from sb3_hiddenparam.data import DEFAULT_HOLD_PROBABILITY, make_policy
+from sb3_hiddenparam.io import atomic_write_text
 from sb3_hiddenparam.pipeline import load_configurations
 
 #: The count's configurations (``hp-analyze count --configs``): name -> env, kwargs, settings.
 CONFIGS = load_configurations(*sorted(Path(__file__).resolve().parent.glob("count_configs*.json")))
+#: The configurations of the docs table, in its order, and their names there.
+DOCS_CONFIGS = {
+    "mountain_car": "mountain car",
+    "pusher": "pusher",
+    "uav_payload": "UAV, payload hidden",
+    "uav_both": "UAV, both hidden",
+    "puck_both": "puck, served, both varying",
+    "puck_tether": "puck, tethered, both varying",
+    "puck_tow": "puck, tethered, friction in [0.05, 0.25]",
+    "puck_tow_mass": "puck, tethered, mass varying",
+}
+#: The docs table's columns.
+DOCS_COLUMNS = ("configuration", "parameter", "variable", "effect", "share of steps it moves")
 
 
 def parameter_effect(
@@ -134,17 +154,36 @@ def summarize(table: pd.DataFrame) -> pd.DataFrame:
     return top.assign(share_of_largest=(top["effect"] / largest).round(2)).reset_index(drop=True)
 
 
+def docs_table(table: pd.DataFrame) -> pd.DataFrame:
+    """The docs table (:data:`DOCS_COLUMNS`) of :func:`summarize`'s rows, formatted: the
+    configuration's docs name (:data:`DOCS_CONFIGS`, else its config name), the effect to 3
+    significant digits, the share of steps to 2 decimals."""
+    top = summarize(table)
+    return pd.DataFrame(
+        {
+            "configuration": [DOCS_CONFIGS.get(name, name) for name in top["config"]],
+            "parameter": top["parameter"],
+            "variable": top["variable"],
+            "effect": [f"{value:#.3g}" for value in top["effect"]],
+            "share of steps it moves": [f"{value:.2f}" for value in top["moving"]],
+        },
+        columns=list(DOCS_COLUMNS),
+    )
+
+
 def main(argv: Sequence[str] | None = None) -> pd.DataFrame:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument(
         "--configs",
         nargs="+",
-        default=["puck_both", "puck_tether", "puck_tow", "uav_both"],
+        default=list(DOCS_CONFIGS),
         choices=list(CONFIGS),
+        help="configurations of experiments/count_configs*.json (default: the docs table's)",
     )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=Path("runs/parameter_effect"))
     parser.add_argument("--quick", action="store_true", help="few trajectories, a smoke test")
+    parser.add_argument("--csv", type=Path, default=None, help="also write the docs table here")
     args = parser.parse_args(argv)
     n_envs, n_steps = (16, 6) if args.quick else (400, 50)
     tables = []
@@ -156,8 +195,11 @@ def main(argv: Sequence[str] | None = None) -> pd.DataFrame:
         print(f"{name}: {time.perf_counter() - start:.1f} s", flush=True)
     table = pd.concat(tables, ignore_index=True)
     args.out.mkdir(parents=True, exist_ok=True)
-    table.to_csv(args.out / "parameter_effect.csv", index=False)
+    atomic_write_text(args.out / "parameter_effect.csv", table.to_csv(index=False))
     print(summarize(table).to_markdown(index=False, floatfmt=".3g"))
+    if args.csv is not None:
+        atomic_write_text(args.csv, docs_table(table).to_csv(index=False))
+        print(f"wrote {args.csv}")
     return table
 
 

@@ -25,9 +25,26 @@ reference. Prints mean ± sd over the evaluation seeds (accuracy for a discrete 
 is better; normalised MAE for a continuous one, lower is better) and writes the per-seed rows
 (``--out``) and the summary (``*_summary.csv`` beside it).
 
+``--csv PATH`` writes the docs table (:func:`docs_table`: the same-step probe of the
+Time-Invariant and Time-Invariant + Embedding features, memory running or held, one column per
+step of ``--steps``) and ``--notes-csv PATH`` the study's other figures (:func:`notes_table`,
+all on Time-Invariant + Embedding: held minus running at the last step, mean ± sd over the
+seeds and its smallest value; the running memory's drift probe, labelled at H and tested at
+the last step; the score at ``--early-step``, before H). The docs tables of
+``docs/results/studies.md`` are written, on the paper-scale models of ``make demo``, by
+
+    OMP_NUM_THREADS=1 .venv/bin/python experiments/past_horizon.py --threads 1 \\
+        --csv docs/results/past_horizon_mountain_car.csv \\
+        --notes-csv docs/results/past_horizon_notes.csv
+
+Other uses:
+
     .venv/bin/python experiments/past_horizon.py                 # runs/mountain_car/models
     .venv/bin/python experiments/past_horizon.py --env HP-UAV-v0 --models runs/uav_payload/models
     .venv/bin/python experiments/past_horizon.py --quick --out /tmp/q.csv   # tiny, seconds
+
+``--quick`` fits tiny models on the spot and uses the tiny settings of :data:`QUICK`, except
+``--horizon``, ``--steps`` and ``--early-step`` where they are given.
 """
 
 from __future__ import annotations
@@ -45,6 +62,7 @@ import torch as th
 import gym_hp_envs  # noqa: F401  (registers the HP envs)
 from sb3_hiddenparam import LatentBisimEmbedder, TimeInvariantWorldModel, collect_trajectories
 from sb3_hiddenparam.analysis import KNN_METRICS, knn_scores, parameter_task, training_policy
+from sb3_hiddenparam.io import atomic_write_text
 from sb3_hiddenparam.pipeline import SEED_OFFSETS
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -61,7 +79,13 @@ QUICK = {
     "n_labelled": 10,
     "n_test": 12,
     "n_neighbors": 3,
+    "early_step": 5,
 }
+#: The evaluation's defaults (the paper-scale run).
+DEFAULTS = {"horizon": 200, "steps": "50,100,200", "early_step": 25}
+#: The docs table's feature sets, and the one the notes are about.
+DOCS_FEATURES = ("Time-Invariant", "Time-Invariant + Embedding")
+NOTES_FEATURES = "Time-Invariant + Embedding"
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
@@ -74,8 +98,18 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         help="folder with baseline_world_model / time_invariant_world_model / embedder "
         ".safetensors (what hp-analyze run writes into models/)",
     )
-    parser.add_argument("--horizon", type=int, default=200, help="evaluation transitions")
-    parser.add_argument("--steps", default="50,100,200", help="steps to score, comma-separated")
+    parser.add_argument(
+        "--horizon", type=int, default=None, help="evaluation transitions (default 200)"
+    )
+    parser.add_argument(
+        "--steps", default=None, help="steps to score, comma-separated (default 50,100,200)"
+    )
+    parser.add_argument(
+        "--early-step",
+        type=int,
+        default=None,
+        help="also scored, for the notes: a step before the training horizon (default 25)",
+    )
     parser.add_argument(
         "--train-horizon",
         type=int,
@@ -88,6 +122,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--n-neighbors", type=int, default=5)
     parser.add_argument("--seed", type=int, default=0, help="seed i collects seed+10000+i")
     parser.add_argument("--out", type=Path, default=None, help="per-seed CSV to write")
+    parser.add_argument("--csv", type=Path, default=None, help="the docs table to write")
+    parser.add_argument("--notes-csv", type=Path, default=None, help="the docs notes to write")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     parser.add_argument("--quick", action="store_true", help="tiny models fitted here")
     return parser.parse_args(argv)
@@ -190,24 +226,86 @@ def summarize(results: pd.DataFrame) -> pd.DataFrame:
     return table.reset_index()
 
 
+def _cell(values: pd.Series, sign: str = "") -> str:
+    """``mean ± sd`` over the seeds, 3 decimals (``sign="+"``: the mean with its sign)."""
+    return f"{values.mean():{sign}.3f} ± {values.std():.3f}"
+
+
+def docs_table(results: pd.DataFrame, steps: Sequence[int], train_horizon: int) -> pd.DataFrame:
+    """The docs table: the same-step probe of :data:`DOCS_FEATURES`, memory running or held
+    (``held after H``), ``mean ± sd`` over the seeds, one column ``step s`` per step."""
+    keep = (
+        results["probe"].eq("same step")
+        & results["features"].isin(DOCS_FEATURES)
+        & results["step"].isin(list(steps))
+    )
+    table = summarize(results[keep]).drop(columns="probe")
+    table["memory"] = table["memory"].replace({"held": f"held after {train_horizon}"})
+    return table[["features", "memory", *(f"step {step}" for step in steps)]]
+
+
+def notes_table(
+    results: pd.DataFrame, env_id: str, last: int, train_horizon: int, early: int
+) -> pd.DataFrame:
+    """The study's other figures, on :data:`NOTES_FEATURES`: held minus running at step
+    ``last`` (mean ± sd over the seeds, and its smallest value), the running memory's scores
+    with the labelled features at ``train_horizon`` and the test features at ``last``, and the
+    score at step ``early``."""
+    ours = results[results["features"].eq(NOTES_FEATURES)]
+    same = ours[ours["probe"].eq("same step")]
+    at_last = same[same["step"].eq(last)].pivot_table(
+        index="seed", columns="memory", values="value"
+    )
+    gain = at_last["held"] - at_last["running"]
+    drift = ours[
+        ours["probe"].eq(f"labelled at {train_horizon}")
+        & ours["memory"].eq("running")
+        & ours["step"].eq(last)
+    ]["value"]
+    before = same[same["memory"].eq("running") & same["step"].eq(early)]["value"]
+    rows = [
+        (
+            f"held minus running at step {last}, mean ± sd over the evaluation seeds",
+            _cell(gain, "+"),
+        ),
+        (f"held minus running at step {last}, on every seed", f"at least {gain.min():+.3f}"),
+        (
+            f"running memory, labelled features at step {train_horizon} and test features at "
+            f"step {last}",
+            _cell(drift),
+        ),
+        (f"at step {early}", _cell(before)),
+    ]
+    return pd.DataFrame(rows, columns=[f"measurement ({NOTES_FEATURES}, {env_id})", "value"])
+
+
 def main(argv: Sequence[str] | None = None) -> pd.DataFrame:
     args = parse_args(argv)
     th.set_num_threads(args.threads)
     start = time.perf_counter()
-    steps = [int(s) for s in args.steps.split(",")]
+    preset = QUICK if args.quick else DEFAULTS
+    horizon = args.horizon if args.horizon is not None else preset["horizon"]
+    steps = args.steps if args.steps is not None else preset["steps"]
+    if isinstance(steps, str):
+        steps = [int(s) for s in steps.split(",")]
+    steps = list(steps)
+    early = args.early_step if args.early_step is not None else preset["early_step"]
     if args.quick:
         q = QUICK
-        horizon, steps, n_seeds = q["horizon"], list(q["steps"]), q["n_seeds"]
+        n_seeds = q["n_seeds"]
         n_labelled, n_test, n_neighbors = q["n_labelled"], q["n_test"], q["n_neighbors"]
         train_horizon = args.train_horizon or q["train_horizon"]
         baseline, invariant, embedder = quick_models(args.env, train_horizon, q["n_train"])
     else:
-        horizon, n_seeds = args.horizon, args.seeds
+        n_seeds = args.seeds
         n_labelled, n_test, n_neighbors = args.n_labelled, args.n_test, args.n_neighbors
         baseline, invariant, embedder = load_models(args.models)
         train_horizon = args.train_horizon or model_train_horizon(invariant)
-    if max(steps) > horizon or min(steps) < 0 or train_horizon > horizon:
-        raise SystemExit(f"--steps and the training horizon must lie in [0, {horizon}]")
+    scored = sorted({*steps, early})
+    if max(scored) > horizon or min(scored) < 0 or train_horizon > horizon:
+        raise SystemExit(
+            f"--steps, --early-step and the training horizon must lie in [0, {horizon}]"
+        )
     policy, hold = training_policy(baseline, invariant)
     rows = []
     task: dict = {}
@@ -232,7 +330,7 @@ def main(argv: Sequence[str] | None = None) -> pd.DataFrame:
         }
         values = data.hidden_params[parameter].to_numpy()
         for row in score_seed(
-            features, values, task, steps, train_horizon, n_labelled, n_neighbors
+            features, values, task, scored, train_horizon, n_labelled, n_neighbors
         ):
             rows.append({"seed": eval_seed, **row})
     results = pd.DataFrame(rows)
@@ -249,9 +347,16 @@ def main(argv: Sequence[str] | None = None) -> pd.DataFrame:
     print(table.to_markdown(index=False))
     out = args.out or ROOT / "runs" / "past_horizon" / f"{args.env}.csv"
     out.parent.mkdir(parents=True, exist_ok=True)
-    results.to_csv(out, index=False)
-    table.to_csv(out.with_name(f"{out.stem}_summary.csv"), index=False)
+    atomic_write_text(out, results.to_csv(index=False))
+    atomic_write_text(out.with_name(f"{out.stem}_summary.csv"), table.to_csv(index=False))
     print(f"wrote {out} and {out.with_name(out.stem + '_summary.csv')}")
+    if args.csv is not None:
+        atomic_write_text(args.csv, docs_table(results, steps, train_horizon).to_csv(index=False))
+        print(f"wrote {args.csv}")
+    if args.notes_csv is not None:
+        notes = notes_table(results, args.env, max(steps), train_horizon, early)
+        atomic_write_text(args.notes_csv, notes.to_csv(index=False))
+        print(f"wrote {args.notes_csv}")
     print(f"time: {time.perf_counter() - start:.1f} s")
     return results
 

@@ -2,7 +2,7 @@
 range, on the real envs (small), and its ``--quick`` smoke run."""
 
 import pandas as pd
-from env_helpers import load_experiment
+from env_helpers import ROOT, load_experiment
 
 
 def test_effects_fall_where_the_physics_puts_them():
@@ -35,3 +35,18 @@ def test_quick_mode_writes_the_table(tmp_path, capsys):
     assert set(table["parameter"]) == {"puck_mass", "table_friction", "gravity_scale"}
     assert (table["effect"] >= 0).all() and table["moving"].between(0, 1).all()
     assert "share_of_largest" in capsys.readouterr().out
+
+
+def test_quick_mode_writes_the_docs_table(tmp_path):
+    module = load_experiment("parameter_effect")
+    docs = ROOT / "docs" / "results" / "parameter_effect.csv"
+    csv = tmp_path / "parameter_effect.csv"
+    module.main(["--quick", "--out", str(tmp_path / "effect"), "--csv", str(csv)])
+    header = csv.read_text(encoding="utf-8").splitlines()[0]
+    assert header == docs.read_text(encoding="utf-8").splitlines()[0]
+    table = pd.read_csv(csv, dtype=str, keep_default_na=False)
+    assert (table != "").all().all() and len(table) >= 1
+    # every docs configuration, in the docs' order, with the docs' names
+    assert list(dict.fromkeys(table["configuration"])) == list(module.DOCS_CONFIGS.values())
+    assert table["effect"].astype(float).ge(0).all()
+    assert table["share of steps it moves"].astype(float).between(0, 1).all()

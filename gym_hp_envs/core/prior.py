@@ -159,6 +159,7 @@ class HiddenParamPrior:
                 f"{sorted(params)}, got {names!r}"
             )
         self._names: tuple[str, ...] = tuple(names)
+        self._positive: tuple[str, ...] = ()
         self._params: dict[str, _Param] = {name: params[name] for name in self._names}
         self._arrays: dict[str, np.ndarray] = {}
         for name, param in self._params.items():
@@ -179,6 +180,8 @@ class HiddenParamPrior:
         defaults: Mapping[str, Sequence[float]],
         hidden_param_values: Mapping[str, Sequence[float]] | None = None,
         hidden_param_range: Mapping[str, tuple[float, float]] | None = None,
+        *,
+        positive: Sequence[str] = (),
     ) -> HiddenParamPrior:
         """Build an environment's prior from its defaults and the user's constructor kwargs.
 
@@ -187,10 +190,36 @@ class HiddenParamPrior:
         :param hidden_param_values: discrete sets that replace the defaults, by name.
         :param hidden_param_range: continuous ``(low, high)`` ranges that replace the defaults,
             by name.
+        :param positive: the parameters whose values must be > 0 (a mass, a strength, a scale
+            of gravity), in the prior and in every reset override.
         :return: the prior.
         :raises ValueError: on an unknown name, a name given in both kwargs, or invalid values.
         """
-        return cls._from_kwargs(defaults, _check_discrete, hidden_param_values, hidden_param_range)
+        prior = cls._from_kwargs(defaults, _check_discrete, hidden_param_values, hidden_param_range)
+        prior._require_positive(positive, hidden_param_values, hidden_param_range)
+        return prior
+
+    def _require_positive(
+        self,
+        names: Sequence[str],
+        hidden_param_values: Mapping[str, Any] | None,
+        hidden_param_range: Mapping[str, Any] | None,
+    ) -> None:
+        """Record that ``names`` must be > 0; raise, naming the kwarg, if the prior allows less."""
+        for name in names:
+            low = self._params[name].low
+            if low <= 0:
+                field = (
+                    "hidden_param_values"
+                    if name in (hidden_param_values or {})
+                    else "hidden_param_range"
+                    if name in (hidden_param_range or {})
+                    else "defaults"
+                )
+                raise ValueError(
+                    f"{field}[{name!r}] (its lowest value) must be > 0 for {name!r}, got {low!r}"
+                )
+        self._positive = tuple(names)
 
     @classmethod
     def from_range_kwargs(
@@ -210,6 +239,23 @@ class HiddenParamPrior:
         """
         return cls._from_kwargs(
             default_ranges, _check_range, hidden_param_values, hidden_param_range
+        )
+
+    def with_kwargs(
+        self,
+        hidden_param_values: Mapping[str, Sequence[float]] | None = None,
+        hidden_param_range: Mapping[str, tuple[float, float]] | None = None,
+    ) -> HiddenParamPrior:
+        """This prior with the user's constructor kwargs replacing the parameters they name
+        (as :meth:`from_kwargs`, for defaults that mix sets and ranges).
+
+        :param hidden_param_values: discrete sets that replace the defaults, by name.
+        :param hidden_param_range: continuous ranges that replace the defaults, by name.
+        :return: the prior.
+        :raises ValueError: as :meth:`from_kwargs`.
+        """
+        return self._from_kwargs(
+            self._params, lambda _field, param: param, hidden_param_values, hidden_param_range
         )
 
     @classmethod
@@ -352,10 +398,21 @@ class HiddenParamPrior:
         :raises ValueError: on an unknown name or a non-finite value.
         """
         hidden_params = self._check_override_names(hidden_params)
-        return {
+        override = {
             name: _check_scalar(f"options['hidden_params'][{name!r}]", value)
             for name, value in hidden_params.items()
         }
+        self._check_positive(override)
+        return override
+
+    def _check_positive(self, override: Mapping[str, Any]) -> None:
+        """Raise if an override gives a parameter that must be > 0 a value that is not."""
+        for name in self._positive:
+            if name in override and np.any(np.asarray(override[name]) <= 0):
+                raise ValueError(
+                    f"options['hidden_params'][{name!r}] must be > 0 for {name!r}, got "
+                    f"{override[name]!r}"
+                )
 
     def resolve_override_batch(
         self, hidden_params: Mapping[str, float | np.ndarray], n: int
@@ -395,6 +452,7 @@ class HiddenParamPrior:
             if not np.all(np.isfinite(array)):
                 raise ValueError(f"{field} must hold finite numbers, got {array!r}")
             out[name] = array
+        self._check_positive(out)
         return out
 
     def _example(self) -> str:

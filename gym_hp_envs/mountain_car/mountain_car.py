@@ -98,7 +98,10 @@ class _MountainCarSetup:
         self._start_low, self._start_high = _check_start_distribution(start_distribution)
         self.start_distribution = start_distribution
         self.hidden_param_prior = HiddenParamPrior.from_kwargs(
-            DEFAULT_HIDDEN_PARAM_VALUES, hidden_param_values, hidden_param_range
+            DEFAULT_HIDDEN_PARAM_VALUES,
+            hidden_param_values,
+            hidden_param_range,
+            positive=("gravity_scale",),
         )
         self.param_prior = self.hidden_param_prior
 
@@ -190,7 +193,7 @@ class HPMountainCarEnv(_MountainCarSetup, MountainCarEnv):
       `hidden_param_range={"gravity_scale": (low, high)}` a continuous uniform range (e.g. for
       out-of-range test splits).
     - `reset(options={"hidden_params": {"gravity_scale": 0.9}})` fixes the value for one episode
-      (any finite value, inside the prior or not).
+      (any positive value, inside the prior or not; the prior too must be positive).
     - The true value is in `info["hidden_params"]` (`{"gravity_scale": float}`) on reset and at
       every step, and in the attribute `hidden_params`; the prior is in `hidden_param_prior`
       (and in `param_prior`, the prior that `reset()` draws from: the same one here).

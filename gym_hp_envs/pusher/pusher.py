@@ -246,8 +246,8 @@ class HPPusherEnv(MujocoEnv, utils.EzPickle):
       `hidden_param_range={"torque_strength": (low, high)}` a continuous uniform range (e.g. for
       out-of-range test splits).
     - `reset(options={"hidden_params": {"torque_strength": 0.6}})` fixes the value for one
-      episode (any finite value, inside the prior or not); the start state is the same as
-      without the option.
+      episode (any positive value, inside the prior or not; the prior too must be positive);
+      the start state is the same as without the option.
     - The true value is in `info["hidden_params"]` (`{"torque_strength": float}`) on reset and
       at every step, and in the attribute `hidden_params`; the prior is in `hidden_param_prior`
       (and in `param_prior`, the prior that `reset()` draws from: the same one here).
@@ -335,7 +335,10 @@ class HPPusherEnv(MujocoEnv, utils.EzPickle):
         frame_skip = check_positive_int("frame_skip", frame_skip)
         check_render_mode(render_mode, self.metadata["render_modes"])
         self.hidden_param_prior = HiddenParamPrior.from_kwargs(
-            DEFAULT_HIDDEN_PARAM_VALUES, hidden_param_values, hidden_param_range
+            DEFAULT_HIDDEN_PARAM_VALUES,
+            hidden_param_values,
+            hidden_param_range,
+            positive=("torque_strength",),
         )
         #: The prior that ``reset()`` draws from: here the hidden parameter's own.
         self.param_prior = self.hidden_param_prior

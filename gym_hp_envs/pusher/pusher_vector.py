@@ -87,7 +87,10 @@ class HPPusherVectorEnv(NextStepAutoreset, VectorEnv):
         self._check_sizes(num_envs, max_episode_steps)
         check_render_mode(render_mode, self.metadata["render_modes"])
         self.hidden_param_prior = HiddenParamPrior.from_kwargs(
-            DEFAULT_HIDDEN_PARAM_VALUES, hidden_param_values, hidden_param_range
+            DEFAULT_HIDDEN_PARAM_VALUES,
+            hidden_param_values,
+            hidden_param_range,
+            positive=("torque_strength",),
         )
         self.param_prior = self.hidden_param_prior
         self.render_mode = render_mode

@@ -2,7 +2,10 @@
 
 from gymnasium.envs.registration import register, registry
 
+from gym_hp_envs.adapt import WRAPPED_ID, Choice, HiddenParams, Uniform
+from gym_hp_envs.adapt.standard import STANDARD_ENVS
 from gym_hp_envs.core.aliases import install_module_aliases
+from gym_hp_envs.core.contract import check_hidden_param_env
 from gym_hp_envs.core.headless import default_mujoco_gl
 from gym_hp_envs.core.observation_metadata import (
     observation_names,
@@ -15,8 +18,13 @@ __version__ = "0.1.0"
 
 __all__ = [
     "ENV_IDS",
+    "STANDARD_ENV_IDS",
+    "Choice",
     "HiddenParamPrior",
+    "HiddenParams",
+    "Uniform",
     "__version__",
+    "check_hidden_param_env",
     "observation_names",
     "observation_periods",
     "observation_units",
@@ -44,6 +52,9 @@ _ENVS = (
 
 #: The ids of the envs this package registers.
 ENV_IDS: tuple[str, ...] = tuple(env[0] for env in _ENVS)
+#: The ids of Gymnasium's own envs with hidden parameters (:class:`HiddenParams`; no native
+#: vector env: ``gym.make_vec`` runs them in a ``SyncVectorEnv``).
+STANDARD_ENV_IDS: tuple[str, ...] = tuple(STANDARD_ENVS)
 
 for _id, _entry_point, _vector_entry_point, _max_episode_steps in _ENVS:
     if _id not in registry:  # importing the package again must not register twice
@@ -51,6 +62,16 @@ for _id, _entry_point, _vector_entry_point, _max_episode_steps in _ENVS:
             id=_id,
             entry_point=f"gym_hp_envs.{_entry_point}",
             vector_entry_point=f"gym_hp_envs.{_vector_entry_point}",
+            max_episode_steps=_max_episode_steps,
+        )
+if WRAPPED_ID not in registry:  # any env: gym.make(WRAPPED_ID, env="Hopper-v5", hidden={...})
+    register(id=WRAPPED_ID, entry_point="gym_hp_envs.adapt.spec:make_wrapped")
+for _id, (_, _params, _max_episode_steps) in STANDARD_ENVS.items():
+    if _id not in registry:
+        _name = _id.removeprefix("HP-").split("-")[0]
+        register(
+            id=_id,
+            entry_point=f"gym_hp_envs.adapt.standard:make_{_name}",
             max_episode_steps=_max_episode_steps,
         )
 

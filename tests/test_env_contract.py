@@ -105,7 +105,7 @@ def test_import_registers_without_loading_the_env_modules():
     result = run_python(
         "import sys, gymnasium as gym, gym_hp_envs\n"
         f"assert all(env_id in gym.registry for env_id in {ENV_IDS!r})\n"
-        "shared = ('gym_hp_envs.core', 'gym_hp_envs.core.')  # the contract, no env module\n"
+        "shared = ('gym_hp_envs.core', 'gym_hp_envs.adapt')  # the contract, no env module\n"
         "loaded = [m for m in sys.modules\n"
         "          if m.startswith('gym_hp_envs.') and not m.startswith(shared)]\n"
         "assert not loaded, loaded\n"

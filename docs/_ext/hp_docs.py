@@ -296,6 +296,13 @@ LAYERS = (
         "metadata, rendering helpers.",
         ("core",),
     ),
+    (
+        "gym_hp_envs",
+        "Adapting any env",
+        "The contract for any Gymnasium env: the HiddenParams wrapper, its parameters and "
+        "targets, the ready-made ids.",
+        ("adapt",),
+    ),
     ("gym_hp_envs", "Wrappers", "Gymnasium wrappers for any env of the contract.", ("wrappers",)),
     (
         "gym_hp_envs",

@@ -153,7 +153,8 @@ case(
         default_config("CartPole-v1", quick=True), report(e), progress_bar=False
     ),
     ValueError,
-    r"CartPole-v1 has no hidden_param_prior \(it reports \[\] in info\['hidden_params'\]\)",
+    r"CartPole-v1 does not keep the hidden-parameter contract: CartPoleEnv: it has no "
+    r"hidden_param_prior attribute .* gym_hp_envs.HiddenParams\(env, ",
 )
 
 
@@ -333,5 +334,6 @@ case(
     "cli.env-without-hidden-parameters",
     lambda e: e.cli("run", "--env", "CartPole-v1", "--out", str(report(e)), "--quick"),
     CliRejected,
-    "hp-analyze: error: CartPole-v1 has no hidden_param_prior .* hidden-parameter contract",
+    "hp-analyze: error: CartPole-v1 does not keep the hidden-parameter contract: .* has no "
+    "hidden_param_prior attribute",
 )

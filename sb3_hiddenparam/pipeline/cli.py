@@ -49,6 +49,18 @@ def build_parser() -> argparse.ArgumentParser:
         help="Gymnasium env id, e.g. HP-MountainCar-v0, or module:EnvId (the module is imported "
         "first, e.g. my_package.envs:MyEnv-v0)",
     )
+    run.add_argument(
+        "--hidden",
+        nargs="*",
+        action="extend",
+        default=[],
+        metavar="SPEC",
+        help="give --env hidden parameters (any Gymnasium env, through gym_hp_envs.HiddenParams): "
+        "NAME=uniform(LOW, HIGH[, scale])[@TARGET] or NAME=choice(V1, V2, ...)[@TARGET], e.g. "
+        "'torso_mass=uniform(0.5, 2, scale)' on Hopper-v5 (a MuJoCo env: <body>_mass, "
+        "<geom>_friction, <joint>_damping, <actuator>_gear, gravity; any other env: the "
+        "attribute, e.g. 'm=uniform(0.5, 2)' on Pendulum-v1)",
+    )
     run.add_argument("--out", required=True, help="report folder to write")
     run.add_argument("--seed", type=int, default=0, help="seed of everything (default 0)")
     run.add_argument("--quick", action="store_true", help="tiny budget, for smoke tests")
@@ -161,12 +173,22 @@ def _run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         parser.error(f"--out must be a folder, but {args.out!r} is a file")
     from sb3_hiddenparam.analysis.estimation import summary_table
     from sb3_hiddenparam.pipeline.config import default_config
+    from sb3_hiddenparam.pipeline.report import env_label
     from sb3_hiddenparam.pipeline.run import run_pipeline
 
     _check_env_id(parser, args.env)
+    env_id = args.env
+    if args.hidden:  # the env wrapped, as JSON kwargs that config.json keeps
+        from gym_hp_envs.adapt import WRAPPED_ID, parse_hidden
+
+        try:
+            hidden = dict(parse_hidden(item) for item in args.hidden)
+        except ValueError as error:
+            parser.error(str(error))
+        env_id, env_kwargs = WRAPPED_ID, {"env": args.env, "hidden": hidden, **env_kwargs}
     try:
         config = default_config(
-            args.env, quick=args.quick, seed=args.seed, env_kwargs=env_kwargs, overrides=overrides
+            env_id, quick=args.quick, seed=args.seed, env_kwargs=env_kwargs, overrides=overrides
         )
     except (ValueError, TypeError) as error:
         parser.error(f"bad setting: {error}")
@@ -176,10 +198,10 @@ def _run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     print()
     if len(result.results):
         metrics = ", ".join(dict.fromkeys(result.results["metric"]))
-        print(f"{config.env_id}: {metrics} (mean ± sd over seeds)")
+        print(f"{env_label(config.to_dict())}: {metrics} (mean ± sd over seeds)")
         print(summary_table(result.summary).to_string())
     else:
-        print(f"{config.env_id}: no varying hidden parameter, nothing to estimate")
+        print(f"{env_label(config.to_dict())}: no varying hidden parameter, nothing to estimate")
     if result.structure is not None:
         counts = result.structure.count.set_index("features")["count"]
         print(

@@ -75,11 +75,34 @@ def collect(
     )
 
 
+def check_contract(config: PipelineConfig) -> None:
+    """
+    Check the hidden-parameter contract (:func:`gym_hp_envs.check_hidden_param_env`) on one
+    env of the run, made apart (the data's random streams are not touched), before anything
+    is collected.
+
+    :param config: the run's settings
+    :raises ValueError: naming what the env lacks
+    """
+    from gym_hp_envs import check_hidden_param_env
+
+    env = gym.make(config.env_id, **config.env_kwargs)
+    try:
+        check_hidden_param_env(env, seed=config.seed)
+    except AssertionError as error:
+        raise ValueError(
+            f"{config.env_id} does not keep the hidden-parameter contract: {error}"
+        ) from None
+    finally:
+        env.close()
+
+
 def training_data(config: PipelineConfig, *, progress_bar: bool = False) -> TrajectoryDataset:
     """
     The run's training data (``n_train`` trajectories, seed ``config.seed``), checked to come
     from an env that keeps the hidden-parameter contract: a prior for every parameter it
-    reports, each varying (so the run fails before training, not after).
+    reports, each varying (so the run fails before training, not after); the contract is
+    checked on an env of its own first (:func:`check_contract`).
 
     :param config: the run's settings
     :param progress_bar: show a tqdm bar
@@ -87,6 +110,7 @@ def training_data(config: PipelineConfig, *, progress_bar: bool = False) -> Traj
     :raises ValueError: if the env has no ``hidden_param_prior``, or a parameter no prior or
         a single value
     """
+    check_contract(config)
     data = collect(config, "train", config.n_train, progress_bar=progress_bar)
     prior = data.metadata.get("hidden_param_prior")
     if prior is None:
@@ -207,6 +231,9 @@ def count_views(
     if len(kept) < 20:
         raise ValueError(
             f"the count needs at least 20 systems whose two episodes last {config.horizon} "
-            f"transitions, got {len(kept)} of {len(first)}"
+            f"transitions, got {len(kept)} of {len(first)}: the episodes end early under the "
+            "collection policy (a shorter horizon, --set horizon=N, or an env that does not "
+            "end them, e.g. --env-kwargs terminate_when_unhealthy=false on a MuJoCo "
+            "locomotion env)"
         )
     return first[kept], second[kept], None

@@ -34,6 +34,15 @@ _PACKAGES = (
 )
 
 
+
+def env_label(config: Mapping[str, Any]) -> str:
+    """The run's env as a reader knows it: its id, or the wrapped env's with the parameters
+    given it (``hp-analyze run --env ID --hidden ...``, the id ``HP-Wrapped-v0``)."""
+    kwargs = config.get("env_kwargs") or {}
+    if config["env_id"] == "HP-Wrapped-v0" and "env" in kwargs:
+        return f"{kwargs['env']} with {', '.join(kwargs.get('hidden', {}))} hidden"
+    return str(config["env_id"])
+
 def package_versions() -> dict[str, str]:
     """Versions of Python and of the packages that shape the results."""
     versions = {"python": platform.python_version()}
@@ -78,7 +87,7 @@ def write_report(
     """
     config = meta["config"]
     tasks = report_tasks(meta)
-    lines = [f"# Hidden-parameter analysis: {config['env_id']}", ""]
+    lines = [f"# Hidden-parameter analysis: {env_label(config)}", ""]
     if config.get("quick"):
         lines += [QUICK_BANNER, ""]
     lines += estimation_lines(summary, tasks, config, figure_name, meta.get("probe_floor", {}))

@@ -390,3 +390,20 @@ def test_hp_analyze_run_wraps_the_env_it_is_given(monkeypatch, tmp_path):
     with pytest.raises(SystemExit) as exit_info:
         cli.main(["run", "--env", "Pendulum-v1", "--hidden", "m=gauss(1)", "--out", str(tmp_path)])
     assert exit_info.value.code == 2
+
+
+def test_the_report_says_why_the_imagined_check_is_not_drawn():
+    from sb3_hiddenparam import collect_trajectories
+    from sb3_hiddenparam.pipeline import default_config, sections, stages
+
+    hidden = dict([parse_hidden("torso_mass=uniform(0.5, 2, scale)")])
+    reasons = {}
+    for env in ("Ant-v5", "HalfCheetah-v5"):
+        kwargs = {"env": env, "hidden": hidden}
+        config = default_config(WRAPPED_ID, quick=True, env_kwargs=kwargs)
+        data = collect_trajectories(WRAPPED_ID, 2, 3, env_kwargs=kwargs, progress_bar=False)
+        reasons[env] = stages._refuses_initial_state(config, data)
+    assert reasons["Ant-v5"].startswith("the env cannot start from a recorded observation")
+    assert reasons["HalfCheetah-v5"] == ""
+    lines = sections._no_imagination_lines(["torso_mass"], "the env cannot start from it (x)")
+    assert lines[2].startswith("Not drawn: the env cannot start from it (x)")

@@ -283,20 +283,20 @@ def _imagination_lines(summary: pd.DataFrame) -> list[str]:
     ]
 
 
-def _no_imagination_lines(parameters: Sequence[str]) -> list[str]:
-    why = (
-        "the env has no varying hidden parameter"
-        if not parameters
-        else f"the env has {len(parameters)} hidden parameters ({', '.join(parameters)}): "
-        "the real env needs every value, and a memory per value of one parameter averages "
-        "over the others"
-    )
-    return [
-        "## Imagined trajectories",
-        "",
-        f"Not drawn: {why}. The check is defined for one hidden parameter at a time.",
-        "",
-    ]
+def _no_imagination_lines(parameters: Sequence[str], skipped: str = "") -> list[str]:
+    if skipped:
+        text = f"Not drawn: {skipped}; the check compares imagined and real trajectories "
+        text += "from the same state."
+    else:
+        why = (
+            "the env has no varying hidden parameter"
+            if not parameters
+            else f"the env has {len(parameters)} hidden parameters ({', '.join(parameters)}): "
+            "the real env needs every value, and a memory per value of one parameter averages "
+            "over the others"
+        )
+        text = f"Not drawn: {why}. The check is defined for one hidden parameter at a time."
+    return ["## Imagined trajectories", "", text, ""]
 
 
 def _map_lines(
@@ -359,7 +359,7 @@ def understanding_lines(result: ExplainResult, config: PipelineConfig) -> list[s
     if len(result.imagination):
         lines += _imagination_lines(result.imagination)
     else:
-        lines += _no_imagination_lines(result.parameters)
+        lines += _no_imagination_lines(result.parameters, result.imagination_skipped)
     several = len(result.parameters) > 1
     for name, figure in result.maps:
         scores = result.map_scores[result.map_scores["parameter"] == name]

@@ -108,6 +108,8 @@ class ExplainResult:
     :param timings: seconds per part
     :param checks: the state-effect checks of ``hp-analyze explain --null`` and ``--seeds``
         (``"null"``, ``"seeds"``: their tables), when asked for
+    :param imagination_skipped: why the imagined-vs-real check was not drawn for an env with
+        one hidden parameter (its env refuses ``options["initial_state"]``)
     """
 
     state_effects: pd.DataFrame
@@ -120,6 +122,7 @@ class ExplainResult:
     maps: list[tuple[str, str]] = field(default_factory=list)
     timings: dict[str, float] = field(default_factory=dict)
     checks: dict[str, pd.DataFrame] = field(default_factory=dict)
+    imagination_skipped: str = ""
 
 
 class _Timer:
@@ -339,8 +342,10 @@ def understanding_stage(
     conv.update({f"MLP seed {m.seed}": convergence(m) for m in stateless})
     timer.lap("state_effects")
     parameters = [str(name) for name in test.hidden_params.columns]
-    imagination = pd.DataFrame()
+    imagination, skipped = pd.DataFrame(), ""
     if len(parameters) == 1:
+        skipped = _refuses_initial_state(config, test)
+    if len(parameters) == 1 and not skipped:
         ranked = summary[summary["group"] == "all"].dropna(subset=["ratio"])
         variable = str(ranked.loc[ranked["ratio"].idxmax(), "variable"])
         imagination = _imagination(folder, config, models.time_invariant, test, variable)
@@ -360,8 +365,30 @@ def understanding_stage(
         folder.write_csv("maps_scores.csv", scores)
         timer.lap("maps")
     return ExplainResult(
-        summary, per_seed, conv, imagination, scores, label, parameters, maps, timer.timings
+        summary,
+        per_seed,
+        conv,
+        imagination,
+        scores,
+        label,
+        parameters,
+        maps,
+        timer.timings,
+        imagination_skipped=skipped,
     )
+
+
+def _refuses_initial_state(config: PipelineConfig, data: TrajectoryDataset) -> str:
+    """Why the run's env cannot start from a recorded observation (empty when it can): the
+    imagined-vs-real check needs ``reset(options={"initial_state": obs})``."""
+    env = gym.make(config.env_id, **config.env_kwargs)
+    try:
+        env.reset(seed=config.seed, options={"initial_state": data.observations[0, 0]})
+    except (ValueError, TypeError, NotImplementedError) as error:
+        return f"the env cannot start from a recorded observation ({error})"
+    finally:
+        env.close()
+    return ""
 
 
 def _imagination(

@@ -34,7 +34,6 @@ _PACKAGES = (
 )
 
 
-
 def env_label(config: Mapping[str, Any]) -> str:
     """The run's env as a reader knows it: its id, or the wrapped env's with the parameters
     given it (``hp-analyze run --env ID --hidden ...``, the id ``HP-Wrapped-v0``)."""
@@ -42,6 +41,7 @@ def env_label(config: Mapping[str, Any]) -> str:
     if config["env_id"] == "HP-Wrapped-v0" and "env" in kwargs:
         return f"{kwargs['env']} with {', '.join(kwargs.get('hidden', {}))} hidden"
     return str(config["env_id"])
+
 
 def package_versions() -> dict[str, str]:
     """Versions of Python and of the packages that shape the results."""

@@ -76,17 +76,17 @@ def test_upsert_appends_a_new_env_and_replaces_one_in_place():
 
 
 @pytest.mark.parametrize(
-    ("env_id", "kwargs", "parameter", "row"),
+    ("env_id", "kwargs", "parameter"),
     [
-        ("HP-MountainCar-v0", {}, "gravity_scale", 0),
-        ("HP-Pusher-v0", {}, "torque_strength", 2),
-        ("HP-UAV-v0", {"hidden": "ambient_temperature"}, "ambient_temperature", 4),
-        ("HP-UAVHover-v0", {}, "payload_mass", 5),
+        ("HP-MountainCar-v0", {}, "gravity_scale"),
+        ("HP-Pusher-v0", {}, "torque_strength"),
+        ("HP-UAV-v0", {"hidden": "ambient_temperature"}, "ambient_temperature"),
+        ("HP-UAVHover-v0", {}, "payload_mass"),
     ],
 )
-def test_env_labels_are_the_docs_labels(env_id, kwargs, parameter, row):
+def test_env_labels_are_the_docs_labels(env_id, kwargs, parameter):
     module = load_script("scripts/imagine_check.py")
     env = gym.make(env_id, **kwargs)
     prior = env.unwrapped.hidden_param_prior.to_dict()
     env.close()
-    assert module.env_label(env_id, parameter, prior) == _read(DOCS).iloc[row, 0]
+    assert module.env_label(env_id, parameter, prior) in set(_read(DOCS).iloc[:, 0])

@@ -58,6 +58,10 @@ def _qualified(obj: Any) -> str:
     return f"{obj.__module__}.{obj.__qualname__}"
 
 
+#: The id that wraps any env given it (``gym_hp_envs.adapt.WRAPPED_ID``): no page.
+WRAPPED_ID = "HP-Wrapped-v0"
+
+
 def _load(entry_point: Any) -> Any:
     from gymnasium.envs.registration import load_env_creator
 
@@ -83,8 +87,8 @@ def registered_envs(warn: Warn = _raise) -> list[EnvEntry]:
         return []
     entries = []
     for env_id, spec in sorted(gym.registry.items()):
-        if not _in_package(spec.entry_point):
-            continue
+        if not _in_package(spec.entry_point) or env_id == WRAPPED_ID:
+            continue  # HP-Wrapped-v0 is any env: made from the env and parameters it is given
         vector = getattr(spec, "vector_entry_point", None)
         try:
             cls, vector_cls = _load(spec.entry_point), (_load(vector) if vector else None)

@@ -74,8 +74,31 @@ def _factory(env_id: str) -> Any:
     def make(**kwargs: Any) -> HiddenParams:
         return make_standard(env_id, **kwargs)
 
+    path, params, steps = STANDARD_ENVS[env_id]
+    module, _, cls = path.partition(":")
+    lines = [
+        f"Gymnasium's `{cls}` (`{module}`) with hidden parameters, through",
+        "`gym_hp_envs.HiddenParams`: its spaces, rewards and episodes are the env's own",
+        f"(at most {steps} steps).",
+        "",
+        "## Hidden parameters",
+        "",
+    ]
+    for name, param in params.items():
+        prior = (
+            f"uniform in [{param.low}, {param.high}]"  # type: ignore[attr-defined]
+            if isinstance(param, Uniform)
+            else f"in {list(param.values)}"  # type: ignore[attr-defined]
+        )
+        how = "times the original" if param.scale else "the value of"
+        lines.append(f"- `{name}`: {prior}, {how} `{param.target}`")
+    lines += [
+        "",
+        "`hidden_param_values` and `hidden_param_range` replace the priors, by name; the",
+        "env's own keyword arguments (e.g. `render_mode`) pass through.",
+    ]
     make.__name__ = make.__qualname__ = "make_" + env_id.removeprefix("HP-").split("-")[0]
-    make.__doc__ = f"``{env_id}``: :func:`make_standard` with its id."
+    make.__doc__ = "\n".join(lines)
     return make
 
 

@@ -99,8 +99,12 @@ def check_hidden_param_env(env: gym.Env, *, seed: int = 0, n_seeds: int = 20) ->
         for s in range(seed, seed + n_seeds)
     }
     single = all(prior.bounds(n)[0] == prior.bounds(n)[1] for n in prior.names)
-    if len(draws) == 1 and not single:
+    if len(draws) == 1 and not single and prior.names:
         _fail(env, f"{n_seeds} seeds all draw the same parameters {first}")
+    if not prior.names:  # an env with no varying parameter: nothing to fix or draw
+        clone = pickle.loads(pickle.dumps(env))
+        clone.close()
+        return
     name = prior.names[0]
     low, high = prior.bounds(name)
     fixed = float(low + 0.37 * (high - low))

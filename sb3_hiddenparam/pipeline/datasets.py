@@ -86,7 +86,10 @@ def check_contract(config: PipelineConfig) -> None:
     """
     from gym_hp_envs import check_hidden_param_env
 
-    env = gym.make(config.env_id, **config.env_kwargs)
+    try:
+        env = gym.make(config.env_id, **config.env_kwargs)
+    except (TypeError, gym.error.Error, ModuleNotFoundError):
+        return  # a bad id or kwargs: the collection says which, with its message
     try:
         check_hidden_param_env(env, seed=config.seed)
     except AssertionError as error:

@@ -102,4 +102,7 @@ def prior_of(
     values = {n: v for n, (kind, v) in entries.items() if kind == "values"}
     ranges = {n: v for n, (kind, v) in entries.items() if kind == "ranges"}
     defaults = HiddenParamPrior(values, ranges, names=list(params))
-    return defaults.with_kwargs(hidden_param_values, hidden_param_range)
+    # the kwargs replace the parameters they name, as HiddenParamPrior.from_kwargs does
+    return HiddenParamPrior._from_kwargs(
+        defaults._params, lambda _field, param: param, hidden_param_values, hidden_param_range
+    )

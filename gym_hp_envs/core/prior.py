@@ -190,8 +190,7 @@ class HiddenParamPrior:
         :param hidden_param_values: discrete sets that replace the defaults, by name.
         :param hidden_param_range: continuous ``(low, high)`` ranges that replace the defaults,
             by name.
-        :param positive: the parameters whose values must be > 0 (a mass, a strength, a scale
-            of gravity), in the prior and in every reset override.
+        :param positive: the parameters that must be > 0, in the prior and in every override.
         :return: the prior.
         :raises ValueError: on an unknown name, a name given in both kwargs, or invalid values.
         """
@@ -206,16 +205,11 @@ class HiddenParamPrior:
         hidden_param_range: Mapping[str, Any] | None,
     ) -> None:
         """Record that ``names`` must be > 0; raise, naming the kwarg, if the prior allows less."""
+        given = dict(hidden_param_values=hidden_param_values, hidden_param_range=hidden_param_range)
         for name in names:
             low = self._params[name].low
             if low <= 0:
-                field = (
-                    "hidden_param_values"
-                    if name in (hidden_param_values or {})
-                    else "hidden_param_range"
-                    if name in (hidden_param_range or {})
-                    else "defaults"
-                )
+                field = next((f for f, g in given.items() if name in (g or {})), "defaults")
                 raise ValueError(
                     f"{field}[{name!r}] (its lowest value) must be > 0 for {name!r}, got {low!r}"
                 )
@@ -239,23 +233,6 @@ class HiddenParamPrior:
         """
         return cls._from_kwargs(
             default_ranges, _check_range, hidden_param_values, hidden_param_range
-        )
-
-    def with_kwargs(
-        self,
-        hidden_param_values: Mapping[str, Sequence[float]] | None = None,
-        hidden_param_range: Mapping[str, tuple[float, float]] | None = None,
-    ) -> HiddenParamPrior:
-        """This prior with the user's constructor kwargs replacing the parameters they name
-        (as :meth:`from_kwargs`, for defaults that mix sets and ranges).
-
-        :param hidden_param_values: discrete sets that replace the defaults, by name.
-        :param hidden_param_range: continuous ranges that replace the defaults, by name.
-        :return: the prior.
-        :raises ValueError: as :meth:`from_kwargs`.
-        """
-        return self._from_kwargs(
-            self._params, lambda _field, param: param, hidden_param_values, hidden_param_range
         )
 
     @classmethod

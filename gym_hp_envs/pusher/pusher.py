@@ -27,6 +27,21 @@ from gym_hp_envs.core.prior import HiddenParamPrior
 #: The default prior: the torque strength is drawn uniformly from this set at every reset.
 DEFAULT_HIDDEN_PARAM_VALUES: dict[str, tuple[float, ...]] = {"torque_strength": (0.5, 0.75, 1.0)}
 
+
+def pusher_prior(
+    hidden_param_values: Mapping[str, Sequence[float]] | None = None,
+    hidden_param_range: Mapping[str, tuple[float, float]] | None = None,
+) -> HiddenParamPrior:
+    """The prior from the constructor kwargs: the torque strength must be positive (a
+    negative one would invert the motors)."""
+    return HiddenParamPrior.from_kwargs(
+        DEFAULT_HIDDEN_PARAM_VALUES,
+        hidden_param_values,
+        hidden_param_range,
+        positive=("torque_strength",),
+    )
+
+
 #: The MJCF model, shipped as package data and found from this package's own path (a bare file
 #: name would resolve into Gymnasium's assets folder).
 XML_PATH: Final[str] = str(Path(__file__).resolve().parent / "assets" / "hp_pusher.xml")
@@ -334,12 +349,7 @@ class HPPusherEnv(MujocoEnv, utils.EzPickle):
         )
         frame_skip = check_positive_int("frame_skip", frame_skip)
         check_render_mode(render_mode, self.metadata["render_modes"])
-        self.hidden_param_prior = HiddenParamPrior.from_kwargs(
-            DEFAULT_HIDDEN_PARAM_VALUES,
-            hidden_param_values,
-            hidden_param_range,
-            positive=("torque_strength",),
-        )
+        self.hidden_param_prior = pusher_prior(hidden_param_values, hidden_param_range)
         #: The prior that ``reset()`` draws from: here the hidden parameter's own.
         self.param_prior = self.hidden_param_prior
         self._reward_near_weight = float(reward_near_weight)

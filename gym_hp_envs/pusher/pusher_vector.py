@@ -15,17 +15,17 @@ from gym_hp_envs.core.autoreset import NextStepAutoreset, vector_metadata
 from gym_hp_envs.core.checks import check_can_render, check_render_mode, check_reset
 from gym_hp_envs.core.initial_state import initial_state_option
 from gym_hp_envs.core.observation_metadata import OBSERVATION_NAMES_KEY, OBSERVATION_UNITS_KEY
-from gym_hp_envs.core.prior import HiddenParamPrior
-from gym_hp_envs.pusher.pusher import (
+from gym_hp_envs.pusher.pusher import (  # DEFAULT_HIDDEN_PARAM_VALUES: the 0.1 path gave it
     _FULLPHYSICS,
     _MJ_MAXVAL,
     _OBS_DIM,
-    DEFAULT_HIDDEN_PARAM_VALUES,
+    DEFAULT_HIDDEN_PARAM_VALUES,  # noqa: F401
     OBSERVATION_NAMES,
     OBSERVATION_UNITS,
     HPPusherEnv,
     _observations,
     check_initial_observations,
+    pusher_prior,
 )
 
 __all__ = ["HPPusherVectorEnv"]
@@ -86,12 +86,7 @@ class HPPusherVectorEnv(NextStepAutoreset, VectorEnv):
     ) -> None:
         self._check_sizes(num_envs, max_episode_steps)
         check_render_mode(render_mode, self.metadata["render_modes"])
-        self.hidden_param_prior = HiddenParamPrior.from_kwargs(
-            DEFAULT_HIDDEN_PARAM_VALUES,
-            hidden_param_values,
-            hidden_param_range,
-            positive=("torque_strength",),
-        )
+        self.hidden_param_prior = pusher_prior(hidden_param_values, hidden_param_range)
         self.param_prior = self.hidden_param_prior
         self.render_mode = render_mode
         self.envs = [

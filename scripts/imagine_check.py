@@ -41,7 +41,7 @@ import gym_hp_envs  # registers the HP-* ids
 from sb3_hiddenparam import TimeInvariantWorldModel
 from sb3_hiddenparam.analysis import (
     check_imagination,
-    imagine_for_values,
+    imagine_first_draw,
     parameter_task,
     plot_imagined_trajectories,
 )
@@ -290,15 +290,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             for key, frame in results.items():
                 frame.to_csv(out / f"{model_name}_{key}.csv", index=False)
             summary.to_csv(out / f"{model_name}_summary.csv", index=False)
-            first = results["draws"].iloc[0]
-            i, t0 = int(first["trajectory"]), int(first["start_step"])
-            frame = imagine_for_values(
-                model,
-                labelled,
-                held_out.observations[i, t0],
-                held_out.actions[i, t0 : t0 + horizon],
-                name=parameter,
-                env=env,
+            frame = imagine_first_draw(
+                model, labelled, held_out, results["draws"], horizon, name=parameter, env=env
             )
             frame.to_csv(out / f"{model_name}_example.csv", index=False)
             fig = plot_imagined_trajectories(frame, units=units)

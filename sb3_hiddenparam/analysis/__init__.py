@@ -41,6 +41,7 @@ from sb3_hiddenparam.analysis.estimation import (
 )
 from sb3_hiddenparam.analysis.imagine import (
     check_imagination,
+    imagine_first_draw,
     imagine_for_values,
     memories_by_value,
     plot_imagined_trajectories,
@@ -115,6 +116,7 @@ __all__ = [
     "feature_maps",
     "feature_sets",
     "find_axes",
+    "imagine_first_draw",
     "imagine_for_values",
     "knn_scores",
     "linear_scores",

@@ -21,6 +21,7 @@ __all__ = [
     "DEFAULT_N_NEIGHBORS",
     "DEFAULT_N_VALUES",
     "check_imagination",
+    "imagine_first_draw",
     "imagine_for_values",
     "memories_by_value",
     "plot_imagined_trajectories",
@@ -298,6 +299,41 @@ def imagine_for_values(
     frame = frame[frame["variable"].isin(keep)].reset_index(drop=True)
     frame.attrs["parameter"] = name
     return frame
+
+
+def imagine_first_draw(
+    model: RecurrentWorldModel,
+    labelled: TrajectoryDataset,
+    held_out: TrajectoryDataset,
+    draws: pd.DataFrame,
+    horizon: int,
+    *,
+    name: str | None = None,
+    env: gym.Env | None = None,
+) -> pd.DataFrame:
+    """
+    :func:`imagine_for_values` from where the first draw of :func:`check_imagination` starts
+    (its ``draws`` table): the example a report shows.
+
+    :param model: the fitted world model the check ran
+    :param labelled: the check's labelled trajectories
+    :param held_out: the check's held-out trajectories
+    :param draws: the check's ``draws`` table
+    :param horizon: the check's horizon
+    :param name: the hidden parameter (default: the data's only one)
+    :param env: the real env (default: none)
+    :return: :func:`imagine_for_values`' table
+    """
+    first = draws.iloc[0]
+    i, t0 = int(first["trajectory"]), int(first["start_step"])
+    return imagine_for_values(
+        model,
+        labelled,
+        held_out.observations[i, t0],
+        held_out.actions[i, t0 : t0 + horizon],
+        name=name,
+        env=env,
+    )
 
 
 def _spearman(x: np.ndarray, y: np.ndarray) -> float:

@@ -22,7 +22,7 @@ from sb3_hiddenparam.analysis.estimation import (
 )
 from sb3_hiddenparam.analysis.imagine import (
     check_imagination,
-    imagine_for_values,
+    imagine_first_draw,
     plot_imagined_trajectories,
 )
 from sb3_hiddenparam.analysis.maps import maps_for_models, plot_feature_maps
@@ -420,15 +420,8 @@ def _imagination(
         )
         for key in ("summary", "draws", "per_step"):
             folder.write_csv(f"imagined_{key}.csv", results[key])
-        first = results["draws"].iloc[0]
-        i, t0 = int(first["trajectory"]), int(first["start_step"])
-        frame = imagine_for_values(
-            world_model,
-            labelled,
-            held_out.observations[i, t0],
-            held_out.actions[i, t0 : t0 + horizon],
-            name=parameter,
-            env=env,
+        frame = imagine_first_draw(
+            world_model, labelled, held_out, results["draws"], horizon, name=parameter, env=env
         )
         names = list(held_out.observation_names)
         units = env.unwrapped.metadata.get("observation_units") or [""] * len(names)

@@ -12,15 +12,24 @@ import pandas as pd
 from sb3_hiddenparam.io import atomic_write_text
 
 
-def main(
+def command(
+    doc: str,
+    names: Mapping[str, str],
+    measure: Callable[[bool], Mapping[str, pd.DataFrame]],
+    quick_help: str,
+) -> Callable[[Sequence[str] | None], int]:
+    """The ``main(argv)`` of a check script whose module docstring is ``doc``: its tables
+    ``measure(quick)`` (key -> table), written as ``names`` (key -> file name)."""
+    return lambda argv=None: _main(argv, doc, names, measure, quick_help)
+
+
+def _main(
     argv: Sequence[str] | None,
     doc: str,
     names: Mapping[str, str],
     measure: Callable[[bool], Mapping[str, pd.DataFrame]],
     quick_help: str,
 ) -> int:
-    """The command line of a check script whose module docstring is ``doc``: its tables
-    ``measure(quick)`` (key -> table), written as ``names`` (key -> file name)."""
     parser = argparse.ArgumentParser(description=doc.splitlines()[0])
     parser.add_argument(
         "--csv-dir",

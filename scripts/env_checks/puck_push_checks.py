@@ -36,7 +36,6 @@ writes ``env_checks_puck_push.csv`` (columns ``check, measurement, value``),
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
 
 import docs_tables  # this folder's shared command line
 import numpy as np
@@ -333,14 +332,13 @@ def measure(n=4000, steps=50, n_fixed=1000):
     return {"checks": checks, "friction": friction_table, "mass": mass_table}
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    return docs_tables.main(
-        argv,
-        __doc__,
-        CSV_NAMES,
-        lambda quick: measure(400, 50, 100) if quick else measure(),
-        "400 episodes, 100 per fixed value (seconds)",
-    )
+#: The command line: ``--csv-dir DIR`` and ``--quick`` (``docs_tables.command``).
+main = docs_tables.command(
+    __doc__,
+    CSV_NAMES,
+    lambda quick: measure(400, 50, 100) if quick else measure(),
+    "400 episodes, 100 per fixed value (seconds)",
+)
 
 
 if __name__ == "__main__":

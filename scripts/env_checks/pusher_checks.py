@@ -24,7 +24,6 @@ step) with the vector env's ``rollout_open_loop`` for 100 steps:
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
 
 import docs_tables  # this folder's shared command line
 import numpy as np
@@ -98,14 +97,13 @@ def measure(n: int = 1000) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=COLUMNS)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    return docs_tables.main(
-        argv,
-        __doc__,
-        CSV_NAMES,
-        lambda quick: {"checks": measure(50 if quick else 1000)},
-        "50 episodes per strength (seconds)",
-    )
+#: The command line: ``--csv-dir DIR`` and ``--quick`` (``docs_tables.command``).
+main = docs_tables.command(
+    __doc__,
+    CSV_NAMES,
+    lambda quick: {"checks": measure(50 if quick else 1000)},
+    "50 episodes per strength (seconds)",
+)
 
 
 if __name__ == "__main__":

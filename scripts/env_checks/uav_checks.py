@@ -563,14 +563,13 @@ def measure(quick: bool = False) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=COLUMNS)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    return docs_tables.main(
-        argv,
-        __doc__,
-        CSV_NAMES,
-        lambda quick: {"checks": measure(quick)},
-        "200 episodes where the table has 2000 (seconds)",
-    )
+#: The command line: ``--csv-dir DIR`` and ``--quick`` (``docs_tables.command``).
+main = docs_tables.command(
+    __doc__,
+    CSV_NAMES,
+    lambda quick: {"checks": measure(quick)},
+    "200 episodes where the table has 2000 (seconds)",
+)
 
 
 if __name__ == "__main__":

@@ -34,7 +34,6 @@ the mean absolute error per axis over the last 10 s.
 from __future__ import annotations
 
 import itertools
-from collections.abc import Sequence
 
 import docs_tables  # this folder's shared command line
 import numpy as np
@@ -222,14 +221,13 @@ def measure(quick=False):
     return {"linear_policies": policies, "checks": checks}
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    return docs_tables.main(
-        argv,
-        __doc__,
-        CSV_NAMES,
-        lambda quick: measure(quick),
-        "a coarser grid of horizontal gains (seconds)",
-    )
+#: The command line: ``--csv-dir DIR`` and ``--quick`` (``docs_tables.command``).
+main = docs_tables.command(
+    __doc__,
+    CSV_NAMES,
+    lambda quick: measure(quick),
+    "a coarser grid of horizontal gains (seconds)",
+)
 
 
 if __name__ == "__main__":

@@ -76,8 +76,10 @@ def parameter_effect(
     """
     The one-step effect of each varying hidden parameter's prior range, per state variable.
 
-    :param env_id: a registered env whose vector env takes the ``initial_state`` and
-        ``hidden_params`` reset options (every ``gym_hp_envs`` env)
+    :param env_id: a registered env that takes the ``initial_state`` and ``hidden_params``
+        reset options (every ``gym_hp_envs`` env, and those wrapped in ``HiddenParams``
+        where the observation fixes the state; without a native vector env, one sub-env at
+        a time)
     :param env_kwargs: its kwargs
     :param n_envs: trajectories (sub-envs)
     :param n_steps: their length; steps ``0, every, 2 * every, ...`` are sampled
@@ -87,9 +89,15 @@ def parameter_effect(
         ``|delta(high) - delta(low)| / delta_std``), ``moving`` (share of the sampled steps
         where the variable changes with the parameter at its low end)
     """
-    envs = gym.make_vec(env_id, num_envs=n_envs, **dict(env_kwargs or {}))
+    native = gym.spec(env_id).vector_entry_point is not None
+    mode = None if native else "sync"  # a wrapped env: its sub-envs, one by one
+    envs = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode=mode, **dict(env_kwargs or {}))
     try:
-        prior = envs.unwrapped.hidden_param_prior.to_dict()  # type: ignore[attr-defined]
+        prior = (
+            envs.unwrapped.hidden_param_prior  # type: ignore[attr-defined]
+            if native
+            else envs.get_attr("hidden_param_prior")[0]
+        ).to_dict()
         if not prior:
             return pd.DataFrame(
                 columns=["parameter", "variable", "low", "high", "effect", "moving"]
@@ -111,6 +119,13 @@ def parameter_effect(
         middle = {name: 0.5 * (low + high) for name, (low, high) in ranges.items()}
 
         def delta(t: int, values: Mapping[str, float]) -> np.ndarray:
+            if not native:  # a SyncVectorEnv gives every sub-env the same options
+                return np.stack(
+                    [
+                        one_step(e, states_arr[t, i], actions_arr[t, i], values)
+                        for i, e in enumerate(envs.envs)
+                    ]
+                )  # type: ignore[attr-defined]
             options = {
                 "initial_state": states_arr[t].astype(np.float32),
                 "hidden_params": {k: np.full(n_envs, v) for k, v in values.items()},
@@ -143,6 +158,17 @@ def parameter_effect(
         return pd.DataFrame(rows)
     finally:
         envs.close()
+
+
+def one_step(
+    env: gym.Env, state: np.ndarray, action: Any, values: Mapping[str, float]
+) -> np.ndarray:
+    """The state change of one step of a single ``env`` from ``state`` with the parameters
+    ``values`` (what the native vector envs do for all their sub-envs at once)."""
+    options = {"initial_state": state, "hidden_params": dict(values)}
+    start, _ = env.reset(seed=0, options=options)
+    after, *_ = env.step(action)
+    return np.asarray(after, np.float64) - np.asarray(start, np.float64)
 
 
 def summarize(table: pd.DataFrame) -> pd.DataFrame:

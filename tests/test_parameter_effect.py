@@ -50,3 +50,13 @@ def test_quick_mode_writes_the_docs_table(tmp_path):
     assert list(dict.fromkeys(table["configuration"])) == list(module.DOCS_CONFIGS.values())
     assert table["effect"].astype(float).ge(0).all()
     assert table["share of steps it moves"].astype(float).between(0, 1).all()
+
+
+def test_a_wrapped_env_is_measured_one_sub_env_at_a_time():
+    module = load_experiment("parameter_effect")
+    table = module.parameter_effect("HP-Pendulum-v0", n_envs=8, n_steps=6)
+    effect = table.set_index(["parameter", "variable"])["effect"]
+    # both act on the angular velocity first; the length (the gravity term) more than the
+    # mass (the torque term only)
+    assert effect["length"].idxmax() == effect["mass"].idxmax() == "angular velocity"
+    assert effect["length", "angular velocity"] > effect["mass", "angular velocity"] > 0

@@ -58,10 +58,6 @@ def _qualified(obj: Any) -> str:
     return f"{obj.__module__}.{obj.__qualname__}"
 
 
-#: The id that wraps any env given it (``gym_hp_envs.adapt.WRAPPED_ID``): no page.
-WRAPPED_ID = "HP-Wrapped-v0"
-
-
 def _load(entry_point: Any) -> Any:
     from gymnasium.envs.registration import load_env_creator
 
@@ -85,6 +81,8 @@ def registered_envs(warn: Warn = _raise) -> list[EnvEntry]:
     except Exception as error:
         warn(f"hp_docs: cannot import {ENV_PACKAGE}, so no environment pages: {error!r}")
         return []
+    from gym_hp_envs.adapt import WRAPPED_ID
+
     entries = []
     for env_id, spec in sorted(gym.registry.items()):
         if not _in_package(spec.entry_point) or env_id == WRAPPED_ID:

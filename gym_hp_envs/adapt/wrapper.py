@@ -16,6 +16,7 @@ from gym_hp_envs.adapt.start_states import (
     start_state_setter,
 )
 from gym_hp_envs.adapt.targets import Targets
+from gym_hp_envs.core.checks import prior_kwarg
 from gym_hp_envs.core.initial_state import INITIAL_STATE_KEY, initial_state_option
 from gym_hp_envs.core.observation_metadata import OBSERVATION_NAMES_KEY
 
@@ -25,7 +26,6 @@ __all__ = ["HiddenParams"]
 Apply = Callable[[Any, Mapping[str, float]], None]
 #: The options the wrapper takes (the rest go to the env).
 OWN_OPTIONS = ("hidden_params", INITIAL_STATE_KEY)
-PRIOR_KWARGS = ("hidden_param_values", "hidden_param_range")
 
 
 class HiddenParams(gym.Wrapper):
@@ -78,15 +78,12 @@ class HiddenParams(gym.Wrapper):
         self.param_prior = self.hidden_param_prior
         self._apply = apply
         self._targets = None if apply is not None else Targets(env.unwrapped, params)
+        prior = self.hidden_param_prior
         if self._targets is not None:
-            for name in self.hidden_param_prior.names:  # the prior's ends and values
-                prior = self.hidden_param_prior
+            for name in prior.names:  # the prior's ends or values, against the physics
                 discrete = prior.kind(name) == "discrete"
                 ends = prior.values(name) if discrete else np.asarray(prior.bounds(name))
-                given = hidden_param_values or {}, hidden_param_range or {}
-                field = next(
-                    (f for f, g in zip(PRIOR_KWARGS, given, strict=True) if name in g), "params"
-                )
+                field = prior_kwarg(name, hidden_param_values, hidden_param_range, "params")
                 self._targets.check({name: ends}, field)
         self._set_state = initial_state or start_state_setter(env.unwrapped)
         names = observation_names or observation_names_of(env.unwrapped)

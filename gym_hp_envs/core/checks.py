@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import functools
 import inspect
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any, TypeVar
 
 import numpy as np
@@ -17,8 +17,22 @@ __all__ = [
     "check_render_mode",
     "check_reset",
     "configure_kwargs",
+    "prior_kwarg",
     "warn_no_render_mode",
 ]
+
+
+def prior_kwarg(
+    name: str,
+    hidden_param_values: Mapping[str, Any] | None,
+    hidden_param_range: Mapping[str, Any] | None,
+    default: str,
+) -> str:
+    """The constructor kwarg that set parameter ``name``'s prior (for an error message), else
+    ``default`` (where the defaults set it)."""
+    if name in (hidden_param_values or {}):
+        return "hidden_param_values"
+    return "hidden_param_range" if name in (hidden_param_range or {}) else default
 
 
 def check_positive_int(field: str, value: Any) -> int:

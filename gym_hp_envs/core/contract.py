@@ -99,12 +99,22 @@ def check_hidden_param_env(env: gym.Env, *, seed: int = 0, n_seeds: int = 20) ->
         for s in range(seed, seed + n_seeds)
     }
     single = all(prior.bounds(n)[0] == prior.bounds(n)[1] for n in prior.names)
-    if len(draws) == 1 and not single and prior.names:
+    if len(draws) == 1 and not single:
         _fail(env, f"{n_seeds} seeds all draw the same parameters {first}")
-    if not prior.names:  # an env with no varying parameter: nothing to fix or draw
-        clone = pickle.loads(pickle.dumps(env))
-        clone.close()
-        return
+    if prior.names:  # an env with no varying parameter has nothing to fix
+        _check_override(env, prior, seed, obs)
+    _check_initial_state(env, seed, np.asarray(stepped))
+    clone = pickle.loads(pickle.dumps(env))
+    a, _ = env.reset(seed=seed + 1)
+    b, _ = clone.reset(seed=seed + 1)
+    if not np.array_equal(a, b):
+        _fail(env, "a pickled copy does not reset like the env")
+    clone.close()
+
+
+def _check_override(env: gym.Env, prior: HiddenParamPrior, seed: int, obs: Any) -> None:
+    """``options={"hidden_params": ...}`` fixes a value without changing the start ``obs`` of
+    ``reset(seed=seed)``; an unknown name is refused."""
     name = prior.names[0]
     low, high = prior.bounds(name)
     fixed = float(low + 0.37 * (high - low))
@@ -123,13 +133,6 @@ def check_hidden_param_env(env: gym.Env, *, seed: int = 0, n_seeds: int = 20) ->
         pass
     else:
         _fail(env, "reset accepts an unknown hidden parameter name without an error")
-    _check_initial_state(env, seed, np.asarray(stepped))
-    clone = pickle.loads(pickle.dumps(env))
-    a, _ = env.reset(seed=seed + 1)
-    b, _ = clone.reset(seed=seed + 1)
-    if not np.array_equal(a, b):
-        _fail(env, "a pickled copy does not reset like the env")
-    clone.close()
 
 
 def _check_initial_state(env: gym.Env, seed: int, target: np.ndarray) -> None:

@@ -10,6 +10,8 @@ from typing import Any, Literal
 
 import numpy as np
 
+from gym_hp_envs.core.checks import prior_kwarg
+
 __all__ = [
     "HiddenParamPrior",
     "OverrideCheck",
@@ -205,11 +207,10 @@ class HiddenParamPrior:
         hidden_param_range: Mapping[str, Any] | None,
     ) -> None:
         """Record that ``names`` must be > 0; raise, naming the kwarg, if the prior allows less."""
-        given = dict(hidden_param_values=hidden_param_values, hidden_param_range=hidden_param_range)
         for name in names:
             low = self._params[name].low
             if low <= 0:
-                field = next((f for f, g in given.items() if name in (g or {})), "defaults")
+                field = prior_kwarg(name, hidden_param_values, hidden_param_range, "defaults")
                 raise ValueError(
                     f"{field}[{name!r}] (its lowest value) must be > 0 for {name!r}, got {low!r}"
                 )

@@ -52,8 +52,10 @@ CONFIG_OTHERS = [
     ("env_id", "", TypeError, r"PipelineConfig\.env_id must be a Gymnasium env id, got ''"),
     ("env_kwargs", [1], TypeError, r"PipelineConfig\.env_kwargs must be a dict of env keyword"),
     ("n_train", 2.5, TypeError, r"PipelineConfig\.n_train must be an integer >= 1, got 2.5"),
-    ("policy", "greedy", ValueError, r"PipelineConfig\.policy must be one of \('random', 'st"),
-    ("policy", print, ValueError, r"PipelineConfig\.policy must be one of"),
+    ("policy", "greedy", ValueError, r"PipelineConfig\.policy must be 'random', 'sticky' or an"),
+    ("policy", print, ValueError, r"PipelineConfig\.policy must be 'random', 'sticky' or"),
+    ("policy_algorithm", "PPG", ValueError, r"PipelineConfig\.policy_algorithm must be one of"),
+    ("data", 3, TypeError, r"PipelineConfig\.data must be a file path or None, got 3"),
     ("hold_probability", 1.0, ValueError, r"PipelineConfig\.hold_probability must be a finite"),
     ("invariant_size", 0, ValueError, r"PipelineConfig\.invariant_size must be an integer in \["),
     ("invariant_size", 33, ValueError, r"PipelineConfig\.invariant_size must be .* \[1, 32\]"),
@@ -260,7 +262,8 @@ case(
 CLI = [
     ("no-command", [], "the following arguments are required: command"),
     ("unknown-command", ["fit"], "invalid choice: 'fit'"),
-    ("no-env", ["run", "--out", "x"], "the following arguments are required: --env"),
+    ("no-env", ["run", "--out", "x"], "one of the arguments --env --data is required"),
+    ("collect-no-env", ["collect", "--out", "x"], "the following arguments are required: --env"),
     ("no-out", ["run", "--env", ENV_ID], "the following arguments are required: --out"),
     ("unknown-flag", None, "unrecognized arguments: --fast"),
 ]
@@ -310,7 +313,7 @@ for item, message in (
     ("n_layers=3", "bad setting: PipelineConfig has no setting 'n_layers'"),
     ("n_epochs=0", r"bad setting: PipelineConfig\.n_epochs must be an integer >= 1, got 0"),
     ("n_epochs=many", r"PipelineConfig\.n_epochs must be an integer >= 1, got 'many' \(str\)"),
-    ("policy=greedy", r"PipelineConfig\.policy must be one of \('random', 'sticky'\)"),
+    ("policy=greedy", r"PipelineConfig\.policy must be 'random', 'sticky' or an SB3 model file"),
     ("decoder_sizes=[]", r"PipelineConfig\.decoder_sizes must name at least one hidden layer"),
 ):
     case(

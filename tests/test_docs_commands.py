@@ -45,22 +45,30 @@ COMMANDS = commands()
 
 def _in_tmp(argv: list[str], tmp: Path) -> list[str]:
     """``argv`` with the ``runs/...`` folders moved under ``tmp`` (nothing lands in the
-    checkout); the run folder ``explain`` reads is made, empty."""
+    checkout); the run folder ``explain`` reads is made, empty, and the file ``--data``
+    reads, a quick collection."""
     moved = [str(tmp / arg) if arg.startswith("runs/") else arg for arg in argv]
     if "explain" in moved:
         Path(moved[moved.index("explain") + 1]).mkdir(parents=True, exist_ok=True)
+    if "--data" in moved:
+        from sb3_hiddenparam.pipeline import datasets, default_config
+
+        path = Path(moved[moved.index("--data") + 1])
+        path.parent.mkdir(parents=True, exist_ok=True)
+        datasets.save_collection(default_config("HP-MountainCar-v0", quick=True), path)
     return moved
 
 
 def _hp_analyze(args: list[str], monkeypatch) -> None:
-    """``hp-analyze ARGS`` until it would run, explain or count."""
+    """``hp-analyze ARGS`` until it would run, collect, explain or count."""
 
     def reached(*_args, **_kwargs):
         raise Reached
 
-    from sb3_hiddenparam.pipeline import count_runs, explain, run
+    from sb3_hiddenparam.pipeline import count_runs, datasets, explain, run
 
     monkeypatch.setattr(run, "run_pipeline", reached)
+    monkeypatch.setattr(datasets, "save_collection", reached)
     monkeypatch.setattr(explain, "explain_run", reached)
     monkeypatch.setattr(count_runs, "count_configurations", reached)
     err = io.StringIO()

@@ -426,7 +426,9 @@ def collect_trajectories(
         "env_id": env_id,
         "env_kwargs": _jsonable(env_kwargs),
         "hidden_param_prior": prior,
-        "policy": policy if isinstance(policy, str) else type(policy).__name__,
+        "policy": policy
+        if isinstance(policy, str)
+        else str(getattr(policy, "description", type(policy).__name__)),
         "hold_probability": hold_probability if policy == "sticky" else None,
         "seed": None if seed is None else int(seed),
         "horizon": int(horizon),

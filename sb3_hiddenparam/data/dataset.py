@@ -277,6 +277,43 @@ class TrajectoryDataset:
             raise ValueError(f"cannot split {len(self)} trajectories with fraction {fraction}")
         return self[np.sort(order[n_second:])], self[np.sort(order[:n_second])]
 
+    @classmethod
+    def concatenate(
+        cls, parts: Sequence[TrajectoryDataset], *, metadata: dict[str, Any] | None = None
+    ) -> TrajectoryDataset:
+        """
+        One dataset of the trajectories of ``parts``, in order (the first part's first).
+
+        :param parts: datasets with the same horizon, spaces, observation names and hidden
+            parameters
+        :param metadata: the result's metadata (default: the first part's)
+        :return: the dataset
+        :raises ValueError: naming the first field in which a part differs from the first
+        """
+        if not parts:
+            raise ValueError("parts must hold at least one TrajectoryDataset, got none")
+        first = parts[0]
+        for i, part in enumerate(parts[1:], start=1):
+            for name, mine, theirs in (
+                ("horizon", part.horizon, first.horizon),
+                ("observation_space", part.observation_space, first.observation_space),
+                ("action_space", part.action_space, first.action_space),
+                ("observation_names", part.observation_names, first.observation_names),
+                ("hidden_params columns", list(part.hidden_params), list(first.hidden_params)),
+            ):
+                if mine != theirs:
+                    raise ValueError(f"parts[{i}] has {name} {mine}, parts[0] {theirs}")
+        return cls(
+            np.concatenate([part.observations for part in parts]),
+            np.concatenate([part.actions for part in parts]),
+            pd.concat([part.hidden_params for part in parts], ignore_index=True),
+            np.concatenate([part.lengths for part in parts]),
+            observation_space=first.observation_space,
+            action_space=first.action_space,
+            metadata=first.metadata if metadata is None else metadata,
+            observation_names=first.observation_names,
+        )
+
     # ------------------------------------------------------------------ files
     def save(self, path: PathLike) -> None:
         """

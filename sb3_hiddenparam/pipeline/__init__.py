@@ -16,7 +16,13 @@ from sb3_hiddenparam.pipeline.count_runs import (
     load_configurations,
     summarize_counts,
 )
-from sb3_hiddenparam.pipeline.datasets import SEED_OFFSETS, evaluation_sets, training_data
+from sb3_hiddenparam.pipeline.datasets import (
+    SEED_OFFSETS,
+    data_config,
+    evaluation_sets,
+    save_collection,
+    training_data,
+)
 from sb3_hiddenparam.pipeline.explain import (
     explain_run,
     state_effect_null,
@@ -68,6 +74,7 @@ __all__ = [
     "StructureResult",
     "count_configurations",
     "count_run",
+    "data_config",
     "datasets",
     "default_config",
     "estimation_stage",
@@ -78,6 +85,7 @@ __all__ = [
     "load_run",
     "load_run_models",
     "run_pipeline",
+    "save_collection",
     "state_effect_model",
     "state_effect_null",
     "state_effect_seeds",

@@ -43,45 +43,17 @@ def build_parser() -> argparse.ArgumentParser:
     run = commands.add_parser(
         "run", help="collect data, fit both world models and the embedder, evaluate, report"
     )
-    run.add_argument(
-        "--env",
-        required=True,
-        help="Gymnasium env id, e.g. HP-MountainCar-v0, or module:EnvId (the module is imported "
-        "first, e.g. my_package.envs:MyEnv-v0)",
-    )
-    run.add_argument(
-        "--hidden",
-        nargs="*",
-        action="extend",
-        default=[],
-        metavar="SPEC",
-        help="give --env hidden parameters (any Gymnasium env, through gym_hp_envs.HiddenParams): "
-        "NAME=uniform(LOW, HIGH[, scale])[@TARGET] or NAME=choice(V1, V2, ...)[@TARGET], e.g. "
-        "'torso_mass=uniform(0.5, 2, scale)' on Hopper-v5 (a MuJoCo env: <body>_mass, "
-        "<geom>_friction, <joint>_damping, <actuator>_gear, gravity; any other env: the "
-        "attribute, e.g. 'm=uniform(0.5, 2)' on Pendulum-v1)",
+    source = run.add_mutually_exclusive_group(required=True)
+    _add_env_arguments(run, source)
+    source.add_argument(
+        "--data",
+        metavar="FILE",
+        help="run on recorded trajectories instead of an env: a saved TrajectoryDataset (e.g. "
+        "from hp-analyze collect, or TrajectoryDataset.from_buffer(...).save(FILE)); its first "
+        "trajectories train, the rest are held out (where the file says, else the evaluation "
+        "sets' worth); what needs a simulator is skipped, and the report says so",
     )
     run.add_argument("--out", required=True, help="report folder to write")
-    run.add_argument("--seed", type=int, default=0, help="seed of everything (default 0)")
-    run.add_argument("--quick", action="store_true", help="tiny budget, for smoke tests")
-    run.add_argument(
-        "--env-kwargs",
-        nargs="*",
-        action="extend",  # repeated, the pairs add up
-        default=[],
-        metavar="KEY=VALUE",
-        help="env keyword arguments, values as JSON, e.g. "
-        "hidden_param_values='{\"gravity_scale\": [0.5, 1.5]}'",
-    )
-    run.add_argument(
-        "--set",
-        nargs="*",
-        action="extend",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override pipeline settings (PipelineConfig fields, JSON values), e.g. "
-        "n_epochs=200 decoder_sizes='[128, 128]' (repeated, the pairs add up)",
-    )
     run.add_argument(
         "--resume",
         action="store_true",
@@ -91,6 +63,14 @@ def build_parser() -> argparse.ArgumentParser:
         "new run starts); without it, what an unfinished run left in --out is removed",
     )
     run.add_argument("--no-progress", action="store_true", help="hide progress bars")
+    collect = commands.add_parser(
+        "collect",
+        help="collect a run's training data and evaluation sets (the seed plan of hp-analyze "
+        "run) into one file, for hp-analyze run --data",
+    )
+    _add_env_arguments(collect, collect)
+    collect.add_argument("--out", required=True, help="the TrajectoryDataset file to write")
+    collect.add_argument("--no-progress", action="store_true", help="hide progress bars")
     explain = commands.add_parser(
         "explain",
         help="from a finished run's saved models: the structure and understanding stages "
@@ -153,11 +133,67 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _add_env_arguments(parser: argparse.ArgumentParser, env_group: Any) -> None:
+    """The arguments that say what to collect from: --env (in ``env_group``), --hidden,
+    --env-kwargs, --set, --seed, --quick."""
+    env_group.add_argument(
+        "--env",
+        required=env_group is parser,
+        help="Gymnasium env id, e.g. HP-MountainCar-v0, or module:EnvId (the module is imported "
+        "first, e.g. my_package.envs:MyEnv-v0)",
+    )
+    parser.add_argument(
+        "--hidden",
+        nargs="*",
+        action="extend",
+        default=[],
+        metavar="SPEC",
+        help="give --env hidden parameters (any Gymnasium env, through gym_hp_envs.HiddenParams): "
+        "NAME=uniform(LOW, HIGH[, scale])[@TARGET] or NAME=choice(V1, V2, ...)[@TARGET], e.g. "
+        "'torso_mass=uniform(0.5, 2, scale)' on Hopper-v5 (a MuJoCo env: <body>_mass, "
+        "<geom>_friction, <joint>_damping, <actuator>_gear, gravity; any other env: the "
+        "attribute, e.g. 'm=uniform(0.5, 2)' on Pendulum-v1)",
+    )
+    parser.add_argument(
+        "--policy",
+        default=None,
+        metavar="FILE",
+        help="collect with an SB3 policy (a model.save(...) .zip, read without running code "
+        "from it) instead of the sticky random actions",
+    )
+    parser.add_argument(
+        "--policy-algorithm",
+        default="PPO",
+        metavar="ALGO",
+        help="the algorithm that saved --policy (default PPO; SAC, TD3, A2C, DQN, ...)",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of everything (default 0)")
+    parser.add_argument("--quick", action="store_true", help="tiny budget, for smoke tests")
+    parser.add_argument(
+        "--env-kwargs",
+        nargs="*",
+        action="extend",  # repeated, the pairs add up
+        default=[],
+        metavar="KEY=VALUE",
+        help="env keyword arguments, values as JSON, e.g. "
+        "hidden_param_values='{\"gravity_scale\": [0.5, 1.5]}'",
+    )
+    parser.add_argument(
+        "--set",
+        nargs="*",
+        action="extend",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override pipeline settings (PipelineConfig fields, JSON values), e.g. "
+        "n_epochs=200 decoder_sizes='[128, 128]' (repeated, the pairs add up)",
+    )
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``hp-analyze`` and ``python -m sb3_hiddenparam``."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    command = {"run": _run, "explain": _explain, "count": _count}[args.command]
+    command = {"run": _run, "collect": _collect, "explain": _explain, "count": _count}[args.command]
     try:
         return command(parser, args)
     except (ValueError, TypeError) as error:  # what the library says is wrong with the input
@@ -165,18 +201,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
 
 
-def _run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
-    """``hp-analyze run --env ID --out DIR``."""
-    env_kwargs, overrides = _kwargs_and_settings(parser, args)
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        parser.error(f"--out must be a folder, but {args.out!r} is a file")
-    from sb3_hiddenparam.analysis.estimation import summary_table
+def _config(parser: argparse.ArgumentParser, args: argparse.Namespace) -> Any:
+    """The run's settings from --env (wrapped with --hidden) or --data, --env-kwargs, --set,
+    --seed and --quick (a bad one is a usage error)."""
     from sb3_hiddenparam.pipeline.config import default_config
-    from sb3_hiddenparam.pipeline.report import env_label
-    from sb3_hiddenparam.pipeline.run import run_pipeline
+    from sb3_hiddenparam.pipeline.datasets import data_config
 
+    env_kwargs, overrides = _kwargs_and_settings(parser, args)
+    if getattr(args, "data", None) is not None:
+        if args.hidden or env_kwargs or args.policy:
+            parser.error("--hidden, --env-kwargs and --policy go with --env: --data is recorded")
+        try:
+            return data_config(args.data, quick=args.quick, seed=args.seed, overrides=overrides)
+        except (ValueError, TypeError) as error:
+            parser.error(f"--data: {error}")
     _check_env_id(parser, args.env)
+    if args.policy is not None:
+        overrides.update(policy=args.policy, policy_algorithm=args.policy_algorithm)
     env_id = args.env
     if args.hidden:  # the env wrapped, as JSON kwargs that config.json keeps
         from gym_hp_envs.adapt import WRAPPED_ID, parse_hidden
@@ -187,11 +228,38 @@ def _run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             parser.error(str(error))
         env_id, env_kwargs = WRAPPED_ID, {"env": args.env, "hidden": hidden, **env_kwargs}
     try:
-        config = default_config(
+        return default_config(
             env_id, quick=args.quick, seed=args.seed, env_kwargs=env_kwargs, overrides=overrides
         )
     except (ValueError, TypeError) as error:
         parser.error(f"bad setting: {error}")
+
+
+def _collect(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    """``hp-analyze collect --env ID --out FILE``."""
+    from sb3_hiddenparam.pipeline.datasets import save_collection
+
+    config = _config(parser, args)
+    start = time.perf_counter()
+    n = save_collection(config, args.out, progress_bar=not args.no_progress)
+    print(
+        f"{n} trajectories ({config.n_train} for training, then the evaluation sets) written to "
+        f"{args.out} in {time.perf_counter() - start:.0f} s; hp-analyze run --data {args.out} "
+        "fits the models that hp-analyze run would fit on them"
+    )
+    return 0
+
+
+def _run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    """``hp-analyze run (--env ID | --data FILE) --out DIR``."""
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        parser.error(f"--out must be a folder, but {args.out!r} is a file")
+    from sb3_hiddenparam.analysis.estimation import summary_table
+    from sb3_hiddenparam.pipeline.report import env_label
+    from sb3_hiddenparam.pipeline.run import run_pipeline
+
+    config = _config(parser, args)
     start = time.perf_counter()
     result = run_pipeline(config, args.out, progress_bar=not args.no_progress, resume=args.resume)
     elapsed = time.perf_counter() - start
@@ -202,7 +270,7 @@ def _run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         print(summary_table(result.summary).to_string())
     else:
         print(f"{env_label(config.to_dict())}: no varying hidden parameter, nothing to estimate")
-    if result.structure is not None:
+    if result.structure is not None and len(result.structure.count):
         counts = result.structure.count.set_index("features")["count"]
         print(
             "Hidden parameters counted from the features (no label): "

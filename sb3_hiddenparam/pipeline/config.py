@@ -10,6 +10,7 @@ from typing import Any
 from sb3_hiddenparam.analysis.probes import PROBE_CHOICES
 from sb3_hiddenparam.common import check_bool, check_choice, check_float, check_int, check_sizes
 from sb3_hiddenparam.data.collect import DEFAULT_HOLD_PROBABILITY, DEFAULT_POLICY
+from sb3_hiddenparam.data.policies import ALGORITHMS
 
 
 @dataclass
@@ -23,8 +24,12 @@ class PipelineConfig:
     :param env_kwargs: env keyword arguments
     :param n_train: training trajectories (the paper: 5000)
     :param horizon: transitions per trajectory
-    :param policy: data-collection policy (``"random"`` or ``"sticky"``), for the training data
-        and the evaluation alike
+    :param policy: data-collection policy, for the training data and the evaluation alike:
+        ``"random"``, ``"sticky"`` or an SB3 model file (``.zip``, of ``policy_algorithm``;
+        loaded without running code from it, see
+        :func:`~sb3_hiddenparam.data.policies.load_policy_file`)
+    :param policy_algorithm: the algorithm that saved ``policy``'s file (``"PPO"``, ``"SAC"``,
+        ...)
     :param hold_probability: for ``"sticky"``: chance of repeating the previous action
     :param hidden_size: GRU memory size
     :param invariant_size: split memory for the time-invariant model: only this many units are
@@ -66,6 +71,11 @@ class PipelineConfig:
     :param seed: seed of everything
     :param quick: the settings are ``--quick``'s tiny budget (:data:`QUICK_OVERRIDES`), a
         smoke test: the report says its numbers mean nothing
+    :param data: a saved ``TrajectoryDataset`` to run on instead of collecting (``hp-analyze
+        run --data``; :func:`~sb3_hiddenparam.pipeline.datasets.data_config` makes the
+        settings): its first trajectories train, the rest are held out for the evaluation
+        and the analyses; what needs a simulator (the count, the imagined trajectories) is
+        skipped, and the report says so. ``env_id`` is then the env the file records
     """
 
     env_id: str
@@ -73,6 +83,7 @@ class PipelineConfig:
     n_train: int = 5000
     horizon: int = 50
     policy: str = DEFAULT_POLICY
+    policy_algorithm: str = "PPO"
     hold_probability: float = DEFAULT_HOLD_PROBABILITY
     hidden_size: int = 32
     invariant_size: int | None = None
@@ -97,6 +108,7 @@ class PipelineConfig:
     n_map_trajectories: int = 300
     seed: int = 0
     quick: bool = False
+    data: str | None = None
 
     def __post_init__(self) -> None:
         self.validate()
@@ -122,7 +134,14 @@ class PipelineConfig:
         self.env_kwargs = dict(self.env_kwargs)
         for size, low in _INT_FIELDS.items():
             check_int(getattr(self, size), name(size), low=low)
-        check_choice(self.policy, name("policy"), ("random", "sticky"))
+        if not isinstance(self.policy, str) or (
+            self.policy not in ("random", "sticky") and not self.policy.endswith(".zip")
+        ):
+            raise ValueError(
+                f"{name('policy')} must be 'random', 'sticky' or an SB3 model file (.zip), got "
+                f"{self.policy!r}"
+            )
+        check_choice(self.policy_algorithm, name("policy_algorithm"), tuple(ALGORITHMS))
         check_choice(self.map_method, name("map_method"), ("tsne", "umap"))
         check_choice(self.probe, name("probe"), PROBE_CHOICES)
         check_choice(self.state_effect_model, name("state_effect_model"), STATE_EFFECT_MODELS)
@@ -137,6 +156,8 @@ class PipelineConfig:
         )
         check_float(self.learning_rate, name("learning_rate"), low=0.0, low_open=True)
         check_bool(self.quick, name("quick"))
+        if self.data is not None and (not isinstance(self.data, str) or not self.data):
+            raise TypeError(f"{name('data')} must be a file path or None, got {self.data!r}")
         if self.n_labelled < self.n_neighbors:
             raise ValueError(
                 f"{name('n_labelled')} must be >= n_neighbors ({self.n_neighbors}) for the kNN "

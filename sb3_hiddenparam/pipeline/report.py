@@ -39,8 +39,36 @@ def env_label(config: Mapping[str, Any]) -> str:
     given it (``hp-analyze run --env ID --hidden ...``, the id ``HP-Wrapped-v0``)."""
     kwargs = config.get("env_kwargs") or {}
     if config["env_id"] == "HP-Wrapped-v0" and "env" in kwargs:
-        return f"{kwargs['env']} with {', '.join(kwargs.get('hidden', {}))} hidden"
-    return str(config["env_id"])
+        label = f"{kwargs['env']} with {', '.join(kwargs.get('hidden', {}))} hidden"
+    else:
+        label = str(config["env_id"])
+    if config.get("data") and label != Path(config["data"]).name:
+        return f"{config['data']} (recorded on {label})"
+    if config.get("data"):
+        return str(config["data"])
+    return label
+
+
+def split_lines(data: Mapping[str, Any]) -> list[str]:
+    """How a run on recorded data split its file (``config.json``'s ``data``); none for a
+    run that collected its data."""
+    if "file" not in data:
+        return []
+    (start, end), (n_sets, size) = data["held_out"], data["evaluation_sets"]
+    where = "where the file says (hp-analyze collect)" if data["recorded_split"] else "by default"
+    scored = (
+        f"the evaluation's {n_sets} sets of {size} are its first {n_sets * size}, in order"
+        if n_sets
+        else "the data carry no labels, so nothing is scored against the truth"
+    )
+    n_train = data["train"][1]
+    unused = f" (of the {start} before the held-out ones)" if n_train < start else ""
+    return [
+        f"Recorded data: {data['file']} holds {data['n_in_file']} trajectories, split {where}: "
+        f"the first {n_train}{unused} train the models; trajectories {start} to {end - 1} "
+        f"are held out ({scored}; the state effects, maps and disentanglement read them too).",
+        "",
+    ]
 
 
 def package_versions() -> dict[str, str]:
@@ -111,6 +139,7 @@ def write_report(
         f"Seed: {config['seed']}. Data: {meta['data']['n_trajectories']} trajectories, mean "
         f"length {meta['data']['mean_length']:.1f} transitions.",
         "",
+        *split_lines(meta["data"]),
         "```json",
         json.dumps(config, indent=2),
         "```",

@@ -13,7 +13,7 @@ import pandas as pd
 
 from sb3_hiddenparam.analysis.estimation import plot_estimation
 from sb3_hiddenparam.analysis.probes import resolve_probe
-from sb3_hiddenparam.analysis.tasks import parameter_tasks
+from sb3_hiddenparam.analysis.tasks import data_tasks
 from sb3_hiddenparam.common import check_int
 from sb3_hiddenparam.data.dataset import TrajectoryDataset
 from sb3_hiddenparam.models.concurrency import fit_concurrently
@@ -44,8 +44,9 @@ class PipelineResult:
     """
     What :func:`run_pipeline` produced.
 
-    ``stages`` says, per stage, whether it ran (``"collected"``, ``"fitted"``), continued
-    from a checkpoint (``"resumed"``) or was taken from the unfinished run (``"reused"``).
+    ``stages`` says, per stage, whether it ran (``"collected"``, ``"read"`` from a file,
+    ``"fitted"``), continued from a checkpoint (``"resumed"``) or was taken from the
+    unfinished run (``"reused"``).
     """
 
     config: PipelineConfig
@@ -120,7 +121,7 @@ def run_pipeline(
         return value
 
     data = timed("collect", run.training_data)
-    tasks = parameter_tasks(data.metadata.get("hidden_param_prior"), data.hidden_params.columns)
+    tasks = data_tasks(data)
     # "auto" becomes the probe it stands for here: the report, config.json and explain see it
     config = replace(config, probe=resolve_probe(config.probe, len(data.hidden_params.columns)))
     run.config = config
@@ -205,7 +206,11 @@ def _run_meta(
         "tasks": tasks,
         "figure": estimation_figure_name(tasks) if tasks else "",
         "versions": package_versions(),
-        "data": {"n_trajectories": len(data), "mean_length": float(data.lengths.mean())},
+        "data": {
+            "n_trajectories": len(data),
+            "mean_length": float(data.lengths.mean()),
+            **datasets.split_description(config),
+        },
     }
     if tasks:
         meta["probe_floor"] = estimation.floor
@@ -246,7 +251,7 @@ class _Run:
         if not self.resuming:
             folder.start(self.config)
         data.save(folder.pending_data)
-        self.stages["collect"] = "collected"
+        self.stages["collect"] = "collected" if self.config.data is None else "read"
         return data
 
     def world_models(

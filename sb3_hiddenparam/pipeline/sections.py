@@ -31,6 +31,13 @@ def estimation_lines(
     :param floor: the probe's floor per parameter
     :return: Markdown lines
     """
+    if not tasks and config.get("data"):
+        return [
+            "The recorded data carry no hidden-parameter labels: there is nothing to score "
+            "against the truth. The features were learnt all the same (the models and the "
+            "state effects below).",
+            "",
+        ]
     if not tasks:
         return [
             "No hidden parameter varies in this env (its `info['hidden_params']` is empty): "
@@ -339,9 +346,11 @@ def structure_lines(result: StructureResult) -> list[str]:
     :param result: :func:`~sb3_hiddenparam.pipeline.stages.structure_stage`'s
     :return: Markdown lines
     """
-    return _count_lines(result.count, len(result.parameters)) + _disentanglement_lines(
-        result.disentanglement, result.parameters
-    )
+    if result.count_skipped:
+        count = ["## How many hidden parameters", "", f"Not counted: {result.count_skipped}.", ""]
+    else:
+        count = _count_lines(result.count, len(result.parameters))
+    return count + _disentanglement_lines(result.disentanglement, result.parameters)
 
 
 def understanding_lines(result: ExplainResult, config: PipelineConfig) -> list[str]:

@@ -81,12 +81,14 @@ class StructureResult:
         parameter)
     :param parameters: the env's varying hidden parameters
     :param timings: seconds per part
+    :param count_skipped: why there is no count (empty ``count``), e.g. a run on recorded data
     """
 
     count: pd.DataFrame
     disentanglement: pd.DataFrame
     parameters: list[str]
     timings: dict[str, float] = field(default_factory=dict)
+    count_skipped: str = ""
 
 
 @dataclass
@@ -272,9 +274,17 @@ def structure_stage(
     :return: the tables and timings
     """
     timer = _Timer()
-    count = count_run(config, models)
-    folder.write_csv("count.csv", count)
-    timer.lap("count")
+    count, skipped = pd.DataFrame(), ""
+    if config.data is None:
+        count = count_run(config, models)
+        folder.write_csv("count.csv", count)
+        timer.lap("count")
+    else:
+        skipped = (
+            "the count compares two episodes of each system, from other starts with the same "
+            f"hidden parameters, which needs a simulator; this run reads recorded data "
+            f"({config.data})"
+        )
     labelled = datasets.disentanglement_data(config)
     scores = pd.DataFrame(columns=["features", *DISENTANGLEMENT_COLUMNS])
     if len(labelled.hidden_params.columns):
@@ -285,7 +295,7 @@ def structure_stage(
     folder.write_csv("disentanglement.csv", scores)
     timer.lap("disentanglement")
     parameters = [str(name) for name in labelled.hidden_params.columns]
-    return StructureResult(count, scores, parameters, timer.timings)
+    return StructureResult(count, scores, parameters, timer.timings, count_skipped=skipped)
 
 
 # ---------------------------------------------------------------------------- understanding
@@ -381,6 +391,8 @@ def understanding_stage(
 def _refuses_initial_state(config: PipelineConfig, data: TrajectoryDataset) -> str:
     """Why the run's env cannot start from a recorded observation (empty when it can): the
     imagined-vs-real check needs ``reset(options={"initial_state": obs})``."""
+    if config.data is not None:
+        return f"the run reads recorded data ({config.data}), with no simulator to run"
     env = gym.make(config.env_id, **config.env_kwargs)
     try:
         env.reset(seed=config.seed, options={"initial_state": data.observations[0, 0]})

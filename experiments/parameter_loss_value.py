@@ -7,7 +7,7 @@ prediction loss. This diagnostic measures that incentive directly, per configura
 settings:
 
 - ``stateless``: :class:`~sb3_hiddenparam.MLPWorldModel` on ``(s_t, a_t)``, no memory;
-- ``oracle``: the same MLP with the true hidden parameters appended to every observation
+- ``told``: the same MLP with the true hidden parameters appended to every observation
   (the stateless model that is told them, the best a memory of them can do for this decoder);
 - ``time_invariant``: the pipeline's time-invariant GRU world model.
 
@@ -15,9 +15,11 @@ All three are fitted on the same trajectories with the same budget (the pipeline
 ``n_epochs``, batch and learning rate; :meth:`MLPWorldModel.matching`), and scored on 500
 held-out trajectories by the mean absolute one-step error of each state variable in units of
 its state change's standard deviation (the models' L1 loss). Per variable and in all: the
-``oracle_gain`` (stateless / oracle error: what the parameters are worth) and the
+``oracle_gain`` (stateless / told error: what the parameters are worth) and the
 ``memory_gain`` (stateless / time-invariant: what the memory recovers; the state-effect
-ratio), and ``recovered``, the share of the oracle's drop in error that the memory achieves.
+ratio), and ``recovered``, the share of the told model's drop in error that the memory
+achieves (:func:`sb3_hiddenparam.analysis.parameter_value.parameter_value`, the table that
+every ``hp-analyze run`` report shows as "Can this be learned here").
 
     python experiments/parameter_loss_value.py --configs puck_both puck_mass uav_payload \\
         --out runs/loss_value
@@ -34,7 +36,6 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pandas as pd
 
 from sb3_hiddenparam.io import atomic_write_text
@@ -48,37 +49,6 @@ CONFIGS = {
 }
 
 N_HELD_OUT = 500
-
-
-def with_parameters(data: Any) -> Any:
-    """``data`` with its hidden parameters appended to every observation (constant over each
-    trajectory), as a new :class:`~sb3_hiddenparam.TrajectoryDataset`."""
-    from gymnasium import spaces
-
-    from sb3_hiddenparam import TrajectoryDataset
-
-    values = data.hidden_params.to_numpy(np.float32)  # (N, k)
-    repeated = np.repeat(values[:, None, :], data.observations.shape[1], axis=1)
-    observations = np.concatenate([data.observations, repeated], axis=-1)
-    return TrajectoryDataset(
-        observations,
-        data.actions,
-        data.hidden_params,
-        data.lengths,
-        observation_space=spaces.Box(-np.inf, np.inf, (observations.shape[-1],), np.float32),
-        action_space=data.action_space,
-    )
-
-
-def normalised_errors(model: Any, data: Any, delta_std: np.ndarray) -> np.ndarray:
-    """Per state variable, the mean absolute one-step error over the valid transitions, in
-    units of ``delta_std`` (the first ``len(delta_std)`` entries; appended parameters left
-    out; an entry that never changes, ``delta_std`` 0, has no error and keeps it 0)."""
-    from sb3_hiddenparam.analysis import prediction_errors
-    from sb3_hiddenparam.models import change_divisor
-
-    errors = prediction_errors(model, data)[..., : delta_std.size]
-    return np.nanmean(errors.reshape(-1, delta_std.size), axis=0) / change_divisor(delta_std)
 
 
 def training_and_held_out(name: str, seed: int, quick: bool) -> tuple[Any, Any, Any]:
@@ -98,6 +68,7 @@ def measure(name: str, seed: int, quick: bool) -> pd.DataFrame:
     """The three models of configuration ``name``, fitted and scored: one row per variable
     and one ``all`` row."""
     from sb3_hiddenparam import TimeInvariantWorldModel
+    from sb3_hiddenparam.analysis import parameter_value, told_data, told_model
     from sb3_hiddenparam.models import MLPWorldModel
 
     start = time.perf_counter()
@@ -117,25 +88,11 @@ def measure(name: str, seed: int, quick: bool) -> pd.DataFrame:
         progress_bar=False,
     )
     stateless = MLPWorldModel.matching(world_model, seed=seed, progress_bar=False).fit(train)
-    told = with_parameters(train)
-    oracle = MLPWorldModel.matching(world_model, seed=seed, progress_bar=False)
-    oracle.set_params(observation_space=told.observation_space)
-    oracle.fit(told)
+    told = told_model(world_model, train).set_params(seed=seed).fit(told_data(train))
     world_model.fit(train)
-    delta_std = np.asarray(stateless.delta_std_, dtype=np.float64)
-    errors = {
-        "stateless": normalised_errors(stateless, held_out, delta_std),
-        "oracle": normalised_errors(oracle, with_parameters(held_out), delta_std),
-        "time_invariant": normalised_errors(world_model, held_out, delta_std),
-    }
-    names = list(train.observation_names)
-    table = pd.DataFrame(errors, index=pd.Index(names, name="variable"))
-    table.loc["all"] = table.mean()
-    table["oracle_gain"] = table.stateless / table.oracle
-    table["memory_gain"] = table.stateless / table.time_invariant
-    table["recovered"] = (table.stateless - table.time_invariant) / (table.stateless - table.oracle)
+    table = parameter_value(stateless, told, world_model, held_out)
     print(f"{name} seed {seed}: {time.perf_counter() - start:.0f} s", flush=True)
-    return table.reset_index().assign(config=name, seed=seed)
+    return table.assign(config=name, seed=seed)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

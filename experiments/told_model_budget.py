@@ -28,16 +28,12 @@ import pandas as pd
 import torch as th
 
 import gym_hp_envs  # noqa: F401  (registers the HP-* ids)
+from sb3_hiddenparam.analysis import normalised_errors, told_data
 from sb3_hiddenparam.io import atomic_write_text
 from sb3_hiddenparam.models import MLPWorldModel
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # the other experiments' helpers
-from parameter_loss_value import (
-    CONFIGS,
-    normalised_errors,
-    training_and_held_out,
-    with_parameters,
-)
+from parameter_loss_value import CONFIGS, training_and_held_out
 
 #: (decoder sizes, epochs, learning rate) per variant; ``None`` takes the pipeline's value.
 VARIANTS: tuple[tuple[tuple[int, ...] | None, int | None, float | None], ...] = (
@@ -50,7 +46,7 @@ VARIANTS: tuple[tuple[tuple[int, ...] | None, int | None, float | None], ...] = 
 def measure(name: str, seed: int, quick: bool) -> pd.DataFrame:
     """The told model of configuration ``name`` per variant: one row per (variant, variable)."""
     config, train, held_out = training_and_held_out(name, seed, quick)
-    told, held_out_told = with_parameters(train), with_parameters(held_out)
+    told, held_out_told = told_data(train), told_data(held_out)
     names = list(train.observation_names)
     rows = []
     for sizes, epochs, rate in VARIANTS:

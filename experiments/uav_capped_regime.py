@@ -40,13 +40,10 @@ import torch as th
 import gym_hp_envs  # noqa: F401  (registers the HP-* ids)
 from gym_hp_envs.uav import STATE_DIM, thrust_and_current, vehicle_constants
 from sb3_hiddenparam import TimeInvariantWorldModel, TrajectoryDataset, collect_trajectories
-from sb3_hiddenparam.analysis import prediction_errors
+from sb3_hiddenparam.analysis import prediction_errors, told_data
 from sb3_hiddenparam.io import atomic_write_text
 from sb3_hiddenparam.models import MLPWorldModel
 from sb3_hiddenparam.pipeline import load_run
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # parameter_loss_value's helper
-from parameter_loss_value import with_parameters
 
 #: Seed of the held-out collection (training used the run's seed).
 HELD_OUT_SEED = 2002
@@ -169,14 +166,14 @@ def main(argv: list[str] | None = None) -> int:
         train = collect_trajectories(config.env_id, **collection, progress_bar=False)
         if args.quick:
             train = train[:64]
-        told_train = with_parameters(train)
+        told_train = told_data(train)
         settings = MLPWorldModel.matching(ti).get_params()
         settings.update(
             observation_space=told_train.observation_space,
             n_epochs=2 if args.quick else ti.n_epochs,
         )
         mlp = MLPWorldModel(**settings).fit(told_train)
-        errors = prediction_errors(mlp, with_parameters(held_out))
+        errors = prediction_errors(mlp, told_data(held_out))
         rows += regime_rows(
             "told_mlp", "none (told the parameters)", errors, mlp.delta_std_, capped, mask
         )

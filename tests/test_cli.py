@@ -46,6 +46,7 @@ MODELS = (
     "embedder",
     "mlp_world_model_seed0",  # the quick budget's two stateless models
     "mlp_world_model_seed1",
+    "told_world_model",  # the stateless model told the parameters ("can this be learned")
 )
 
 

@@ -42,6 +42,7 @@ REPORT_OUTPUTS = {
     "report.html",
     "mlp_world_model_seed0.safetensors",
     "mlp_world_model_seed1.safetensors",
+    "told_world_model.safetensors",
     *EXPLAIN_FILES,
     *STATE_EFFECT_CHECK_FILES,
     *STRUCTURE_FILES,

@@ -1,23 +1,28 @@
 """``experiments/parameter_loss_value.py``: the loss value of the hidden parameters runs end to
-end in ``--quick`` mode, and appending the parameters gives the oracle model its input."""
+end in ``--quick`` mode, and appending the parameters (``told_data``) gives the told model its
+input."""
 
 import numpy as np
 import pandas as pd
-from env_helpers import load_experiment, run_experiment
+import pytest
+from env_helpers import run_experiment
 
 from sb3_hiddenparam import collect_trajectories
+from sb3_hiddenparam.analysis.parameter_value import told_data
 
 
-def test_with_parameters_appends_each_trajectory_s_values():
-    with_parameters = load_experiment("parameter_loss_value").with_parameters
-
+def test_told_data_appends_each_trajectory_s_values():
     data = collect_trajectories("HP-PuckPush-v0", 6, 5, seed=0, progress_bar=False)
-    told = with_parameters(data)
+    told = told_data(data)
     assert told.observations.shape == (6, 6, 12)
     np.testing.assert_array_equal(told.observations[..., :10], data.observations)
     values = data.hidden_params[["puck_mass", "table_friction"]].to_numpy(np.float32)
     np.testing.assert_array_equal(told.observations[:, 3, 10:], values)
     np.testing.assert_array_equal(told.observations[:, 0, 10:], told.observations[:, -1, 10:])
+    assert told.observation_names[10:] == ("puck_mass", "table_friction")
+    assert len(told.metadata["observation_periods"]) == 12
+    with pytest.raises(ValueError, match="must carry hidden_params"):
+        told_data(data[:2].__class__(data.observations, data.actions))
 
 
 def test_quick_mode_writes_the_table(tmp_path):
@@ -26,8 +31,8 @@ def test_quick_mode_writes_the_table(tmp_path):
     assert done.returncode == 0, done.stderr
     table = pd.read_csv(tmp_path / "loss_value.csv")
     assert list(table.variable)[-1] == "all" and len(table) == 11
-    assert {"stateless", "oracle", "time_invariant", "oracle_gain", "memory_gain"} <= set(table)
-    errors = table.set_index("variable")[["stateless", "oracle", "time_invariant"]]
+    assert {"stateless", "told", "time_invariant", "oracle_gain", "memory_gain"} <= set(table)
+    errors = table.set_index("variable")[["stateless", "told", "time_invariant"]]
     # the goal never changes within an episode: every model predicts it exactly
     goal = ["goal x", "goal y"]
     assert (errors.loc[goal] == 0).all().all()

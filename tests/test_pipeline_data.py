@@ -67,7 +67,7 @@ def test_data_run_fits_the_same_models_and_scores_as_the_env_run(runs):
     env_dir, data_dir = runs["env"].out_dir, runs["data"].out_dir
     files = sorted(path.name for path in (env_dir / "models").glob("*.safetensors"))
     assert files == sorted(path.name for path in (data_dir / "models").glob("*.safetensors"))
-    assert len(files) == 5
+    assert len(files) == 6  # the three, two stateless, the one told the parameters
     for name in files:
         tensors, meta = _tensors_and_metadata(env_dir / "models" / name)
         tensors_data, meta_data = _tensors_and_metadata(data_dir / "models" / name)

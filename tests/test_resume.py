@@ -162,8 +162,8 @@ def quick_config(**changes):
 
 def test_a_run_reuses_every_finished_stage(tmp_path, monkeypatch):
     """An unfinished run whose stages were all done (it stopped before writing the report):
-    resuming reuses the data and the five models (the quick budget's two stateless ones
-    included), and gives the same results."""
+    resuming reuses the data and the six models (the quick budget's two stateless ones and
+    the one told the parameters included), and gives the same results."""
     first = tmp_path / "first"
     with monkeypatch.context() as patch:
         patch.setattr(RunFolder, "finish", lambda self: None)  # as if stopped at the very end
@@ -175,10 +175,12 @@ def test_a_run_reuses_every_finished_stage(tmp_path, monkeypatch):
         "embedder": "fitted",
         "mlp_world_model_seed0": "fitted",
         "mlp_world_model_seed1": "fitted",
+        "told_world_model": "fitted",
     }
     folder = RunFolder(first)
     names = sorted(p.name for p in folder.checkpoints.iterdir())
     stateless = ["mlp_world_model_seed0.safetensors", "mlp_world_model_seed1.safetensors"]
+    stateless.append("told_world_model.safetensors")
     assert names == sorted(
         ["config.json", "train_data.safetensors", "embedder.safetensors", *stateless]
         + [f"{name}.safetensors" for name in WORLD_MODELS]

@@ -44,7 +44,8 @@ def fit_concurrently(
     :param models: unfitted models
     :param data: training trajectories
     :param fit_kwargs: keyword arguments of each model's ``fit`` (e.g. ``checkpoint_path``,
-        ``resume_from``), one mapping per model (default: none)
+        ``resume_from``), one mapping per model (default: none); a ``"data"`` entry fits that
+        model on those trajectories instead (e.g. told the hidden parameters)
     :return: the fitted models
     """
     kwargs = list(fit_kwargs) if fit_kwargs is not None else [{} for _ in models]
@@ -56,4 +57,8 @@ def fit_concurrently(
         return []
     with torch_threads(1), ThreadPoolExecutor(max_workers=len(models)) as pool:
         jobs = zip(models, kwargs, strict=True)
-        return list(pool.map(lambda job: job[0].fit(data, **job[1]), jobs))
+        return list(pool.map(lambda job: _fit(job[0], data, dict(job[1])), jobs))
+
+
+def _fit(model: FittedModel, data: TrajectoryDataset, options: dict[str, Any]) -> FittedModel:
+    return model.fit(options.pop("data", data), **options)

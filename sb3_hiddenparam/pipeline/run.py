@@ -12,6 +12,7 @@ from typing import Any, TypeVar
 import pandas as pd
 
 from sb3_hiddenparam.analysis.estimation import plot_estimation
+from sb3_hiddenparam.analysis.parameter_value import told_data, told_model
 from sb3_hiddenparam.analysis.probes import resolve_probe
 from sb3_hiddenparam.analysis.tasks import data_tasks
 from sb3_hiddenparam.common import check_int
@@ -24,7 +25,7 @@ from sb3_hiddenparam.models.stateless import MLPWorldModel
 from sb3_hiddenparam.pipeline import datasets
 from sb3_hiddenparam.pipeline.config import PipelineConfig
 from sb3_hiddenparam.pipeline.report import package_versions, write_reports
-from sb3_hiddenparam.pipeline.run_folder import EMBEDDER, STATELESS, WORLD_MODELS, RunFolder
+from sb3_hiddenparam.pipeline.run_folder import EMBEDDER, STATELESS, TOLD, WORLD_MODELS, RunFolder
 from sb3_hiddenparam.pipeline.sections import report_sections
 from sb3_hiddenparam.pipeline.stages import (
     EstimationResult,
@@ -125,7 +126,9 @@ def run_pipeline(
     # "auto" becomes the probe it stands for here: the report, config.json and explain see it
     config = replace(config, probe=resolve_probe(config.probe, len(data.hidden_params.columns)))
     run.config = config
-    baseline, time_invariant, stateless = timed("fit_world_models", lambda: run.world_models(data))
+    baseline, time_invariant, stateless, told = timed(
+        "fit_world_models", lambda: run.world_models(data)
+    )
     embedder = timed("fit_embedder", lambda: run.embedder(data, time_invariant))
     models = FeatureModels(baseline, time_invariant, embedder)
     estimation = estimation_stage(config, models, tasks, progress_bar=progress_bar)
@@ -135,11 +138,11 @@ def run_pipeline(
     understanding = None
     if stateless:
         understanding = timed(
-            "explain", lambda: understanding_stage(folder, config, models, stateless)
+            "explain", lambda: understanding_stage(folder, config, models, stateless, told)
         )
     timings["total"] = time.perf_counter() - start_all
 
-    folder.save_models(models, stateless)
+    folder.save_models(models, stateless, told)
     history = _write_estimation(folder, config, estimation, models)
     meta = _run_meta(config, estimation, data, timings, stages)
     meta["structure_timings_s"] = structure.timings
@@ -256,9 +259,10 @@ class _Run:
 
     def world_models(
         self, data: TrajectoryDataset
-    ) -> tuple[RecurrentWorldModel, RecurrentWorldModel, list[MLPWorldModel]]:
-        """Fit the baseline and time-invariant world models and the stateless models (all at
-        once), or reuse them."""
+    ) -> tuple[RecurrentWorldModel, RecurrentWorldModel, list[MLPWorldModel], Any]:
+        """Fit the baseline and time-invariant world models, the stateless models and, for
+        labelled data, the stateless model told the hidden parameters (all at once), or reuse
+        them."""
         config, folder, stages = self.config, self.folder, self.stages
         common = {**config.world_model_kwargs(), "progress_bar": self.progress_bar}
         spaces_ = (data.observation_space, data.action_space)
@@ -277,6 +281,10 @@ class _Run:
             )
             for seed in range(config.n_stateless_seeds)
         }
+        told_options: dict[str, Any] = {}
+        if stateless and len(data.hidden_params.columns):  # "can this be learned here"
+            stateless[TOLD] = told_model(models[WORLD_MODELS[0]], data)
+            told_options = {"data": told_data(data)}
         to_fit: list[str] = []
         fit_kwargs: list[dict[str, Any]] = []
         for name in stateless:
@@ -285,7 +293,7 @@ class _Run:
                 stages[name] = "reused"
             else:
                 to_fit.append(name)
-                fit_kwargs.append({})
+                fit_kwargs.append(told_options if name == TOLD else {})
                 stages[name] = "fitted"
         for name in WORLD_MODELS:
             if folder.pending_model(name).is_file():
@@ -313,7 +321,8 @@ class _Run:
             every[name].save(folder.pending_model(name))
             if name in models:
                 folder.fit_checkpoint(name).unlink(missing_ok=True)
-        return models[WORLD_MODELS[0]], models[WORLD_MODELS[1]], list(stateless.values())
+        told = stateless.pop(TOLD, None)
+        return models[WORLD_MODELS[0]], models[WORLD_MODELS[1]], list(stateless.values()), told
 
     def embedder(
         self, data: TrajectoryDataset, time_invariant: RecurrentWorldModel

@@ -31,6 +31,8 @@ EMBEDDER = "embedder"
 STATELESS = "mlp_world_model_seed{seed}"
 #: File name of the stateless model of seed ``s`` in a run's ``models/`` folder.
 STATELESS_MODEL = STATELESS + ".safetensors"
+#: The archive name of the stateless model told the hidden parameters (the oracle).
+TOLD = "told_world_model"
 #: The files the estimation stage writes (``probe_comparison.csv`` with several parameters;
 #: the figure is ``accuracy.png``, ``error.png`` or ``estimation.png``).
 ESTIMATION_FILES = ("results.csv", "results_per_seed.csv", "probe_comparison.csv")
@@ -38,6 +40,7 @@ ESTIMATION_FILES = ("results.csv", "results_per_seed.csv", "probe_comparison.csv
 STRUCTURE_FILES = ("count.csv", "disentanglement.csv")
 #: The files the understanding stage writes into the report folder.
 EXPLAIN_FILES = (
+    "parameter_value.csv",
     "state_effects.csv",
     "state_effects_per_seed.csv",
     "state_effects.png",
@@ -134,7 +137,7 @@ class RunFolder:
         A fitted model's archive in ``models/``.
 
         :param name: ``"baseline_world_model"``, ``"time_invariant_world_model"``,
-            ``"embedder"`` or ``"mlp_world_model_seed<s>"``
+            ``"embedder"``, ``"mlp_world_model_seed<s>"`` or ``"told_world_model"``
         :return: its path
         """
         return self.models / f"{name}.safetensors"
@@ -143,13 +146,27 @@ class RunFolder:
         """The archive of the stateless model of ``seed`` in ``models/``."""
         return self.model_file(STATELESS.format(seed=seed))
 
-    def save_models(self, models: FeatureModels, stateless: Sequence[MLPWorldModel] = ()) -> None:
-        """Save the fitted models into ``models/`` (safetensors archives)."""
+    def save_models(
+        self,
+        models: FeatureModels,
+        stateless: Sequence[MLPWorldModel] = (),
+        told: MLPWorldModel | None = None,
+    ) -> None:
+        """Save the fitted models into ``models/`` (safetensors archives): the three, the
+        stateless ones and the one told the hidden parameters."""
         models.baseline.save(self.model_file(WORLD_MODELS[0]))
         models.time_invariant.save(self.model_file(WORLD_MODELS[1]))
         models.embedder.save(self.model_file(EMBEDDER))
         for model in stateless:
             model.save(self.stateless_file(model.seed))
+        if told is not None:
+            told.save(self.model_file(TOLD))
+
+    def load_told(self) -> MLPWorldModel | None:
+        """The saved stateless model told the hidden parameters (``None``: the run has none,
+        e.g. one made before there was one, or on data without labels)."""
+        path = self.model_file(TOLD)
+        return MLPWorldModel.load(path) if path.is_file() else None
 
     def load_models(self, device: Any = "auto") -> FeatureModels:
         """
@@ -240,7 +257,7 @@ class RunFolder:
             *stateless,
             self.pending_data,
             *(self.fit_checkpoint(name) for name in WORLD_MODELS),
-            *(self.pending_model(name) for name in (*WORLD_MODELS, EMBEDDER)),
+            *(self.pending_model(name) for name in (*WORLD_MODELS, EMBEDDER, TOLD)),
             self.pending_config,
         ]
 

@@ -8,6 +8,7 @@ from typing import Any
 import pandas as pd
 
 from sb3_hiddenparam.analysis.estimation import summary_table
+from sb3_hiddenparam.analysis.parameter_value import WEAK_GAIN
 from sb3_hiddenparam.analysis.probes import PROBES
 from sb3_hiddenparam.models.features import FEATURE_SETS
 from sb3_hiddenparam.pipeline.config import PipelineConfig
@@ -353,6 +354,49 @@ def structure_lines(result: StructureResult) -> list[str]:
     return count + _disentanglement_lines(result.disentanglement, result.parameters)
 
 
+def parameter_value_lines(table: pd.DataFrame, n_trajectories: int) -> list[str]:
+    """
+    The "can this be learned here" section: the oracle gain of the hidden parameters.
+
+    :param table: :func:`~sb3_hiddenparam.analysis.parameter_value.parameter_value`'s
+    :param n_trajectories: the held-out trajectories it was measured on
+    :return: Markdown lines (none for an empty table)
+    """
+    if table.empty:
+        return []
+    rows = table.set_index("variable")
+    gain, recovered = float(rows.loc["all", "oracle_gain"]), rows.loc["all", "recovered"]
+    per_variable = rows.drop(index="all")["oracle_gain"].dropna().sort_values(ascending=False)
+    largest = ", ".join(f"{name} {value:.2f}" for name, value in per_variable.head(3).items())
+    if gain < WEAK_GAIN and (per_variable < WEAK_GAIN).all():
+        verdict = (
+            f"Below {WEAK_GAIN}: the hidden parameters barely act on the transitions this "
+            "collection policy visits, so no memory can read them well from these data; "
+            "collect with a policy that makes them act (`--policy`), on a longer horizon, or "
+            "choose another parameter."
+        )
+    else:
+        verdict = (
+            "Knowing them pays: what the memory recovers of it is the share below "
+            f"(`recovered` {recovered:.2f} in all)."
+        )
+    return [
+        "## Can this be learned here",
+        "",
+        "What knowing the hidden parameters is worth to the one-step loss the world models "
+        "train on, under this collection policy: a stateless world model told them (their "
+        "true values appended to every observation) against the same model not told them, "
+        f"on {n_trajectories} held-out trajectories, in units of each variable's change sd. "
+        f"The oracle gain (not told / told) is **{gain:.2f}** in all (largest: {largest}). "
+        + verdict
+        + " `time_invariant` is the time-invariant world model, which must infer them "
+        "(`parameter_value.csv`).",
+        "",
+        table.set_index("variable").round(3).to_markdown(),
+        "",
+    ]
+
+
 def understanding_lines(result: ExplainResult, config: PipelineConfig) -> list[str]:
     """
     The understanding stage's sections: state effects, imagined trajectories, maps.
@@ -362,7 +406,9 @@ def understanding_lines(result: ExplainResult, config: PipelineConfig) -> list[s
     :return: Markdown lines
     """
     n_seeds = int(result.state_effects_per_seed["seed"].nunique())
-    lines = _state_effect_lines(
+    value = result.parameter_value
+    lines = parameter_value_lines(value, value.attrs.get("n_trajectories", 0))
+    lines += _state_effect_lines(
         result.state_effects, result.convergence, config, n_seeds, result.stateful_label
     )
     if len(result.imagination):

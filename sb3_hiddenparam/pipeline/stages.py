@@ -26,6 +26,7 @@ from sb3_hiddenparam.analysis.imagine import (
     plot_imagined_trajectories,
 )
 from sb3_hiddenparam.analysis.maps import maps_for_models, plot_feature_maps
+from sb3_hiddenparam.analysis.parameter_value import parameter_value
 from sb3_hiddenparam.analysis.probes import PROBES, probe_floor, resolve_probe
 from sb3_hiddenparam.analysis.state_effects import (
     convergence,
@@ -112,6 +113,9 @@ class ExplainResult:
         (``"null"``, ``"seeds"``: their tables), when asked for
     :param imagination_skipped: why the imagined-vs-real check was not drawn for an env with
         one hidden parameter (its env refuses ``options["initial_state"]``)
+    :param parameter_value: what knowing the hidden parameters is worth to the one-step loss
+        (:func:`~sb3_hiddenparam.analysis.parameter_value.parameter_value`; empty without the
+        model told them)
     """
 
     state_effects: pd.DataFrame
@@ -125,6 +129,7 @@ class ExplainResult:
     timings: dict[str, float] = field(default_factory=dict)
     checks: dict[str, pd.DataFrame] = field(default_factory=dict)
     imagination_skipped: str = ""
+    parameter_value: pd.DataFrame = field(default_factory=pd.DataFrame)
 
 
 class _Timer:
@@ -320,9 +325,12 @@ def understanding_stage(
     config: PipelineConfig,
     models: FeatureModels,
     stateless: Sequence[MLPWorldModel],
+    told: MLPWorldModel | None = None,
 ) -> ExplainResult:
     """
-    The paper's understanding tools for fitted models: the state-effect table and figure (the
+    The paper's understanding tools for fitted models: with ``told``, first what knowing the
+    hidden parameters is worth to the one-step loss (``parameter_value.csv``: "can this be
+    learned here"); the state-effect table and figure (the
     stateful model of ``config.state_effect_model``, by default the time-invariant GRU,
     against each stateless model, on ``n_effect_trajectories`` held-out trajectories, split by
     the value of each hidden parameter), the imagined-vs-real check (for one hidden
@@ -333,6 +341,8 @@ def understanding_stage(
     :param config: the run's settings
     :param models: the fitted models
     :param stateless: fitted stateless models (at least one)
+    :param told: the fitted stateless model told the hidden parameters
+        (:func:`~sb3_hiddenparam.analysis.parameter_value.told_model`; ``None``: not measured)
     :return: tables and timings
     """
     if not stateless:
@@ -340,6 +350,11 @@ def understanding_stage(
     timer = _Timer()
     stateful, label = state_effect_model(config, models)
     test = datasets.held_out(config)
+    value = pd.DataFrame()
+    if told is not None and len(test.hidden_params.columns):
+        value = parameter_value(stateless[0], told, models.time_invariant, test)
+        folder.write_csv("parameter_value.csv", value)
+        timer.lap("parameter_value")
     tables = [state_effects(stateful, model, test).assign(seed=model.seed) for model in stateless]
     per_seed = pd.concat(tables, ignore_index=True)
     per_seed.attrs.update(tables[0].attrs)
@@ -385,6 +400,7 @@ def understanding_stage(
         maps,
         timer.timings,
         imagination_skipped=skipped,
+        parameter_value=value,
     )
 
 

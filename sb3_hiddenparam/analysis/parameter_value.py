@@ -1,0 +1,124 @@
+"""How much knowing the hidden parameters is worth to the world model's loss ("can this be
+learned here"): a stateless world model told them against one that is not, and how much of
+the difference the time-invariant memory recovers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+from gymnasium import spaces
+
+from sb3_hiddenparam.analysis.state_effects import prediction_errors
+from sb3_hiddenparam.common import change_divisor
+from sb3_hiddenparam.data.dataset import TrajectoryDataset
+from sb3_hiddenparam.models.recurrent import RecurrentWorldModel
+from sb3_hiddenparam.models.stateless import MLPWorldModel
+
+#: Below this oracle gain (in all variables), the parameters barely act on the transitions
+#: that the collection policy visits: no memory can read them well from such data.
+WEAK_GAIN = 1.1
+#: The columns of :func:`parameter_value`'s table.
+PARAMETER_VALUE_COLUMNS = (
+    "variable",
+    "stateless",
+    "told",
+    "time_invariant",
+    "oracle_gain",
+    "memory_gain",
+    "recovered",
+)
+
+
+def told_data(data: TrajectoryDataset) -> TrajectoryDataset:
+    """
+    ``data`` with its hidden parameters appended to every observation (constant along each
+    trajectory): what a model that is told them sees.
+
+    :param data: labelled trajectories
+    :return: a new dataset, ``obs_dim + k`` entries per observation
+    :raises ValueError: if the data carry no hidden parameters
+    """
+    if not len(data.hidden_params.columns):
+        raise ValueError("data must carry hidden_params to tell a model them, got none")
+    values = data.hidden_params.to_numpy(np.float32)
+    repeated = np.repeat(values[:, None, :], data.observations.shape[1], axis=1)
+    observations = np.concatenate([data.observations, repeated], axis=-1)
+    names = [*data.observation_names, *(str(c) for c in data.hidden_params.columns)]
+    metadata = dict(data.metadata)
+    if "observation_periods" in metadata:  # the parameters are not periodic
+        metadata["observation_periods"] = [*metadata["observation_periods"], *[0] * values.shape[1]]
+    return TrajectoryDataset(
+        observations,
+        data.actions,
+        data.hidden_params,
+        data.lengths,
+        observation_space=spaces.Box(-np.inf, np.inf, (observations.shape[-1],), np.float32),
+        action_space=data.action_space,
+        metadata=metadata,
+        observation_names=names if len(set(names)) == len(names) else None,
+    )
+
+
+def told_model(world_model: RecurrentWorldModel, data: TrajectoryDataset) -> MLPWorldModel:
+    """
+    An unfitted stateless model told the hidden parameters (:func:`told_data`), with the world
+    model's decoder and budget (:meth:`MLPWorldModel.matching`, seed 0): fit it on
+    ``told_data(train)``.
+
+    :param world_model: the run's stateful world model
+    :param data: labelled trajectories (for the number of parameters)
+    :return: the model
+    """
+    n = data.obs_dim + len(data.hidden_params.columns)
+    model = MLPWorldModel.matching(world_model, seed=0)
+    return model.set_params(observation_space=spaces.Box(-np.inf, np.inf, (n,), np.float32))
+
+
+def normalised_errors(
+    model: RecurrentWorldModel | MLPWorldModel, data: TrajectoryDataset, delta_std: np.ndarray
+) -> np.ndarray:
+    """Per state variable, the mean absolute one-step error over the valid transitions in
+    units of ``delta_std`` (the first ``len(delta_std)`` entries: appended parameters left
+    out; an entry that never changes keeps error 0)."""
+    errors = prediction_errors(model, data)[..., : delta_std.size]
+    return np.nanmean(errors.reshape(-1, delta_std.size), axis=0) / change_divisor(delta_std)
+
+
+def parameter_value(
+    stateless: MLPWorldModel,
+    told: MLPWorldModel,
+    time_invariant: RecurrentWorldModel,
+    held_out: TrajectoryDataset,
+) -> pd.DataFrame:
+    """
+    The value of the hidden parameters to the one-step loss, on held-out trajectories: per
+    state variable and in ``all`` (their mean), the errors of the stateless model, of the
+    stateless model told the parameters and of the time-invariant world model, in units of
+    each variable's change sd; ``oracle_gain`` (stateless / told: what knowing them is worth),
+    ``memory_gain`` (stateless / time-invariant: what the memory gets) and ``recovered`` (the
+    share of the told model's drop in error that the memory achieves).
+
+    :param stateless: a fitted stateless model
+    :param told: a fitted stateless model told the parameters (:func:`told_model`)
+    :param time_invariant: the fitted time-invariant world model
+    :param held_out: labelled trajectories none of them trained on
+    :return: the table (:data:`PARAMETER_VALUE_COLUMNS`; ``attrs["n_trajectories"]``)
+    """
+    delta_std = np.asarray(stateless.delta_std_, dtype=np.float64)
+    table = pd.DataFrame(
+        {
+            "stateless": normalised_errors(stateless, held_out, delta_std),
+            "told": normalised_errors(told, told_data(held_out), delta_std),
+            "time_invariant": normalised_errors(time_invariant, held_out, delta_std),
+        },
+        index=pd.Index(list(held_out.observation_names), name="variable"),
+    )
+    table.loc["all"] = table.mean()
+    with np.errstate(divide="ignore", invalid="ignore"):
+        table["oracle_gain"] = table["stateless"] / table["told"]
+        table["memory_gain"] = table["stateless"] / table["time_invariant"]
+        drop = table["stateless"] - table["told"]
+        table["recovered"] = (table["stateless"] - table["time_invariant"]) / drop
+    table = table.reset_index()[list(PARAMETER_VALUE_COLUMNS)]
+    table.attrs["n_trajectories"] = len(held_out)
+    return table

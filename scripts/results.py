@@ -42,6 +42,13 @@ RUNS: dict[str, tuple[str, str]] = {
     ),
     "uav_hover": ("--env HP-UAVHover-v0", "payload mass (5 values), hover task"),
     "puck_tow": ("--env HP-PuckTow-v0", "puck mass and table friction, both hidden"),
+    "pendulum": ("--env HP-Pendulum-v0", "Pendulum-v1's mass and length, both hidden"),
+    "cartpole": ("--env HP-CartPole-v0 --set horizon=10", "CartPole-v1's pole length"),
+    "half_cheetah": ("--env HP-HalfCheetah-v0", "HalfCheetah-v5's floor friction (scaled)"),
+    "hopper": (
+        "--env HP-Hopper-v0 --env-kwargs terminate_when_unhealthy=false",
+        "Hopper-v5's torso mass (scaled)",
+    ),
 }
 #: The estimation table's steps (besides the last).
 STEPS = (1, 5, 10, 20)
@@ -139,6 +146,17 @@ def disentanglement_rows(name: str, run: Path, meta: dict) -> pd.DataFrame:
     return table.round(3)
 
 
+def parameter_value_rows(name: str, run: Path, meta: dict) -> pd.DataFrame:
+    """What knowing the hidden parameters is worth to the one-step loss: the ``all`` row and
+    the three variables with the largest oracle gain."""
+    table = pd.read_csv(run / "parameter_value.csv")
+    overall = table[table["variable"] == "all"]
+    top = table[table["variable"] != "all"].nlargest(3, "oracle_gain")
+    rows = pd.concat([overall, top], ignore_index=True)
+    rows.insert(0, "run", name)
+    return rows.round(3)
+
+
 def time_rows(name: str, run: Path, meta: dict) -> pd.DataFrame:
     """Seconds per stage of the run (``config.json``'s timings)."""
     timings = dict(meta["timings_s"])
@@ -154,6 +172,7 @@ TOPICS = {
     "maps": map_rows,
     "count": count_rows,
     "disentanglement": disentanglement_rows,
+    "parameter_value": parameter_value_rows,
     "run_times": time_rows,
 }
 
@@ -167,6 +186,7 @@ TOPIC_FILES = {
     "maps": "maps_scores.csv",
     "count": "count.csv",
     "disentanglement": "disentanglement.csv",
+    "parameter_value": "parameter_value.csv",
 }
 
 

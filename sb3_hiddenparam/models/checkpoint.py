@@ -31,6 +31,10 @@ class FitState:
     :param generator: the torch generator of the memory permutations
     :param epoch: finished epochs
     :param history: one record of losses per finished epoch
+    :param best_loss: with early stopping, the lowest validation loss so far
+    :param best_epoch: the epoch that reached it
+    :param best_weights: that epoch's weights (``network.*`` arrays)
+    :param stopped: whether early stopping ended the fit
     """
 
     optimizer: th.optim.Optimizer
@@ -39,6 +43,10 @@ class FitState:
     generator: th.Generator
     epoch: int = 0
     history: list[dict[str, Any]] = field(default_factory=list)
+    best_loss: float = float("inf")
+    best_epoch: int = 0
+    best_weights: dict[str, np.ndarray] | None = None
+    stopped: bool = False
 
 
 def save_checkpoint(
@@ -65,6 +73,8 @@ def save_checkpoint(
             arrays[name] = tensor.detach().cpu().numpy()
             shapes[name] = list(tensor.shape)
     arrays["torch_rng"] = state.generator.get_state().numpy()
+    for name, value in (state.best_weights or {}).items():
+        arrays[f"best.{name}"] = value
     groups = [
         {k: list(v) if isinstance(v, tuple) else v for k, v in group.items()}
         for group in optimizer["param_groups"]
@@ -80,6 +90,11 @@ def save_checkpoint(
         "scheduler": state.scheduler.state_dict(),
         "numpy_rng": state.rng.bit_generator.state,
         "history": state.history,
+        "early_stopping": {
+            "best_loss": None if state.best_weights is None else state.best_loss,
+            "best_epoch": state.best_epoch,
+            "stopped": state.stopped,
+        },
         "sb3_hiddenparam_version": __version__,
     }
     save_archive(path, CHECKPOINT_KIND, arrays, metadata)
@@ -117,6 +132,14 @@ def load_checkpoint(
         state.generator.set_state(th.as_tensor(arrays["torch_rng"]))
         state.epoch = check_int(metadata["epoch"], "epoch", low=0, high=model.n_epochs)
         state.history = [dict(record) for record in metadata["history"]]
+        stopping = metadata.get("early_stopping") or {}
+        if stopping.get("best_loss") is not None:
+            state.best_loss = float(stopping["best_loss"])
+            state.best_epoch = int(stopping["best_epoch"])
+            state.best_weights = {
+                k.removeprefix("best."): v for k, v in arrays.items() if k.startswith("best.")
+            }
+        state.stopped = bool(stopping.get("stopped", False))
         if len(state.history) != state.epoch:
             raise ValueError(f"{len(state.history)} history records for {state.epoch} epochs")
 

@@ -79,7 +79,12 @@ class RecurrentWorldModel(TransitionModel, OnlineMemoryMixin):
     :param embed_size: encoder output (GRU input) size
     :param learning_rate: Adam learning rate (cosine-decayed to 0 over training)
     :param batch_size: trajectories per gradient step
-    :param n_epochs: passes over the training trajectories
+    :param n_epochs: passes over the training trajectories (with ``patience``: at most)
+    :param patience: stop early, after this many epochs without a new lowest validation loss
+        (the loss the model trains for: with a permuted memory for the time-invariant model,
+        ``val_loss_permuted``; else ``val_loss``), and keep the weights of that lowest epoch
+        (``best_epoch_``); default ``None``: all ``n_epochs``. The learning-rate schedule
+        still spans ``n_epochs``
     :param validation_fraction: share of trajectories held out for the validation loss
     :param max_grad_norm: gradient clipping
     :param device: ``"auto"``, ``"cpu"``, ``"cuda"`` or a ``torch.device``, resolved by SB3's
@@ -98,6 +103,7 @@ class RecurrentWorldModel(TransitionModel, OnlineMemoryMixin):
         "history_",
         "data_metadata_",
         "train_horizon_",
+        "best_epoch_",
     )
     network: WorldModelNetwork
 
@@ -117,6 +123,7 @@ class RecurrentWorldModel(TransitionModel, OnlineMemoryMixin):
         learning_rate: float = 3e-3,
         batch_size: int = 256,
         n_epochs: int = 60,
+        patience: int | None = None,
         validation_fraction: float = 0.1,
         max_grad_norm: float = 10.0,
         device: th.device | str = "auto",
@@ -124,6 +131,12 @@ class RecurrentWorldModel(TransitionModel, OnlineMemoryMixin):
         progress_bar: bool = True,
     ) -> None:
         self._init_transition(locals())
+        if patience is not None:
+            check_int(patience, "patience", low=1)
+        self._arguments["patience"] = patience
+        self.patience = patience
+        #: the epoch whose weights the model keeps (the last one without ``patience``)
+        self.best_epoch_: int | None = None
         self.hidden_size = check_int(hidden_size, "hidden_size", low=1)
         self.time_invariant = check_bool(time_invariant, "time_invariant")
         if invariant_size is not None:
@@ -282,7 +295,10 @@ class RecurrentWorldModel(TransitionModel, OnlineMemoryMixin):
             position=self._progress_position,
             leave=True,
         )
+        monitored = "val_loss_permuted" if self.time_invariant else "val_loss"
         for epoch in bar:
+            if state.stopped:
+                break
             record: dict[str, Any] = {"epoch": epoch + 1}
             record.update(self._train_epoch(tensors, state, steps_per_epoch))
             if val_tensors is not None:
@@ -290,11 +306,20 @@ class RecurrentWorldModel(TransitionModel, OnlineMemoryMixin):
             state.history.append(record)
             state.epoch = epoch + 1
             bar.set_postfix({k: f"{v:.4f}" for k, v in record.items() if k != "epoch"})
+            if self.patience is not None and val_tensors is not None:
+                if record[monitored] < state.best_loss:
+                    state.best_loss, state.best_epoch = record[monitored], state.epoch
+                    state.best_weights = {k: v.copy() for k, v in self._network_arrays().items()}
+                state.stopped = state.epoch - state.best_epoch >= self.patience
             if checkpoint_path is not None and (
-                state.epoch % checkpoint_every == 0 or state.epoch == self.n_epochs
+                state.epoch % checkpoint_every == 0 or state.epoch == self.n_epochs or state.stopped
             ):
                 save_checkpoint(checkpoint_path, self, state, digest)
         bar.close()
+        self.best_epoch_ = state.epoch
+        if state.best_weights is not None:  # early stopping: the lowest validation loss's
+            self._load_network_arrays(state.best_weights)
+            self.best_epoch_ = state.best_epoch
         self.network.eval()
         self.history_ = pd.DataFrame(state.history)
         self.data_metadata_ = {**collection_facts(data.metadata), "digest": digest or data.digest()}
@@ -482,11 +507,19 @@ class RecurrentWorldModel(TransitionModel, OnlineMemoryMixin):
 
     # ------------------------------------------------------------------ files
     def _archive_metadata(self) -> dict[str, Any]:
-        return {**super()._archive_metadata(), "train_horizon": self.train_horizon_}
+        return {
+            **super()._archive_metadata(),
+            "train_horizon": self.train_horizon_,
+            "best_epoch": self.best_epoch_,
+        }
 
     def _restore(self, arrays: Mapping[str, np.ndarray], metadata: Mapping[str, Any]) -> None:
         super()._restore(arrays, metadata)
         self.train_horizon_ = saved_train_horizon(metadata)
+        best = metadata.get("best_epoch")  # archives before early stopping: the last epoch
+        if best is None and self.history_ is not None:
+            best = len(self.history_)
+        self.best_epoch_ = None if best is None else int(best)
 
 
 class TimeInvariantWorldModel(RecurrentWorldModel):

@@ -9,6 +9,7 @@ from sb3_hiddenparam.pipeline.config import (
     RENAMED_FIELDS,
     STATE_EFFECT_MODELS,
     PipelineConfig,
+    auto_settings,
     default_config,
 )
 from sb3_hiddenparam.pipeline.count_runs import (
@@ -72,6 +73,7 @@ __all__ = [
     "PipelineResult",
     "RunFolder",
     "StructureResult",
+    "auto_settings",
     "count_configurations",
     "count_run",
     "data_config",

@@ -167,6 +167,12 @@ def _add_env_arguments(parser: argparse.ArgumentParser, env_group: Any) -> None:
         metavar="ALGO",
         help="the algorithm that saved --policy (default PPO; SAC, TD3, A2C, DQN, ...)",
     )
+    parser.add_argument(
+        "--auto",
+        action="store_true",
+        help="choose the world models' sizes from the observation and action sizes and their "
+        "training length by early stopping, instead of the env's preset (for a new env)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of everything (default 0)")
     parser.add_argument("--quick", action="store_true", help="tiny budget, for smoke tests")
     parser.add_argument(
@@ -212,7 +218,9 @@ def _config(parser: argparse.ArgumentParser, args: argparse.Namespace) -> Any:
         if args.hidden or env_kwargs or args.policy:
             parser.error("--hidden, --env-kwargs and --policy go with --env: --data is recorded")
         try:
-            return data_config(args.data, quick=args.quick, seed=args.seed, overrides=overrides)
+            return data_config(
+                args.data, quick=args.quick, seed=args.seed, overrides=overrides, auto=args.auto
+            )
         except (ValueError, TypeError) as error:
             parser.error(f"--data: {error}")
     _check_env_id(parser, args.env)
@@ -229,7 +237,12 @@ def _config(parser: argparse.ArgumentParser, args: argparse.Namespace) -> Any:
         env_id, env_kwargs = WRAPPED_ID, {"env": args.env, "hidden": hidden, **env_kwargs}
     try:
         return default_config(
-            env_id, quick=args.quick, seed=args.seed, env_kwargs=env_kwargs, overrides=overrides
+            env_id,
+            quick=args.quick,
+            seed=args.seed,
+            env_kwargs=env_kwargs,
+            overrides=overrides,
+            auto=args.auto,
         )
     except (ValueError, TypeError) as error:
         parser.error(f"bad setting: {error}")

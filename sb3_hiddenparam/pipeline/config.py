@@ -37,7 +37,10 @@ class PipelineConfig:
     :param ordinary_loss_weight: for the time-invariant model, the weight of the loss with the
         true memory beside the permuted-memory loss (the paper: 1; 0: permuted memories only)
     :param decoder_sizes: hidden layers of the world models' decoder MLP
-    :param n_epochs: world-model training epochs
+    :param n_epochs: world-model training epochs (with ``patience``: at most)
+    :param patience: stop each world model's training after this many epochs without a new
+        lowest validation loss, keeping that epoch's weights (default ``None``: all
+        ``n_epochs``, as the presets were measured)
     :param batch_size: trajectories per world-model step
     :param learning_rate: world-model Adam learning rate
     :param embedding_dim: embedding size
@@ -90,6 +93,7 @@ class PipelineConfig:
     ordinary_loss_weight: float = 1.0
     decoder_sizes: tuple[int, ...] = (64, 64)
     n_epochs: int = 120
+    patience: int | None = None
     batch_size: int = 256
     learning_rate: float = 3e-3
     embedding_dim: int = 16
@@ -150,6 +154,8 @@ class PipelineConfig:
         )
         if self.invariant_size is not None:
             check_int(self.invariant_size, name("invariant_size"), low=1, high=self.hidden_size)
+        if self.patience is not None:
+            check_int(self.patience, name("patience"), low=1)
         check_float(self.ordinary_loss_weight, name("ordinary_loss_weight"), low=0.0)
         self.decoder_sizes = check_sizes(
             self.decoder_sizes, name("decoder_sizes"), allow_empty=False
@@ -210,6 +216,7 @@ class PipelineConfig:
             "hidden_size": self.hidden_size,
             "decoder_sizes": tuple(self.decoder_sizes),
             "n_epochs": self.n_epochs,
+            "patience": self.patience,
             "batch_size": self.batch_size,
             "learning_rate": self.learning_rate,
             "seed": self.seed,
@@ -304,6 +311,33 @@ QUICK_OVERRIDES: dict[str, Any] = {
 }
 
 
+#: What :func:`auto_settings` watches the world models' training with: epochs without a new
+#: lowest validation loss before they stop (the longest they train is the default
+#: ``n_epochs``).
+AUTO_PATIENCE = 10
+
+
+def auto_settings(obs_dim: int, act_dim: int) -> dict[str, Any]:
+    """
+    World-model settings chosen from the observation and action sizes, for an env without a
+    preset (``hp-analyze run --auto``): a memory of 32 units for at most 4 observation
+    entries, else 64; a decoder of two layers of 64 units for at most 8 observation and
+    action entries together, else 256 (a small decoder kept transient state in the memory
+    on the UAV and the puck); and the training length from the data: early stopping with
+    :data:`AUTO_PATIENCE`, the best epoch's weights kept.
+
+    :param obs_dim: observation entries
+    :param act_dim: action entries (1 for a ``Discrete`` space)
+    :return: ``PipelineConfig`` field -> value
+    """
+    width = 64 if obs_dim + act_dim <= 8 else 256
+    return {
+        "hidden_size": 32 if obs_dim <= 4 else 64,
+        "decoder_sizes": (width, width),
+        "patience": AUTO_PATIENCE,
+    }
+
+
 def default_config(
     env_id: str,
     *,
@@ -311,24 +345,41 @@ def default_config(
     seed: int = 0,
     env_kwargs: dict[str, Any] | None = None,
     overrides: Mapping[str, Any] | None = None,
+    auto: bool = False,
 ) -> PipelineConfig:
     """
-    The settings for ``env_id``: the paper's scale with the env's preset, or a tiny budget.
+    The settings for ``env_id``: the paper's scale with the env's preset (or, with ``auto``,
+    :func:`auto_settings` from the env's spaces instead), or a tiny budget.
 
     :param env_id: Gymnasium env id
     :param quick: use :data:`QUICK_OVERRIDES`
     :param seed: seed of everything
     :param env_kwargs: env keyword arguments
     :param overrides: further settings (field name -> value), applied last
+    :param auto: choose the world models' sizes and training length without the preset
+        (the env is made once to read its spaces)
     :return: the config
     """
     if not isinstance(env_id, str) or not env_id:
         raise TypeError(f"env_id must be a Gymnasium env id, got {env_id!r}")
     settings: dict[str, Any] = dict(ENV_PRESETS.get(env_id.split(":")[-1], {}))
+    if auto:
+        import gymnasium as gym
+
+        env = gym.make(env_id, **(env_kwargs or {}))
+        obs_dim, act_dim = int(env.observation_space.shape[0]), _action_size(env.action_space)
+        env.close()
+        settings = {"horizon": settings.get("horizon", 50), **auto_settings(obs_dim, act_dim)}
     if quick:
         settings.update(QUICK_OVERRIDES, quick=True)
     settings.update(env_id=env_id, env_kwargs=env_kwargs or {}, seed=seed)
     return PipelineConfig.from_dict({**settings, **_current_names(overrides or {})})
+
+
+def _action_size(space: Any) -> int:
+    """Action entries of a space: 1 for a ``Discrete`` one, else its length."""
+    shape = getattr(space, "shape", ())
+    return int(shape[0]) if shape else 1
 
 
 def _as_json_reads_it(value: Any) -> Any:

@@ -20,7 +20,12 @@ from sb3_hiddenparam.common import check_int
 from sb3_hiddenparam.data.collect import HiddenParamsNotTaken, collect_trajectories
 from sb3_hiddenparam.data.dataset import TrajectoryDataset
 from sb3_hiddenparam.data.policies import FilePolicy, load_policy_file
-from sb3_hiddenparam.pipeline.config import ENV_PRESETS, QUICK_OVERRIDES, PipelineConfig
+from sb3_hiddenparam.pipeline.config import (
+    ENV_PRESETS,
+    QUICK_OVERRIDES,
+    PipelineConfig,
+    auto_settings,
+)
 from sb3_hiddenparam.type_aliases import PathLike
 
 #: Dataset ``name`` of a run is collected with seed ``config.seed + SEED_OFFSETS[name]``
@@ -334,10 +339,12 @@ def data_config(
     quick: bool = False,
     seed: int = 0,
     overrides: dict[str, Any] | None = None,
+    auto: bool = False,
 ) -> PipelineConfig:
     """
     The settings of a run on the recorded trajectories in ``path`` (``hp-analyze run
-    --data``): the env id and kwargs the file records (with its preset, for one of ours), the
+    --data``): the env id and kwargs the file records (with its preset, for one of ours, or
+    with ``auto`` the :func:`~sb3_hiddenparam.pipeline.config.auto_settings` of its sizes), the
     file's horizon, and as training data its first :func:`split_at` trajectories (unless
     ``overrides`` or ``quick`` set ``n_train``); the rest are held out.
 
@@ -345,11 +352,15 @@ def data_config(
     :param quick: use :data:`~sb3_hiddenparam.pipeline.config.QUICK_OVERRIDES`
     :param seed: seed of everything
     :param overrides: further settings (field name -> value), applied last
+    :param auto: choose the world models' sizes and training length from the data
     :return: the settings
     """
     data = load_recorded(path)
     env_id = str(data.metadata.get("env_id") or Path(path).name)
     settings: dict[str, Any] = dict(ENV_PRESETS.get(env_id.split(":")[-1], {}))
+    if auto:
+        shape = data.action_space.shape
+        settings = auto_settings(data.obs_dim, int(shape[0]) if shape else 1)
     if quick:
         settings.update(QUICK_OVERRIDES, quick=True)
     env_kwargs = data.metadata.get("env_kwargs")

@@ -129,6 +129,7 @@ def write_report(
         "",
         last_epochs.drop(columns=["epoch"]).to_markdown(floatfmt=".4f", missingval="—"),
         "",
+        *_stopping_lines(meta.get("epochs") or {}, config.get("patience")),
         "## Timings (seconds)",
         "",
         pd.Series(timings).round(2).to_frame("seconds").to_markdown(),
@@ -150,6 +151,21 @@ def write_report(
         "",
     ]
     atomic_write_text(path, "\n".join(lines))
+
+
+def _stopping_lines(epochs: Mapping[str, Mapping[str, Any]], patience: int | None) -> list[str]:
+    """Where early stopping ended each world model's training (none without ``patience``)."""
+    if not patience or not epochs:
+        return []
+    told = ", ".join(
+        f"{name} trained {e['trained']} epochs and kept epoch {e['kept']}"
+        for name, e in epochs.items()
+    )
+    return [
+        f"Early stopping (patience {patience}, the lowest validation loss's weights kept; the "
+        f"table shows the last epoch trained): {told}.",
+        "",
+    ]
 
 
 def write_reports(

@@ -145,6 +145,10 @@ def run_pipeline(
     folder.save_models(models, stateless, told)
     history = _write_estimation(folder, config, estimation, models)
     meta = _run_meta(config, estimation, data, timings, stages)
+    meta["epochs"] = {  # trained, and kept (early stopping keeps its lowest epoch)
+        label: {"trained": len(model.history_), "kept": model.best_epoch_}
+        for label, model in (("Baseline", baseline), ("Time-Invariant", time_invariant))
+    }
     meta["structure_timings_s"] = structure.timings
     if understanding is not None:
         meta["explain_timings_s"] = understanding.timings

@@ -93,7 +93,7 @@ def test_quick_run_writes_the_report_folder(quick_run):
         "config.json",
         "training_history.csv",
         "report.html",
-        *EXPLAIN_FILES,
+        *(name for name in EXPLAIN_FILES if name != "parameter_gains.csv"),  # several only
     ):
         assert (out / name).is_file() and (out / name).stat().st_size > 0, name
     assert sorted(p.name for p in (out / "models").iterdir()) == sorted(
@@ -422,6 +422,11 @@ def test_quick_run_with_two_hidden_parameters(tmp_path):
         knn_floor > both[both["probe"] == "linear"]["floor"].max()
     ).all()
     assert "## The probes side by side" in report and "this run's probe is the linear" in report
+    gains = pd.read_csv(tmp_path / "parameter_gains.csv")  # each parameter told alone
+    assert list(gains["parameter"]) == names and "Told one at a time: " in report
+    assert {f"told_world_model_{name}.safetensors" for name in names} <= {
+        p.name for p in (tmp_path / "models").iterdir()
+    }
     assert "the default with several parameters" in report
     assert result.probe_comparison is not None
     # explain writes the report again; for a run made before the comparison, it scores it

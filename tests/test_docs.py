@@ -232,8 +232,15 @@ def test_report_page_lists_every_file_the_pipeline_writes(tmp_path):
             documented.update(folder + name for name in inner)
     assert written - documented == set(), "docs/guide/report.md does not list these files"
     # the other figure names: a continuous parameter's, several parameters' (not this run's),
-    # and the comparison of the probes that a run with several parameters writes
-    others = {"error.png", "estimation.png", "maps_<parameter>.png", "probe_comparison.csv"}
+    # and the comparison of the probes and the gains that a run with several parameters writes
+    others = {
+        "error.png",
+        "estimation.png",
+        "maps_<parameter>.png",
+        "probe_comparison.csv",
+        "parameter_gains.csv",
+        "models/told_world_model_<name>.safetensors",
+    }
     assert documented - written <= others, "docs/guide/report.md lists files not written"
 
 

@@ -4,6 +4,8 @@ the difference the time-invariant memory recovers."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
+
 import numpy as np
 import pandas as pd
 from gymnasium import spaces
@@ -29,21 +31,26 @@ PARAMETER_VALUE_COLUMNS = (
 )
 
 
-def told_data(data: TrajectoryDataset) -> TrajectoryDataset:
+def told_data(data: TrajectoryDataset, names: Sequence[str] | None = None) -> TrajectoryDataset:
     """
-    ``data`` with its hidden parameters appended to every observation (constant along each
-    trajectory): what a model that is told them sees.
+    ``data`` with its hidden parameters (or those of ``names``) appended to every observation
+    (constant along each trajectory): what a model that is told them sees.
 
     :param data: labelled trajectories
+    :param names: the parameters to tell (default: all)
     :return: a new dataset, ``obs_dim + k`` entries per observation
-    :raises ValueError: if the data carry no hidden parameters
+    :raises ValueError: if the data carry no hidden parameters, or not one of ``names``
     """
     if not len(data.hidden_params.columns):
         raise ValueError("data must carry hidden_params to tell a model them, got none")
-    values = data.hidden_params.to_numpy(np.float32)
+    columns = [str(c) for c in data.hidden_params.columns] if names is None else list(names)
+    missing = sorted(set(columns) - {str(c) for c in data.hidden_params.columns})
+    if missing:
+        raise ValueError(f"names {missing} are not among the data's hidden parameters")
+    values = data.hidden_params[columns].to_numpy(np.float32)
     repeated = np.repeat(values[:, None, :], data.observations.shape[1], axis=1)
     observations = np.concatenate([data.observations, repeated], axis=-1)
-    names = [*data.observation_names, *(str(c) for c in data.hidden_params.columns)]
+    names = [*data.observation_names, *columns]
     metadata = dict(data.metadata)
     if "observation_periods" in metadata:  # the parameters are not periodic
         metadata["observation_periods"] = [*metadata["observation_periods"], *[0] * values.shape[1]]
@@ -59,17 +66,20 @@ def told_data(data: TrajectoryDataset) -> TrajectoryDataset:
     )
 
 
-def told_model(world_model: RecurrentWorldModel, data: TrajectoryDataset) -> MLPWorldModel:
+def told_model(
+    world_model: RecurrentWorldModel, data: TrajectoryDataset, names: Sequence[str] | None = None
+) -> MLPWorldModel:
     """
     An unfitted stateless model told the hidden parameters (:func:`told_data`), with the world
     model's decoder and budget (:meth:`MLPWorldModel.matching`, seed 0): fit it on
-    ``told_data(train)``.
+    ``told_data(train, names)``.
 
     :param world_model: the run's stateful world model
     :param data: labelled trajectories (for the number of parameters)
+    :param names: the parameters it is told (default: all)
     :return: the model
     """
-    n = data.obs_dim + len(data.hidden_params.columns)
+    n = data.obs_dim + (len(data.hidden_params.columns) if names is None else len(names))
     model = MLPWorldModel.matching(world_model, seed=0)
     return model.set_params(observation_space=spaces.Box(-np.inf, np.inf, (n,), np.float32))
 
@@ -89,6 +99,7 @@ def parameter_value(
     told: MLPWorldModel,
     time_invariant: RecurrentWorldModel,
     held_out: TrajectoryDataset,
+    names: Sequence[str] | None = None,
 ) -> pd.DataFrame:
     """
     The value of the hidden parameters to the one-step loss, on held-out trajectories: per
@@ -102,13 +113,14 @@ def parameter_value(
     :param told: a fitted stateless model told the parameters (:func:`told_model`)
     :param time_invariant: the fitted time-invariant world model
     :param held_out: labelled trajectories none of them trained on
+    :param names: the parameters ``told`` was told (default: all)
     :return: the table (:data:`PARAMETER_VALUE_COLUMNS`; ``attrs["n_trajectories"]``)
     """
     delta_std = np.asarray(stateless.delta_std_, dtype=np.float64)
     table = pd.DataFrame(
         {
             "stateless": normalised_errors(stateless, held_out, delta_std),
-            "told": normalised_errors(told, told_data(held_out), delta_std),
+            "told": normalised_errors(told, told_data(held_out, names), delta_std),
             "time_invariant": normalised_errors(time_invariant, held_out, delta_std),
         },
         index=pd.Index(list(held_out.observation_names), name="variable"),
@@ -122,3 +134,37 @@ def parameter_value(
     table = table.reset_index()[list(PARAMETER_VALUE_COLUMNS)]
     table.attrs["n_trajectories"] = len(held_out)
     return table
+
+
+def parameter_gains(
+    stateless: MLPWorldModel,
+    told: Mapping[str, MLPWorldModel],
+    time_invariant: RecurrentWorldModel,
+    held_out: TrajectoryDataset,
+) -> pd.DataFrame:
+    """
+    The oracle gain of each hidden parameter told alone (with several, one may barely act
+    while another carries the joint gain): per parameter, the gain in all variables and on the
+    variable it helps most.
+
+    :param stateless: a fitted stateless model
+    :param told: parameter -> a fitted stateless model told that parameter only
+    :param time_invariant: the fitted time-invariant world model
+    :param held_out: labelled trajectories none of them trained on
+    :return: columns ``parameter``, ``oracle_gain``, ``variable``, ``variable_gain``
+    """
+    rows = []
+    for name, model in told.items():
+        table = parameter_value(stateless, model, time_invariant, held_out, [name])
+        rows_ = table.set_index("variable")
+        per_variable = rows_.drop(index="all")["oracle_gain"].dropna()
+        best = str(per_variable.idxmax()) if len(per_variable) else ""
+        rows.append(
+            {
+                "parameter": name,
+                "oracle_gain": float(rows_.loc["all", "oracle_gain"]),
+                "variable": best,
+                "variable_gain": float(per_variable.max()) if best else float("nan"),
+            }
+        )
+    return pd.DataFrame(rows, columns=["parameter", "oracle_gain", "variable", "variable_gain"])

@@ -131,7 +131,8 @@ def explain_run(
     stateless = stateless_models(folder, config, models.baseline, progress_bar=progress_bar)
     fit_s = time.perf_counter() - start
     structure = structure_stage(folder, config, models)
-    result = understanding_stage(folder, config, models, stateless, folder.load_told())
+    told = folder.load_told(list(meta.get("tasks") or {}))
+    result = understanding_stage(folder, config, models, stateless, told)
     result.timings = {"fit_stateless": fit_s, **result.timings}
     checks = result.checks
     if null:

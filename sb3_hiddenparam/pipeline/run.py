@@ -25,7 +25,14 @@ from sb3_hiddenparam.models.stateless import MLPWorldModel
 from sb3_hiddenparam.pipeline import datasets
 from sb3_hiddenparam.pipeline.config import PipelineConfig
 from sb3_hiddenparam.pipeline.report import package_versions, write_reports
-from sb3_hiddenparam.pipeline.run_folder import EMBEDDER, STATELESS, TOLD, WORLD_MODELS, RunFolder
+from sb3_hiddenparam.pipeline.run_folder import (
+    EMBEDDER,
+    STATELESS,
+    WORLD_MODELS,
+    RunFolder,
+    told_name,
+    told_sets,
+)
 from sb3_hiddenparam.pipeline.sections import report_sections
 from sb3_hiddenparam.pipeline.stages import (
     EstimationResult,
@@ -285,10 +292,12 @@ class _Run:
             )
             for seed in range(config.n_stateless_seeds)
         }
-        told_options: dict[str, Any] = {}
-        if stateless and len(data.hidden_params.columns):  # "can this be learned here"
-            stateless[TOLD] = told_model(models[WORLD_MODELS[0]], data)
-            told_options = {"data": told_data(data)}
+        told_options: dict[str, dict[str, Any]] = {}
+        parameters = [str(c) for c in data.hidden_params.columns]
+        if stateless and parameters:  # "can this be learned here": all told, each alone
+            for key, names in told_sets(parameters).items():
+                stateless[told_name(key)] = told_model(models[WORLD_MODELS[0]], data, names)
+                told_options[told_name(key)] = {"data": told_data(data, names)}
         to_fit: list[str] = []
         fit_kwargs: list[dict[str, Any]] = []
         for name in stateless:
@@ -297,7 +306,7 @@ class _Run:
                 stages[name] = "reused"
             else:
                 to_fit.append(name)
-                fit_kwargs.append(told_options if name == TOLD else {})
+                fit_kwargs.append(told_options.get(name, {}))
                 stages[name] = "fitted"
         for name in WORLD_MODELS:
             if folder.pending_model(name).is_file():
@@ -325,7 +334,11 @@ class _Run:
             every[name].save(folder.pending_model(name))
             if name in models:
                 folder.fit_checkpoint(name).unlink(missing_ok=True)
-        told = stateless.pop(TOLD, None)
+        told = {
+            key: stateless.pop(told_name(key))
+            for key in told_sets(parameters)
+            if told_name(key) in stateless
+        }
         return models[WORLD_MODELS[0]], models[WORLD_MODELS[1]], list(stateless.values()), told
 
     def embedder(

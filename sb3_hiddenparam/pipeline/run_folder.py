@@ -31,8 +31,25 @@ EMBEDDER = "embedder"
 STATELESS = "mlp_world_model_seed{seed}"
 #: File name of the stateless model of seed ``s`` in a run's ``models/`` folder.
 STATELESS_MODEL = STATELESS + ".safetensors"
-#: The archive name of the stateless model told the hidden parameters (the oracle).
+#: The archive name of the stateless model told the hidden parameters (the oracle); with
+#: several, ``told_world_model_<name>`` is told parameter ``name`` alone.
 TOLD = "told_world_model"
+
+
+def told_sets(parameters: Sequence[str]) -> dict[str, list[str]]:
+    """The told models of a run with these hidden parameters: ``"all"`` (every one), and
+    with several each parameter alone; key -> the parameters it is told."""
+    sets = {"all": list(parameters)} if parameters else {}
+    if len(parameters) > 1:
+        sets.update({name: [name] for name in parameters})
+    return sets
+
+
+def told_name(key: str) -> str:
+    """The archive name of the told model of :func:`told_sets` key ``key``."""
+    return TOLD if key == "all" else f"{TOLD}_{key}"
+
+
 #: The files the estimation stage writes (``probe_comparison.csv`` with several parameters;
 #: the figure is ``accuracy.png``, ``error.png`` or ``estimation.png``).
 ESTIMATION_FILES = ("results.csv", "results_per_seed.csv", "probe_comparison.csv")
@@ -41,6 +58,7 @@ STRUCTURE_FILES = ("count.csv", "disentanglement.csv")
 #: The files the understanding stage writes into the report folder.
 EXPLAIN_FILES = (
     "parameter_value.csv",
+    "parameter_gains.csv",
     "state_effects.csv",
     "state_effects_per_seed.csv",
     "state_effects.png",
@@ -137,7 +155,7 @@ class RunFolder:
         A fitted model's archive in ``models/``.
 
         :param name: ``"baseline_world_model"``, ``"time_invariant_world_model"``,
-            ``"embedder"``, ``"mlp_world_model_seed<s>"`` or ``"told_world_model"``
+            ``"embedder"``, ``"mlp_world_model_seed<s>"`` or ``"told_world_model[_<name>]"``
         :return: its path
         """
         return self.models / f"{name}.safetensors"
@@ -150,23 +168,24 @@ class RunFolder:
         self,
         models: FeatureModels,
         stateless: Sequence[MLPWorldModel] = (),
-        told: MLPWorldModel | None = None,
+        told: Mapping[str, MLPWorldModel] | None = None,
     ) -> None:
         """Save the fitted models into ``models/`` (safetensors archives): the three, the
-        stateless ones and the one told the hidden parameters."""
+        stateless ones and those told the hidden parameters (:func:`told_sets` key ->
+        model)."""
         models.baseline.save(self.model_file(WORLD_MODELS[0]))
         models.time_invariant.save(self.model_file(WORLD_MODELS[1]))
         models.embedder.save(self.model_file(EMBEDDER))
         for model in stateless:
             model.save(self.stateless_file(model.seed))
-        if told is not None:
-            told.save(self.model_file(TOLD))
+        for key, model in (told or {}).items():
+            model.save(self.model_file(told_name(key)))
 
-    def load_told(self) -> MLPWorldModel | None:
-        """The saved stateless model told the hidden parameters (``None``: the run has none,
-        e.g. one made before there was one, or on data without labels)."""
-        path = self.model_file(TOLD)
-        return MLPWorldModel.load(path) if path.is_file() else None
+    def load_told(self, parameters: Sequence[str]) -> dict[str, MLPWorldModel]:
+        """The saved stateless models told the hidden parameters, by :func:`told_sets` key
+        (empty where the run has none: one made before there were, or on unlabelled data)."""
+        paths = {key: self.model_file(told_name(key)) for key in told_sets(parameters)}
+        return {key: MLPWorldModel.load(path) for key, path in paths.items() if path.is_file()}
 
     def load_models(self, device: Any = "auto") -> FeatureModels:
         """
@@ -253,11 +272,12 @@ class RunFolder:
         """Every file a run may keep in ``checkpoints/`` (the settings last: they mark an
         unfinished run)."""
         stateless = sorted(self.checkpoints.glob("mlp_world_model_seed*.safetensors"))
+        stateless += sorted(self.checkpoints.glob(f"{TOLD}*.safetensors"))
         return [
             *stateless,
             self.pending_data,
             *(self.fit_checkpoint(name) for name in WORLD_MODELS),
-            *(self.pending_model(name) for name in (*WORLD_MODELS, EMBEDDER, TOLD)),
+            *(self.pending_model(name) for name in (*WORLD_MODELS, EMBEDDER)),
             self.pending_config,
         ]
 

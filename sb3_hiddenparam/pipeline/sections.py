@@ -354,16 +354,34 @@ def structure_lines(result: StructureResult) -> list[str]:
     return count + _disentanglement_lines(result.disentanglement, result.parameters)
 
 
-def parameter_value_lines(table: pd.DataFrame, n_trajectories: int) -> list[str]:
+def parameter_value_lines(
+    table: pd.DataFrame, n_trajectories: int, gains: pd.DataFrame | None = None
+) -> list[str]:
     """
     The "can this be learned here" section: the oracle gain of the hidden parameters.
 
     :param table: :func:`~sb3_hiddenparam.analysis.parameter_value.parameter_value`'s
     :param n_trajectories: the held-out trajectories it was measured on
+    :param gains: with several parameters, each one's gain told alone
+        (:func:`~sb3_hiddenparam.analysis.parameter_value.parameter_gains`)
     :return: Markdown lines (none for an empty table)
     """
     if table.empty:
         return []
+    alone = ""
+    if gains is not None and not gains.empty:
+        weak = [str(row.parameter) for row in gains.itertuples() if row.oracle_gain < WEAK_GAIN]
+        alone = " Told one at a time: " + ", ".join(
+            f"{row.parameter} {row.oracle_gain:.2f} (most on {row.variable}, "
+            f"{row.variable_gain:.2f})"
+            for row in gains.itertuples()
+        )
+        alone += (
+            f"; {', '.join(weak)} barely act{'s' if len(weak) == 1 else ''} alone (below "
+            f"{WEAK_GAIN}), so expect a weak estimate (`parameter_gains.csv`)."
+            if weak
+            else " (`parameter_gains.csv`)."
+        )
     rows = table.set_index("variable")
     gain, recovered = float(rows.loc["all", "oracle_gain"]), rows.loc["all", "recovered"]
     per_variable = rows.drop(index="all")["oracle_gain"].dropna().sort_values(ascending=False)
@@ -389,6 +407,7 @@ def parameter_value_lines(table: pd.DataFrame, n_trajectories: int) -> list[str]
         f"on {n_trajectories} held-out trajectories, in units of each variable's change sd. "
         f"The oracle gain (not told / told) is **{gain:.2f}** in all (largest: {largest}). "
         + verdict
+        + alone
         + " `time_invariant` is the time-invariant world model, which must infer them "
         "(`parameter_value.csv`).",
         "",
@@ -407,7 +426,9 @@ def understanding_lines(result: ExplainResult, config: PipelineConfig) -> list[s
     """
     n_seeds = int(result.state_effects_per_seed["seed"].nunique())
     value = result.parameter_value
-    lines = parameter_value_lines(value, value.attrs.get("n_trajectories", 0))
+    lines = parameter_value_lines(
+        value, value.attrs.get("n_trajectories", 0), result.parameter_gains
+    )
     lines += _state_effect_lines(
         result.state_effects, result.convergence, config, n_seeds, result.stateful_label
     )

@@ -26,7 +26,7 @@ from sb3_hiddenparam.analysis.imagine import (
     plot_imagined_trajectories,
 )
 from sb3_hiddenparam.analysis.maps import maps_for_models, plot_feature_maps
-from sb3_hiddenparam.analysis.parameter_value import parameter_value
+from sb3_hiddenparam.analysis.parameter_value import parameter_gains, parameter_value
 from sb3_hiddenparam.analysis.probes import PROBES, probe_floor, resolve_probe
 from sb3_hiddenparam.analysis.state_effects import (
     convergence,
@@ -116,6 +116,8 @@ class ExplainResult:
     :param parameter_value: what knowing the hidden parameters is worth to the one-step loss
         (:func:`~sb3_hiddenparam.analysis.parameter_value.parameter_value`; empty without the
         model told them)
+    :param parameter_gains: with several parameters, the oracle gain of each told alone
+        (:func:`~sb3_hiddenparam.analysis.parameter_value.parameter_gains`)
     """
 
     state_effects: pd.DataFrame
@@ -130,6 +132,7 @@ class ExplainResult:
     checks: dict[str, pd.DataFrame] = field(default_factory=dict)
     imagination_skipped: str = ""
     parameter_value: pd.DataFrame = field(default_factory=pd.DataFrame)
+    parameter_gains: pd.DataFrame = field(default_factory=pd.DataFrame)
 
 
 class _Timer:
@@ -325,7 +328,7 @@ def understanding_stage(
     config: PipelineConfig,
     models: FeatureModels,
     stateless: Sequence[MLPWorldModel],
-    told: MLPWorldModel | None = None,
+    told: Mapping[str, MLPWorldModel] | None = None,
 ) -> ExplainResult:
     """
     The paper's understanding tools for fitted models: with ``told``, first what knowing the
@@ -341,8 +344,10 @@ def understanding_stage(
     :param config: the run's settings
     :param models: the fitted models
     :param stateless: fitted stateless models (at least one)
-    :param told: the fitted stateless model told the hidden parameters
-        (:func:`~sb3_hiddenparam.analysis.parameter_value.told_model`; ``None``: not measured)
+    :param told: the fitted stateless models told the hidden parameters
+        (:func:`~sb3_hiddenparam.analysis.parameter_value.told_model`), by
+        :func:`~.run_folder.told_sets` key: ``"all"``, and with several each parameter
+        alone (``parameter_gains.csv``); ``None``: not measured
     :return: tables and timings
     """
     if not stateless:
@@ -350,10 +355,14 @@ def understanding_stage(
     timer = _Timer()
     stateful, label = state_effect_model(config, models)
     test = datasets.held_out(config)
-    value = pd.DataFrame()
-    if told is not None and len(test.hidden_params.columns):
-        value = parameter_value(stateless[0], told, models.time_invariant, test)
+    value, gains = pd.DataFrame(), pd.DataFrame()
+    told = dict(told or {})
+    if "all" in told and len(test.hidden_params.columns):
+        value = parameter_value(stateless[0], told.pop("all"), models.time_invariant, test)
         folder.write_csv("parameter_value.csv", value)
+        if told:
+            gains = parameter_gains(stateless[0], told, models.time_invariant, test)
+            folder.write_csv("parameter_gains.csv", gains)
         timer.lap("parameter_value")
     tables = [state_effects(stateful, model, test).assign(seed=model.seed) for model in stateless]
     per_seed = pd.concat(tables, ignore_index=True)
@@ -401,6 +410,7 @@ def understanding_stage(
         timer.timings,
         imagination_skipped=skipped,
         parameter_value=value,
+        parameter_gains=gains,
     )
 
 

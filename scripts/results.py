@@ -23,6 +23,8 @@ from pathlib import Path
 
 import pandas as pd
 
+from sb3_hiddenparam.pipeline.report import env_label
+
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results"
 FIGURES = ROOT / "docs" / "_static" / "results"
@@ -48,6 +50,15 @@ RUNS: dict[str, tuple[str, str]] = {
     "hopper": (
         "--env HP-Hopper-v0 --env-kwargs terminate_when_unhealthy=false",
         "Hopper-v5's torso mass (scaled)",
+    ),
+    "half_cheetah_gear": (
+        "--env HalfCheetah-v5 --hidden 'bthigh_gear=uniform(0.5, 2, scale)'",
+        "HalfCheetah-v5's back-thigh motor gear (scaled)",
+    ),
+    "hopper_gear": (
+        "--env Hopper-v5 --hidden 'thigh_joint_gear=uniform(0.5, 2, scale)' "
+        "--env-kwargs terminate_when_unhealthy=false",
+        "Hopper-v5's thigh motor gear (scaled)",
     ),
 }
 #: The estimation table's steps (besides the last).
@@ -157,6 +168,55 @@ def parameter_value_rows(name: str, run: Path, meta: dict) -> pd.DataFrame:
     return rows.round(3)
 
 
+#: The runs of standard Gymnasium envs given hidden parameters (``gym_hp_envs.adapt``).
+STANDARD = ("pendulum", "cartpole", "half_cheetah", "hopper", "half_cheetah_gear", "hopper_gear")
+
+
+def standard_env_rows(name: str, run: Path, meta: dict) -> pd.DataFrame:
+    """A standard env's run in one row per parameter: its prior, its oracle gain (told alone
+    where there are several), the three feature sets at the last step, fit time, settings."""
+    if name not in STANDARD:
+        return pd.DataFrame()
+    summary = pd.read_csv(run / "results.csv")
+    last = summary[summary["step"] == summary["step"].max()]
+    joint = pd.read_csv(run / "parameter_value.csv").set_index("variable")
+    gains_file = run / "parameter_gains.csv"
+    alone = pd.read_csv(gains_file).set_index("parameter") if gains_file.is_file() else None
+    config, rows = meta["config"], []
+    for parameter, task in (meta.get("tasks") or {}).items():
+        scores = last[last["parameter"] == parameter].set_index("features")
+        gain = (
+            joint.loc["all", "oracle_gain"]
+            if alone is None
+            else alone.loc[parameter, "oracle_gain"]
+        )
+        prior = (
+            f"U[{task['low']:g}, {task['high']:g}]"
+            if task["kind"] == "regression"
+            else "{" + ", ".join(f"{c:g}" for c in task["classes"]) + "}"
+        )
+        rows.append(
+            {
+                "run": name,
+                "env": env_label(config),
+                "parameter": parameter,
+                "prior": prior,
+                "oracle gain": round(float(gain), 2),
+                **{
+                    f: f"{scores.loc[f, 'mean']:.3f} ± {scores.loc[f, 'std']:.3f}"
+                    for f in scores.index
+                },
+                "metric": scores["metric"].iloc[0],
+                "last step": int(summary["step"].max()),
+                "fit s": round(float(meta["timings_s"]["fit_world_models"]), 0),
+                "settings": f"hidden {config['hidden_size']}, decoder "
+                f"{tuple(config['decoder_sizes'])}, {config['n_epochs']} epochs, horizon "
+                f"{config['horizon']}",
+            }
+        )
+    return pd.DataFrame(rows)
+
+
 def time_rows(name: str, run: Path, meta: dict) -> pd.DataFrame:
     """Seconds per stage of the run (``config.json``'s timings)."""
     timings = dict(meta["timings_s"])
@@ -173,6 +233,7 @@ TOPICS = {
     "count": count_rows,
     "disentanglement": disentanglement_rows,
     "parameter_value": parameter_value_rows,
+    "standard_envs": standard_env_rows,
     "run_times": time_rows,
 }
 
@@ -187,6 +248,7 @@ TOPIC_FILES = {
     "count": "count.csv",
     "disentanglement": "disentanglement.csv",
     "parameter_value": "parameter_value.csv",
+    "standard_envs": "parameter_value.csv",
 }
 
 

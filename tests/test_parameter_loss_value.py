@@ -39,3 +39,41 @@ def test_quick_mode_writes_the_table(tmp_path):
     assert (errors.drop(index=goal) > 0).all().all()
     bad = run_experiment("parameter_loss_value", ["--configs", "moon_car"])
     assert bad.returncode == 2 and "unknown ['moon_car']" in bad.stderr
+
+
+def _value_table(stateless: float, told: float, time_invariant: float) -> pd.DataFrame:
+    table = pd.DataFrame(
+        {
+            "variable": ["x", "all"],
+            "stateless": [stateless] * 2,
+            "told": [told] * 2,
+            "time_invariant": [time_invariant] * 2,
+        }
+    )
+    table["oracle_gain"] = table["stateless"] / table["told"]
+    table["memory_gain"] = table["stateless"] / table["time_invariant"]
+    table["recovered"] = (table["stateless"] - table["time_invariant"]) / (
+        table["stateless"] - table["told"]
+    )
+    return table
+
+
+@pytest.mark.parametrize(
+    ("errors", "verdict"),
+    [
+        ((1.0, 0.97, 0.97), "Below 1.1: the hidden parameters barely act"),
+        ((1.0, 0.5, 0.95), "the time-invariant memory recovers only 0.10 of it"),
+        ((1.0, 0.5, 0.55), "Knowing them pays: what the memory recovers of it"),
+    ],
+)
+def test_the_report_s_verdict_follows_the_gains(errors, verdict):
+    from sb3_hiddenparam.pipeline.sections import parameter_value_lines
+
+    gains = pd.DataFrame(
+        {"parameter": ["a", "b"], "oracle_gain": [1.02, 2.0], "variable": "x", "variable_gain": 2}
+    )
+    text = " ".join(parameter_value_lines(_value_table(*errors), 500, gains))
+    assert "## Can this be learned here" in text and verdict in text
+    assert "on 500 held-out trajectories" in text
+    assert "a 1.02 (most on x, 2.00), b 2.00" in text and "a barely acts alone" in text
+    assert parameter_value_lines(pd.DataFrame(), 500) == []

@@ -393,6 +393,12 @@ def parameter_value_lines(
             "collect with a policy that makes them act (`--policy`), on a longer horizon, or "
             "choose another parameter."
         )
+    elif recovered < 0.5:
+        verdict = (
+            f"Knowing them pays, but the time-invariant memory recovers only {recovered:.2f} "
+            "of it (`recovered`): here the world models are the limit, not the data; a "
+            "larger memory or decoder or longer training (`--auto`, `--set`) comes first."
+        )
     else:
         verdict = (
             "Knowing them pays: what the memory recovers of it is the share below "

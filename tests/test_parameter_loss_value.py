@@ -64,6 +64,7 @@ def _value_table(stateless: float, told: float, time_invariant: float) -> pd.Dat
         ((1.0, 0.97, 0.97), "Below 1.1: the hidden parameters barely act"),
         ((1.0, 0.5, 0.95), "the time-invariant memory recovers only 0.10 of it"),
         ((1.0, 0.5, 0.55), "Knowing them pays: what the memory recovers of it"),
+        ((1.0, 0.9, 0.6), "its memory keeps more than the hidden parameters"),
     ],
 )
 def test_the_report_s_verdict_follows_the_gains(errors, verdict):

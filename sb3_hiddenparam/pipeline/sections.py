@@ -393,6 +393,13 @@ def parameter_value_lines(
             "collect with a policy that makes them act (`--policy`), on a longer horizon, or "
             "choose another parameter."
         )
+    elif recovered > 1.2:
+        verdict = (
+            "The time-invariant world model predicts better than the model told them "
+            f"(`recovered` {recovered:.2f} > 1): its memory keeps more than the hidden "
+            "parameters (what the last transitions show, say), so this gain is not all "
+            "theirs; the estimation table says how much of them it reads."
+        )
     elif recovered < 0.5:
         verdict = (
             f"Knowing them pays, but the time-invariant memory recovers only {recovered:.2f} "

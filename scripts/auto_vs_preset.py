@@ -1,5 +1,6 @@
-"""The automatic settings (``hp-analyze run --auto``) next to an env's preset, on the same seed:
-the estimation at the last step, the world models' fit time and where early stopping ended.
+"""The automatic settings (``hp-analyze run --auto``) next to an env's preset (or, for an env
+without one, the defaults), on the same seed: the estimation at the last step, the world
+models' fit time and where early stopping ended.
 
     hp-analyze run --env HP-MountainCar-v0 --out runs/mountain_car
     hp-analyze run --env HP-MountainCar-v0 --auto --out runs/mountain_car_auto
@@ -14,6 +15,8 @@ import sys
 from pathlib import Path
 
 import pandas as pd
+
+from sb3_hiddenparam.pipeline.report import env_label
 
 
 def compare(preset: Path, auto: Path) -> pd.DataFrame:
@@ -54,7 +57,7 @@ def compare(preset: Path, auto: Path) -> pd.DataFrame:
         f"{model} {e['trained']}/{e['kept']}" for model, e in epochs.items()
     )
     table = table.reset_index()
-    table.insert(0, "env", metas["preset"]["config"]["env_id"])
+    table.insert(0, "env", env_label(metas["preset"]["config"]))
     return table
 
 

@@ -55,6 +55,10 @@ RUNS: dict[str, tuple[str, str]] = {
         "--env HalfCheetah-v5 --hidden 'bthigh_gear=uniform(0.5, 2, scale)'",
         "HalfCheetah-v5's back-thigh motor gear (scaled)",
     ),
+    "half_cheetah_gear_auto": (
+        "--env HalfCheetah-v5 --hidden 'bthigh_gear=uniform(0.5, 2, scale)' --auto",
+        "HalfCheetah-v5's back-thigh motor gear (scaled), automatic settings",
+    ),
     "hopper_gear": (
         "--env Hopper-v5 --hidden 'thigh_joint_gear=uniform(0.5, 2, scale)' "
         "--env-kwargs terminate_when_unhealthy=false",
@@ -169,7 +173,15 @@ def parameter_value_rows(name: str, run: Path, meta: dict) -> pd.DataFrame:
 
 
 #: The runs of standard Gymnasium envs given hidden parameters (``gym_hp_envs.adapt``).
-STANDARD = ("pendulum", "cartpole", "half_cheetah", "hopper", "half_cheetah_gear", "hopper_gear")
+STANDARD = (
+    "pendulum",
+    "cartpole",
+    "half_cheetah",
+    "hopper",
+    "half_cheetah_gear",
+    "half_cheetah_gear_auto",
+    "hopper_gear",
+)
 
 
 def standard_env_rows(name: str, run: Path, meta: dict) -> pd.DataFrame:

@@ -223,7 +223,8 @@ def standard_env_rows(name: str, run: Path, meta: dict) -> pd.DataFrame:
                 "fit s": round(float(meta["timings_s"]["fit_world_models"]), 0),
                 "settings": f"hidden {config['hidden_size']}, decoder "
                 f"{tuple(config['decoder_sizes'])}, {config['n_epochs']} epochs, horizon "
-                f"{config['horizon']}",
+                f"{config['horizon']}"
+                + (f", patience {config['patience']}" if config.get("patience") else ""),
             }
         )
     return pd.DataFrame(rows)

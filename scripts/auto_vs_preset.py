@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from sb3_hiddenparam.io import atomic_write_text
 from sb3_hiddenparam.pipeline.report import env_label
 
 
@@ -75,9 +76,7 @@ def main(argv: list[str] | None = None) -> int:
     table = pd.concat(parts, ignore_index=True)
     print(table.to_markdown(index=False))
     if args.csv is not None:
-        tmp = args.csv.with_name(f".{args.csv.name}.tmp")
-        table.to_csv(tmp, index=False)
-        tmp.replace(args.csv)
+        atomic_write_text(args.csv, table.to_csv(index=False))
     return 0
 
 

@@ -25,6 +25,7 @@ from scipy.stats import spearmanr
 
 import gym_hp_envs  # noqa: F401  (registers the HP-* ids)
 from sb3_hiddenparam import collect_trajectories
+from sb3_hiddenparam.io import atomic_write_text
 from sb3_hiddenparam.pipeline import RunFolder, datasets
 from sb3_hiddenparam.pipeline.report import env_label
 
@@ -109,9 +110,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(table.to_markdown(index=False))
     if args.csv is not None:
-        tmp = args.csv.with_name(f".{args.csv.name}.tmp")
-        table.to_csv(tmp, index=False)
-        tmp.replace(args.csv)
+        atomic_write_text(args.csv, table.to_csv(index=False))
     return 0
 
 

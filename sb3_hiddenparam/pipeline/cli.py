@@ -62,7 +62,7 @@ def build_parser() -> argparse.ArgumentParser:
         "checkpoints, to the same results as an uninterrupted run (with nothing to resume, a "
         "new run starts); without it, what an unfinished run left in --out is removed",
     )
-    run.add_argument("--no-progress", action="store_true", help="hide progress bars")
+    _add_no_progress(run)
     collect = commands.add_parser(
         "collect",
         help="collect a run's training data and evaluation sets (the seed plan of hp-analyze "
@@ -70,7 +70,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_env_arguments(collect, collect)
     collect.add_argument("--out", required=True, help="the TrajectoryDataset file to write")
-    collect.add_argument("--no-progress", action="store_true", help="hide progress bars")
+    _add_no_progress(collect)
     explain = commands.add_parser(
         "explain",
         help="from a finished run's saved models: the structure and understanding stages "
@@ -97,7 +97,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="also the state effects pooled over stateful models of these seeds (each paired "
         "with the stateless model of its seed); writes state_effect_seeds*.csv",
     )
-    explain.add_argument("--no-progress", action="store_true", help="hide progress bars")
+    _add_no_progress(explain)
     count = commands.add_parser(
         "count",
         help="how many hidden parameters, over configurations and training seeds: a run per "
@@ -131,6 +131,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--summarize-only", action="store_true", help="run nothing: the tables of finished runs"
     )
     return parser
+
+
+def _add_no_progress(parser: argparse.ArgumentParser) -> None:
+    """--no-progress."""
+    parser.add_argument("--no-progress", action="store_true", help="hide progress bars")
 
 
 def _add_env_arguments(parser: argparse.ArgumentParser, env_group: Any) -> None:

@@ -117,17 +117,15 @@ def parameter_value(
     :return: the table (:data:`PARAMETER_VALUE_COLUMNS`; ``attrs["n_trajectories"]``)
     """
     delta_std = np.asarray(stateless.delta_std_, dtype=np.float64)
-    table = pd.DataFrame(
+    table = _gain_table(
         {
             "stateless": normalised_errors(stateless, held_out, delta_std),
             "told": normalised_errors(told, told_data(held_out, names), delta_std),
             "time_invariant": normalised_errors(time_invariant, held_out, delta_std),
         },
-        index=pd.Index(list(held_out.observation_names), name="variable"),
+        held_out.observation_names,
     )
-    table.loc["all"] = table.mean()
     with np.errstate(divide="ignore", invalid="ignore"):
-        table["oracle_gain"] = table["stateless"] / table["told"]
         table["memory_gain"] = table["stateless"] / table["time_invariant"]
         drop = table["stateless"] - table["told"]
         table["recovered"] = (table["stateless"] - table["time_invariant"]) / drop
@@ -136,33 +134,41 @@ def parameter_value(
     return table
 
 
+def _gain_table(errors: Mapping[str, np.ndarray], variables: Sequence[str]) -> pd.DataFrame:
+    """The errors per variable (``stateless``, ``told``, ...), their mean as row ``all``, and
+    ``oracle_gain`` (stateless / told)."""
+    table = pd.DataFrame(dict(errors), index=pd.Index(list(variables), name="variable"))
+    table.loc["all"] = table.mean()
+    with np.errstate(divide="ignore", invalid="ignore"):
+        table["oracle_gain"] = table["stateless"] / table["told"]
+    return table
+
+
 def parameter_gains(
-    stateless: MLPWorldModel,
-    told: Mapping[str, MLPWorldModel],
-    time_invariant: RecurrentWorldModel,
-    held_out: TrajectoryDataset,
+    stateless: MLPWorldModel, told: Mapping[str, MLPWorldModel], held_out: TrajectoryDataset
 ) -> pd.DataFrame:
     """
     The oracle gain of each hidden parameter told alone (with several, one may barely act
     while another carries the joint gain): per parameter, the gain in all variables and on the
-    variable it helps most.
+    variable it helps most. The stateless model's errors are computed once for all.
 
     :param stateless: a fitted stateless model
     :param told: parameter -> a fitted stateless model told that parameter only
-    :param time_invariant: the fitted time-invariant world model
     :param held_out: labelled trajectories none of them trained on
     :return: columns ``parameter``, ``oracle_gain``, ``variable``, ``variable_gain``
     """
+    delta_std = np.asarray(stateless.delta_std_, dtype=np.float64)
+    base = normalised_errors(stateless, held_out, delta_std)
     rows = []
     for name, model in told.items():
-        table = parameter_value(stateless, model, time_invariant, held_out, [name])
-        rows_ = table.set_index("variable")
-        per_variable = rows_.drop(index="all")["oracle_gain"].dropna()
+        errors = normalised_errors(model, told_data(held_out, [name]), delta_std)
+        gains = _gain_table({"stateless": base, "told": errors}, held_out.observation_names)
+        per_variable = gains.drop(index="all")["oracle_gain"].dropna()
         best = str(per_variable.idxmax()) if len(per_variable) else ""
         rows.append(
             {
                 "parameter": name,
-                "oracle_gain": float(rows_.loc["all", "oracle_gain"]),
+                "oracle_gain": float(gains.loc["all", "oracle_gain"]),
                 "variable": best,
                 "variable_gain": float(per_variable.max()) if best else float("nan"),
             }

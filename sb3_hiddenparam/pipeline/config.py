@@ -362,24 +362,41 @@ def default_config(
     """
     if not isinstance(env_id, str) or not env_id:
         raise TypeError(f"env_id must be a Gymnasium env id, got {env_id!r}")
-    settings: dict[str, Any] = dict(ENV_PRESETS.get(env_id.split(":")[-1], {}))
+    spaces = None
     if auto:
         import gymnasium as gym
 
         env = gym.make(env_id, **(env_kwargs or {}))
-        obs_dim, act_dim = int(env.observation_space.shape[0]), _action_size(env.action_space)
+        spaces = (env.observation_space, env.action_space)
         env.close()
-        settings = {"horizon": settings.get("horizon", 50), **auto_settings(obs_dim, act_dim)}
-    if quick:
-        settings.update(QUICK_OVERRIDES, quick=True)
+    settings = base_settings(env_id, quick=quick, spaces=spaces)
     settings.update(env_id=env_id, env_kwargs=env_kwargs or {}, seed=seed)
     return PipelineConfig.from_dict({**settings, **_current_names(overrides or {})})
 
 
-def _action_size(space: Any) -> int:
-    """Action entries of a space: 1 for a ``Discrete`` one, else its length."""
-    shape = getattr(space, "shape", ())
-    return int(shape[0]) if shape else 1
+def base_settings(
+    env_id: str, *, quick: bool = False, spaces: tuple[Any, Any] | None = None
+) -> dict[str, Any]:
+    """
+    The settings a run starts from, before its own: the preset of ``env_id`` or, given the
+    env's ``(observation_space, action_space)``, the :func:`auto_settings` of their sizes
+    (the preset's horizon kept); then :data:`QUICK_OVERRIDES` for ``quick``.
+
+    :param env_id: Gymnasium env id (``module:EnvId``: the preset of ``EnvId``)
+    :param quick: use :data:`QUICK_OVERRIDES`
+    :param spaces: the env's spaces, for the automatic settings (default: the preset)
+    :return: field name -> value
+    """
+    settings: dict[str, Any] = dict(ENV_PRESETS.get(env_id.split(":")[-1], {}))
+    if spaces is not None:
+        observation_space, action_space = spaces
+        shape = getattr(action_space, "shape", ())
+        act_dim = int(shape[0]) if shape else 1  # a Discrete space: one entry
+        automatic = auto_settings(int(observation_space.shape[0]), act_dim)
+        settings = {"horizon": settings.get("horizon", 50), **automatic}
+    if quick:
+        settings.update(QUICK_OVERRIDES, quick=True)
+    return settings
 
 
 def _as_json_reads_it(value: Any) -> Any:

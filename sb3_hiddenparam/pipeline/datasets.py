@@ -20,12 +20,7 @@ from sb3_hiddenparam.common import check_int
 from sb3_hiddenparam.data.collect import HiddenParamsNotTaken, collect_trajectories
 from sb3_hiddenparam.data.dataset import TrajectoryDataset
 from sb3_hiddenparam.data.policies import FilePolicy, load_policy_file
-from sb3_hiddenparam.pipeline.config import (
-    ENV_PRESETS,
-    QUICK_OVERRIDES,
-    PipelineConfig,
-    auto_settings,
-)
+from sb3_hiddenparam.pipeline.config import PipelineConfig, base_settings
 from sb3_hiddenparam.type_aliases import PathLike
 
 #: Dataset ``name`` of a run is collected with seed ``config.seed + SEED_OFFSETS[name]``
@@ -344,7 +339,8 @@ def data_config(
     """
     The settings of a run on the recorded trajectories in ``path`` (``hp-analyze run
     --data``): the env id and kwargs the file records (with its preset, for one of ours, or
-    with ``auto`` the :func:`~sb3_hiddenparam.pipeline.config.auto_settings` of its sizes), the
+    with ``auto`` the automatic settings of its sizes:
+    :func:`~sb3_hiddenparam.pipeline.config.base_settings`), the
     file's horizon, and as training data its first :func:`split_at` trajectories (unless
     ``overrides`` or ``quick`` set ``n_train``); the rest are held out.
 
@@ -357,12 +353,8 @@ def data_config(
     """
     data = load_recorded(path)
     env_id = str(data.metadata.get("env_id") or Path(path).name)
-    settings: dict[str, Any] = dict(ENV_PRESETS.get(env_id.split(":")[-1], {}))
-    if auto:
-        shape = data.action_space.shape
-        settings = auto_settings(data.obs_dim, int(shape[0]) if shape else 1)
-    if quick:
-        settings.update(QUICK_OVERRIDES, quick=True)
+    spaces = (data.observation_space, data.action_space) if auto else None
+    settings = base_settings(env_id, quick=quick, spaces=spaces)
     env_kwargs = data.metadata.get("env_kwargs")
     settings.update(
         env_id=env_id,

@@ -361,7 +361,7 @@ def understanding_stage(
         value = parameter_value(stateless[0], told.pop("all"), models.time_invariant, test)
         folder.write_csv("parameter_value.csv", value)
         if told:
-            gains = parameter_gains(stateless[0], told, models.time_invariant, test)
+            gains = parameter_gains(stateless[0], told, test)
             folder.write_csv("parameter_gains.csv", gains)
         timer.lap("parameter_value")
     tables = [state_effects(stateful, model, test).assign(seed=model.seed) for model in stateless]

@@ -29,12 +29,14 @@ _GLOBAL_RNG_LOCK = threading.Lock()
 
 def check_device(device: Any) -> th.device:
     """
-    Resolve a device with SB3's ``get_device`` (``"auto"``: CUDA when available, else the CPU;
-    ``"cuda"`` falls back to the CPU when CUDA is missing), with an error that names the field.
+    Resolve a device as SB3's ``get_device`` does (``"auto"``: CUDA when available, else the
+    CPU), with errors that name the field; unlike SB3, a CUDA device that is not there
+    (``"cuda"`` without CUDA, ``"cuda:3"`` on a machine with fewer GPUs) is an error, never a
+    silent fall-back to the CPU.
 
     :param device: ``"auto"``, ``"cpu"``, ``"cuda"``, ``"cuda:N"`` or a ``torch.device``
     :return: the device
-    :raises ValueError: for anything else
+    :raises ValueError: for anything else, or a CUDA device this machine does not have
     """
     if not isinstance(device, (str, th.device)):
         raise ValueError(
@@ -42,11 +44,20 @@ def check_device(device: Any) -> th.device:
             f"({type(device).__name__})"
         )
     try:
-        return get_device(device)
+        asked = th.device("cuda" if device == "auto" else device)
     except RuntimeError as error:
         raise ValueError(
             f"device must be 'auto', 'cpu', 'cuda' or a torch.device, got {device!r}: {error}"
         ) from error
+    if asked.type == "cuda" and device != "auto":
+        count = th.cuda.device_count() if th.cuda.is_available() else 0
+        if (asked.index or 0) >= count:
+            there = f"{count} CUDA device(s)" if count else "no CUDA device (torch sees none)"
+            raise ValueError(
+                f"device {str(device)!r} is not there: this machine has {there}; use "
+                "device='auto' (CUDA when present, else the CPU) or 'cpu'"
+            )
+    return get_device(device)
 
 
 def history_to_json(history: pd.DataFrame | None) -> dict[str, list] | None:

@@ -3,6 +3,7 @@ each."""
 
 from __future__ import annotations
 
+import time
 from collections.abc import Iterator, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
@@ -10,6 +11,7 @@ from typing import Any, TypeVar
 
 import torch as th
 
+from sb3_hiddenparam.common import check_int
 from sb3_hiddenparam.data.dataset import TrajectoryDataset
 
 #: A model with ``fit(data, **kwargs)`` and a ``_progress_position`` (its tqdm row).
@@ -31,10 +33,12 @@ def fit_concurrently(
     models: Sequence[FittedModel],
     data: TrajectoryDataset,
     fit_kwargs: Sequence[Mapping[str, Any]] | None = None,
+    durations: list[float] | None = None,
+    max_workers: int | None = None,
 ) -> list[FittedModel]:
     """
-    Fit several world models (stateful or stateless) at once, one Python thread and one torch
-    thread each.
+    Fit several world models (stateful or stateless) side by side, one Python thread and one
+    torch thread each, as many at once as torch has threads (cores).
 
     The networks are small, so torch gains little from splitting one operation over cores,
     while independent models keep every core busy (torch releases the GIL inside its
@@ -45,7 +49,15 @@ def fit_concurrently(
     :param data: training trajectories
     :param fit_kwargs: keyword arguments of each model's ``fit`` (e.g. ``checkpoint_path``,
         ``resume_from``), one mapping per model (default: none); a ``"data"`` entry fits that
-        model on those trajectories instead (e.g. told the hidden parameters)
+        model on those trajectories instead (e.g. told the hidden parameters), and a ``"then"``
+        entry is called with the fitted model in the same thread right after its fit (e.g. to
+        fit the embedder on the time-invariant model while the others still fit; not counted
+        in ``durations``)
+    :param durations: if given, filled with each model's fit time in seconds, in the order of
+        ``models`` (the fits run side by side, so their times overlap)
+    :param max_workers: models fitted at once, in the order given (default: torch's thread
+        count when called, i.e. the cores it would use: more threads than cores only make
+        them wait for each other; in a sweep cell of one CPU the models go one after the other)
     :return: the fitted models
     """
     kwargs = list(fit_kwargs) if fit_kwargs is not None else [{} for _ in models]
@@ -55,10 +67,22 @@ def fit_concurrently(
         model._progress_position = position  # type: ignore[attr-defined]
     if not models:
         return []
-    with torch_threads(1), ThreadPoolExecutor(max_workers=len(models)) as pool:
+    workers = check_int(max_workers, "max_workers", low=1) if max_workers else th.get_num_threads()
+    with torch_threads(1), ThreadPoolExecutor(max_workers=min(len(models), workers)) as pool:
         jobs = zip(models, kwargs, strict=True)
-        return list(pool.map(lambda job: _fit(job[0], data, dict(job[1])), jobs))
+        timed = list(pool.map(lambda job: _fit(job[0], data, dict(job[1])), jobs))
+    if durations is not None:
+        durations[:] = [seconds for _, seconds in timed]
+    return [model for model, _ in timed]
 
 
-def _fit(model: FittedModel, data: TrajectoryDataset, options: dict[str, Any]) -> FittedModel:
-    return model.fit(options.pop("data", data), **options)
+def _fit(
+    model: FittedModel, data: TrajectoryDataset, options: dict[str, Any]
+) -> tuple[FittedModel, float]:
+    then = options.pop("then", None)
+    start = time.perf_counter()
+    fitted = model.fit(options.pop("data", data), **options)  # type: ignore[attr-defined]
+    seconds = time.perf_counter() - start
+    if then is not None:
+        then(fitted)
+    return fitted, seconds

@@ -332,7 +332,10 @@ class RecurrentWorldModel(TransitionModel, OnlineMemoryMixin):
         self.network.train()
         n = len(tensors["lengths"])
         order = th.as_tensor(state.rng.permutation(n), device=self.device)
-        sums = np.zeros(2)
+        # summed on the device in float64 (as NumPy summed the .item() values): no host sync
+        # inside the epoch, the same sums
+        sums = th.zeros(2, dtype=th.float64, device=self.device)
+        zero = th.zeros((), dtype=th.float64, device=self.device)
         for step in range(steps_per_epoch):
             rows = order[step * self.batch_size : (step + 1) * self.batch_size]
             batch = {key: value[rows] for key, value in tensors.items()}
@@ -347,12 +350,15 @@ class RecurrentWorldModel(TransitionModel, OnlineMemoryMixin):
             th.nn.utils.clip_grad_norm_(self.network.parameters(), self.max_grad_norm)
             state.optimizer.step()
             state.scheduler.step()
-            sums += [0.0 if x is None else x.item() for x in (loss, loss_perm)]
+            sums += th.stack(
+                [zero if x is None else x.detach().double() for x in (loss, loss_perm)]
+            )
+        sums_ = sums.cpu().numpy()
         record = {}
         if self.ordinary_loss_weight > 0:  # with weight 0 it is not computed in training
-            record["train_loss"] = sums[0] / steps_per_epoch
+            record["train_loss"] = float(sums_[0] / steps_per_epoch)
         if self.time_invariant:
-            record["train_loss_permuted"] = sums[1] / steps_per_epoch
+            record["train_loss_permuted"] = float(sums_[1] / steps_per_epoch)
         return record
 
     @th.no_grad()

@@ -148,7 +148,7 @@ class MLPWorldModel(TransitionModel):
         for epoch in bar:
             self.network.train()
             order = th.as_tensor(rng.permutation(len(train)), device=self.device)
-            total = 0.0
+            total = th.zeros((), dtype=th.float64, device=self.device)  # no host sync per step
             for step in range(steps_per_epoch):
                 rows = order[step * self.batch_size : (step + 1) * self.batch_size]
                 loss = self._loss({key: value[rows] for key, value in tensors.items()})
@@ -157,8 +157,8 @@ class MLPWorldModel(TransitionModel):
                 th.nn.utils.clip_grad_norm_(self.network.parameters(), self.max_grad_norm)
                 optimizer.step()
                 scheduler.step()
-                total += loss.item()
-            record = {"epoch": epoch + 1, "train_loss": total / steps_per_epoch}
+                total += loss.detach().double()
+            record = {"epoch": epoch + 1, "train_loss": total.item() / steps_per_epoch}
             if val_tensors is not None:
                 self.network.eval()
                 with th.no_grad():

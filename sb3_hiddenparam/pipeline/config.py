@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -79,6 +80,10 @@ class PipelineConfig:
         settings): its first trajectories train, the rest are held out for the evaluation
         and the analyses; what needs a simulator (the count, the imagined trajectories) is
         skipped, and the report says so. ``env_id`` is then the env the file records
+    :param device: where the world models and the embedder are fitted: ``"auto"`` (the
+        default: CUDA when present, else the CPU), ``"cpu"``, ``"cuda"`` or ``"cuda:N"``
+        (a CUDA device that is not there is an error when the run starts, not a silent
+        fall-back); the fitted models are read back on any machine
     """
 
     env_id: str
@@ -113,6 +118,7 @@ class PipelineConfig:
     seed: int = 0
     quick: bool = False
     data: str | None = None
+    device: str = "auto"
 
     def __post_init__(self) -> None:
         self.validate()
@@ -164,6 +170,10 @@ class PipelineConfig:
         check_bool(self.quick, name("quick"))
         if self.data is not None and (not isinstance(self.data, str) or not self.data):
             raise TypeError(f"{name('data')} must be a file path or None, got {self.data!r}")
+        if not isinstance(self.device, str) or not _DEVICE.fullmatch(self.device):
+            raise ValueError(
+                f"{name('device')} must be 'auto', 'cpu', 'cuda' or 'cuda:N', got {self.device!r}"
+            )
         if self.n_labelled < self.n_neighbors:
             raise ValueError(
                 f"{name('n_labelled')} must be >= n_neighbors ({self.n_neighbors}) for the kNN "
@@ -220,6 +230,7 @@ class PipelineConfig:
             "batch_size": self.batch_size,
             "learning_rate": self.learning_rate,
             "seed": self.seed,
+            "device": self.device,
         }
 
     def embedder_kwargs(self) -> dict[str, Any]:
@@ -248,6 +259,8 @@ class PipelineConfig:
 STATE_EFFECT_MODELS = ("time_invariant", "baseline")
 
 #: Integer fields of :class:`PipelineConfig` and their smallest allowed values.
+#: The devices a run may name (resolved by :func:`~sb3_hiddenparam.models.check_device`).
+_DEVICE = re.compile(r"auto|cpu|cuda(:\d+)?")
 _INT_FIELDS = {
     "n_train": 1,
     "horizon": 1,

@@ -121,9 +121,7 @@ def write_report(
     lines += estimation_lines(summary, tasks, config, figure_name, meta.get("probe_floor", {}))
     last_epochs = history.groupby("model").tail(1).set_index("model")
     lines += [*extra]
-    timings = dict(meta["timings_s"])
-    timings.update({f"structure: {k}": v for k, v in meta.get("structure_timings_s", {}).items()})
-    timings.update({f"explain: {k}": v for k, v in meta.get("explain_timings_s", {}).items()})
+    timings = timings_table(meta).set_index("part")
     lines += [
         "## Training",
         "",
@@ -132,7 +130,9 @@ def write_report(
         *_stopping_lines(meta.get("epochs") or {}, config.get("patience")),
         "## Timings (seconds)",
         "",
-        pd.Series(timings).round(2).to_frame("seconds").to_markdown(),
+        timings.round(2).to_markdown(),
+        "",
+        "The models are fitted side by side, so their fit times overlap.",
         "",
         *resumed_lines(meta.get("stages", {})),
         "## Settings",
@@ -190,6 +190,29 @@ def write_reports(
     figure = meta.get("figure", estimation_figure_name(tasks) if tasks else "")
     write_report(out / "report.md", summary, meta, history, figure, extra=sections)
     write_html_report(out / "report.md", out / "report.html")
+    atomic_write_text(out / "timings.csv", timings_table(meta).to_csv(index=False))
+
+
+def timings_table(meta: Mapping[str, Any]) -> pd.DataFrame:
+    """
+    A run's timings (``timings.csv``): one row per part, in the order the parts ran: the
+    stages (``collect``, ``fit_world_models``, ``fit_embedder``, the evaluation, ``structure``,
+    ``explain``, ``total``), then each model's fit (``fit: <archive name>``; fitted side by
+    side, so they overlap: the embedder is fitted right after the time-invariant model, beside
+    the models still fitting, so ``fit_embedder`` holds only what is left of it after
+    ``fit_world_models``), then the parts of the structure and understanding stages.
+
+    :param meta: ``config.json``
+    :return: columns ``part`` and ``seconds``
+    """
+    parts = dict(meta["timings_s"])
+    for prefix, key in (
+        ("fit", "fit_timings_s"),
+        ("structure", "structure_timings_s"),
+        ("explain", "explain_timings_s"),
+    ):
+        parts.update({f"{prefix}: {k}": v for k, v in meta.get(key, {}).items()})
+    return pd.DataFrame({"part": list(parts), "seconds": [float(v) for v in parts.values()]})
 
 
 def report_tasks(meta: Mapping[str, Any]) -> dict[str, Any]:

@@ -17,6 +17,7 @@ from sb3_hiddenparam.analysis.probes import resolve_probe
 from sb3_hiddenparam.analysis.tasks import data_tasks
 from sb3_hiddenparam.common import check_int
 from sb3_hiddenparam.data.dataset import TrajectoryDataset
+from sb3_hiddenparam.models.base import check_device
 from sb3_hiddenparam.models.concurrency import fit_concurrently
 from sb3_hiddenparam.models.embedding import LatentBisimEmbedder
 from sb3_hiddenparam.models.features import FeatureModels
@@ -95,8 +96,9 @@ def run_pipeline(
     and step), ``results_per_seed.csv``, ``accuracy.png`` (or ``error.png`` for a continuous
     parameter; ``estimation.png``, a panel per parameter, for several), the structure stage's
     ``count.csv`` and ``disentanglement.csv``, the understanding stage's files, ``report.md``,
-    ``report.html``, ``config.json``, ``training_history.csv`` and ``models/`` (the fitted
-    world models, embedder and stateless models as safetensors files). While the run goes on,
+    ``report.html``, ``config.json``, ``training_history.csv``, ``timings.csv`` (seconds per
+    stage and per model fit) and ``models/`` (the fitted world models, embedder and stateless
+    models as safetensors files). While the run goes on,
     ``checkpoints/`` holds what it has finished, so that ``resume=True`` continues an
     interrupted (even killed) run with the same settings: it reuses the data and the fitted
     models, continues the world-model fits from their last checkpoints and gives the same
@@ -112,6 +114,7 @@ def run_pipeline(
     :return: results, models, timings and what each stage did
     """
     config.validate()
+    check_device(config.device)  # a CUDA device that is not there stops the run here
     checkpoint_every = check_int(checkpoint_every, "checkpoint_every", low=1)
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
@@ -156,6 +159,7 @@ def run_pipeline(
         label: {"trained": len(model.history_), "kept": model.best_epoch_}
         for label, model in (("Baseline", baseline), ("Time-Invariant", time_invariant))
     }
+    meta["fit_timings_s"] = run.fit_timings
     meta["structure_timings_s"] = structure.timings
     if understanding is not None:
         meta["explain_timings_s"] = understanding.timings
@@ -253,6 +257,9 @@ class _Run:
         self.progress_bar = progress_bar
         self.checkpoint_every = checkpoint_every
         self.stages: dict[str, str] = {}
+        #: seconds each model's fit took, by archive name (fitted side by side: they overlap)
+        self.fit_timings: dict[str, float] = {}
+        self._embedder: LatentBisimEmbedder | None = None
 
     def training_data(self) -> TrajectoryDataset:
         """Collect the training data, or reuse the unfinished run's; check its hidden
@@ -324,12 +331,19 @@ class _Run:
                     "resume_from": resume_from,
                 }
             )
+            if name == WORLD_MODELS[1]:  # the embedder next, beside the models still fitting
+                fit_kwargs[-1]["then"] = lambda model: self.embedder(data, model)
         every: dict[str, Any] = {**models, **stateless}
         # the world models first: they take longest, so they start first on the cores
         order = sorted(to_fit, key=lambda name: name not in models)
+        durations: list[float] = []
         fit_concurrently(
-            [every[name] for name in order], data, [fit_kwargs[to_fit.index(n)] for n in order]
+            [every[name] for name in order],
+            data,
+            [fit_kwargs[to_fit.index(n)] for n in order],
+            durations=durations,
         )
+        self.fit_timings.update(zip(order, durations, strict=True))
         for name in order:
             every[name].save(folder.pending_model(name))
             if name in models:
@@ -344,14 +358,21 @@ class _Run:
     def embedder(
         self, data: TrajectoryDataset, time_invariant: RecurrentWorldModel
     ) -> LatentBisimEmbedder:
-        """Fit the embedder on the time-invariant world model, or reuse it."""
+        """Fit the embedder on the time-invariant world model (once: :meth:`world_models` fits
+        it right after that model, beside the others), or reuse it."""
+        if self._embedder is not None:
+            return self._embedder
         path = self.folder.pending_model(EMBEDDER)
         if path.is_file():
             self.stages[EMBEDDER] = "reused"
-            return LatentBisimEmbedder.load(path, time_invariant)
+            self._embedder = LatentBisimEmbedder.load(path, time_invariant)
+            return self._embedder
+        start = time.perf_counter()
         embedder = LatentBisimEmbedder(
             time_invariant, **self.config.embedder_kwargs(), progress_bar=self.progress_bar
         ).fit(data)
+        self.fit_timings[EMBEDDER] = time.perf_counter() - start
         embedder.save(path)
         self.stages[EMBEDDER] = "fitted"
+        self._embedder = embedder
         return embedder

@@ -77,7 +77,7 @@ STATE_EFFECT_CHECK_FILES = (
     "state_effect_seeds_per_seed.csv",
 )
 #: The run's own files besides the stages': settings and metadata, history, the report.
-RUN_FILES = ("config.json", "training_history.csv", "report.md", "report.html")
+RUN_FILES = ("config.json", "training_history.csv", "timings.csv", "report.md", "report.html")
 
 
 class RunFolder:

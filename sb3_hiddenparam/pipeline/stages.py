@@ -5,13 +5,15 @@ the analysis and writes its files into the run folder; the report module writes 
 
 from __future__ import annotations
 
+import functools
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 import gymnasium as gym
 import pandas as pd
+from threadpoolctl import threadpool_limits
 
 from sb3_hiddenparam.analysis.count import count_for_models
 from sb3_hiddenparam.analysis.disentanglement import DISENTANGLEMENT_COLUMNS, disentanglement_scores
@@ -49,6 +51,25 @@ IMAGINE_DRAWS = 50
 IMAGINE_HORIZON = 20
 #: The report's name of each :attr:`PipelineConfig.state_effect_model`.
 STATE_EFFECT_LABELS = {"time_invariant": "Time-Invariant (GRU)", "baseline": "Baseline (GRU)"}
+#: BLAS and OpenMP threads of the analysis libraries (scikit-learn's t-SNE, kNN, NumPy) in a
+#: stage: their problems are small, and a library that starts a thread per core stalls when
+#: the cores are busy (t-SNE took minutes instead of seconds beside another run).
+LIBRARY_THREADS = 1
+
+Stage = TypeVar("Stage", bound=Callable[..., Any])
+
+
+def bounded_threads(stage: Stage) -> Stage:
+    """Run ``stage`` with at most :data:`LIBRARY_THREADS` BLAS and OpenMP threads
+    (``threadpoolctl``; torch's inference in the stage follows, as it shares the OpenMP
+    runtime), restored after."""
+
+    @functools.wraps(stage)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        with threadpool_limits(limits=LIBRARY_THREADS):
+            return stage(*args, **kwargs)
+
+    return wrapper  # type: ignore[return-value]
 
 
 @dataclass
@@ -222,6 +243,7 @@ def compare_probes_for_models(
     return compare_probes(summaries, floors)
 
 
+@bounded_threads
 def estimation_stage(
     config: PipelineConfig,
     models: FeatureModels,
@@ -268,6 +290,7 @@ def count_run(config: PipelineConfig, models: FeatureModels) -> pd.DataFrame:
     return count_for_models(first, models, second=second, window=window, seed=config.seed)
 
 
+@bounded_threads
 def structure_stage(
     folder: RunFolder, config: PipelineConfig, models: FeatureModels
 ) -> StructureResult:
@@ -323,6 +346,7 @@ def state_effect_model(
     return model, STATE_EFFECT_LABELS[choice]
 
 
+@bounded_threads
 def understanding_stage(
     folder: RunFolder,
     config: PipelineConfig,

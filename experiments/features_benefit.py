@@ -459,19 +459,14 @@ def iqm_interval(
     scores: np.ndarray, reps: int, rng: np.random.Generator
 ) -> tuple[float, float, float]:
     """The interquartile mean of ``(n_runs, n_tasks)`` scores (``rliable.metrics.aggregate_iqm``)
-    and its 95 % stratified-bootstrap interval: the runs resampled within each task, as
-    ``rliable.library.StratifiedBootstrap`` does (its ``library`` module needs ``arch<8``,
-    which fails to import with pandas 3, so the resampling is done here; percentile interval)."""
+    and its 95 % stratified-bootstrap interval (the runs resampled within each task,
+    :func:`sb3_hiddenparam.analysis.stratified_bootstrap`), seeded from ``rng``."""
     from rliable.metrics import aggregate_iqm
 
-    n_runs, n_tasks = scores.shape
-    columns = np.arange(n_tasks)
-    draws = [
-        aggregate_iqm(scores[rng.integers(0, n_runs, (n_runs, n_tasks)), columns])
-        for _ in range(reps)
-    ]
-    low, high = np.percentile(draws, [2.5, 97.5])
-    return float(aggregate_iqm(scores)), float(low), float(high)
+    from sb3_hiddenparam.analysis import stratified_bootstrap
+
+    seed = int(rng.integers(2**31))
+    return stratified_bootstrap(scores, aggregate_iqm, reps=reps, seed=seed)
 
 
 def summarize(args: Args, episodes: Any, facts: dict[str, float]) -> Any:

@@ -22,6 +22,7 @@ def counted(tmp_path_factory):
     configs.write_text(json.dumps(CONFIGS))
     printed = io.StringIO()
     argv = ["count", "--out", str(out), "--configs", str(configs), "--seeds", "0", "--quick"]
+    argv += ["--backend", "serial"]
     with contextlib.redirect_stdout(printed):
         assert main(argv) == 0
     return out, printed.getvalue()
@@ -38,7 +39,7 @@ def test_count_runs_every_configuration_and_gives_its_tables(counted):
     assert count["right"].iloc[0] in ("0/1", "1/1")
     # finished runs are reused: a second call trains nothing and gives the same tables
     lines = []
-    again = count_configurations(CONFIGS, out, [0], quick=True, log=lines.append)
+    again = count_configurations(CONFIGS, out, [0], quick=True, backend="serial", log=lines.append)
     assert again["count"].equals(count) and lines == []
     recounted = count_configurations(CONFIGS, out, [0], recount=True, log=lines.append)
     assert recounted["count"].equals(count) and lines[0].startswith("mountain_car seed 0: count")

@@ -47,6 +47,7 @@ from sb3_hiddenparam.analysis.imagine import (
     plot_imagined_trajectories,
     real_rollout,
 )
+from sb3_hiddenparam.analysis.intervals import stratified_bootstrap
 from sb3_hiddenparam.analysis.maps import (
     MAP_METHODS,
     MAP_STEPS,
@@ -152,6 +153,7 @@ __all__ = [
     "signal_sources",
     "split_views",
     "state_effects",
+    "stratified_bootstrap",
     "summarize_estimation",
     "summarize_state_effects",
     "summary_table",

@@ -55,6 +55,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--out", required=True, help="report folder to write")
     run.add_argument(
+        "--device",
+        default=None,
+        help="where the models are fitted: auto (the default: CUDA when present, else the "
+        "CPU), cpu, cuda or cuda:N (one that is not there is an error)",
+    )
+    run.add_argument(
         "--resume",
         action="store_true",
         help="continue the unfinished (e.g. killed) run in --out, which must have had the same "
@@ -117,10 +123,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--only", nargs="+", default=None, metavar="NAME", help="the configurations to run"
     )
     count.add_argument("--name", default=None, help="--env's configuration name (default: its id)")
-    count.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], metavar="SEED")
-    count.add_argument("--quick", action="store_true", help="tiny budget, for smoke tests")
-    count.add_argument("--env-kwargs", nargs="*", action="extend", default=[], metavar="KEY=VALUE")
-    count.add_argument("--set", nargs="*", action="extend", default=[], metavar="KEY=VALUE")
+    _add_grid_arguments(count)
     mode = count.add_mutually_exclusive_group()
     mode.add_argument(
         "--recount",
@@ -130,7 +133,70 @@ def build_parser() -> argparse.ArgumentParser:
     mode.add_argument(
         "--summarize-only", action="store_true", help="run nothing: the tables of finished runs"
     )
+    sweep = commands.add_parser(
+        "sweep",
+        help="runs over envs x settings x env kwargs x training seeds, as Ray tasks (local "
+        "processes without Ray); finished cells are kept on a rerun; then the pooled table",
+    )
+    sweep.add_argument(
+        "--out",
+        required=True,
+        help="the sweep's folder: <out>/<configuration>/seed<s> (ordinary run folders), "
+        "cells.csv, pooled.csv, pooled.png",
+    )
+    source = sweep.add_mutually_exclusive_group(required=True)
+    source.add_argument(
+        "--env", nargs="+", metavar="ENV", help="env ids, each with every --grid combination"
+    )
+    source.add_argument(
+        "--configs",
+        nargs="+",
+        metavar="FILE",
+        help='JSON files of configurations: name -> {"env": id, "env_kwargs": {...}, '
+        '"settings": {...}}, as hp-analyze count reads them',
+    )
+    _add_grid_arguments(sweep)
+    for flag, what in (("--grid", "setting"), ("--env-kwargs-grid", "env kwarg")):
+        sweep.add_argument(
+            flag,
+            nargs="*",
+            action="extend",
+            default=[],
+            metavar="KEY=[V1,V2]",
+            help=f"a {what} and the JSON list of its values to try, e.g. 'n_epochs=[60,120]'",
+        )
+    sweep.add_argument(
+        "--auto", action="store_true", help="the automatic settings instead of the presets"
+    )
+    sweep.add_argument(
+        "--address", default=None, help="an existing Ray cluster (default: a local Ray)"
+    )
+    sweep.add_argument(
+        "--cpus-per-task", type=int, default=1, help="CPUs (torch threads) per cell (default 1)"
+    )
+    sweep.add_argument(
+        "--max-workers", type=int, default=None, help="cells at once (default: CPUs / per task)"
+    )
+    sweep.add_argument(
+        "--summarize-only", action="store_true", help="run nothing: pool the finished cells"
+    )
+    _add_no_progress(sweep)
     return parser
+
+
+def _add_grid_arguments(parser: argparse.ArgumentParser) -> None:
+    """What ``count`` and ``sweep`` share: --seeds, --quick, --env-kwargs, --set, --backend."""
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], metavar="SEED")
+    parser.add_argument("--quick", action="store_true", help="tiny budget, for smoke tests")
+    parser.add_argument("--env-kwargs", nargs="*", action="extend", default=[], metavar="KEY=VALUE")
+    parser.add_argument("--set", nargs="*", action="extend", default=[], metavar="KEY=VALUE")
+    parser.add_argument(
+        "--backend",
+        choices=("auto", "ray", "processes", "serial"),
+        default="auto",
+        help="how the runs run: Ray tasks (auto, when Ray is installed), local processes, or "
+        "one after the other in this process",
+    )
 
 
 def _add_no_progress(parser: argparse.ArgumentParser) -> None:
@@ -204,7 +270,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``hp-analyze`` and ``python -m sb3_hiddenparam``."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    command = {"run": _run, "collect": _collect, "explain": _explain, "count": _count}[args.command]
+    commands = {"run": _run, "collect": _collect, "explain": _explain, "count": _count}
+    command = {**commands, "sweep": _sweep}[args.command]
     try:
         return command(parser, args)
     except (ValueError, TypeError) as error:  # what the library says is wrong with the input
@@ -219,6 +286,8 @@ def _config(parser: argparse.ArgumentParser, args: argparse.Namespace) -> Any:
     from sb3_hiddenparam.pipeline.datasets import data_config
 
     env_kwargs, overrides = _kwargs_and_settings(parser, args)
+    if getattr(args, "device", None) is not None:
+        overrides["device"] = args.device
     if getattr(args, "data", None) is not None:
         if args.hidden or env_kwargs or args.policy:
             parser.error("--hidden, --env-kwargs and --policy go with --env: --data is recorded")
@@ -399,11 +468,63 @@ def _count(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         quick=args.quick,
         recount=args.recount,
         summarize_only=args.summarize_only,
+        backend=args.backend,
     )
     for title, table in tables.items():
         print(f"\n## {title}\n")
         print(table.to_markdown())
     return 0
+
+
+def _sweep(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    """``hp-analyze sweep (--env ID ... | --configs FILE ...) --out DIR [--grid ...]``."""
+    from sb3_hiddenparam.pipeline.sweep import (
+        grid_configurations,
+        load_configurations,
+        run_sweep,
+        sweep_cells,
+    )
+
+    env_kwargs, settings = _kwargs_and_settings(parser, args)
+    try:
+        grid = _parse_pairs(args.grid, "--grid")
+        env_kwargs_grid = _parse_pairs(args.env_kwargs_grid, "--env-kwargs-grid")
+        if args.configs is not None:
+            if env_kwargs or settings or grid or env_kwargs_grid:
+                parser.error("--env-kwargs, --set and the grids go with --env, not --configs")
+            configurations = load_configurations(*args.configs)
+        else:
+            configurations = grid_configurations(
+                args.env,
+                settings=settings,
+                env_kwargs=env_kwargs,
+                settings_grid=grid,
+                env_kwargs_grid=env_kwargs_grid,
+            )
+        for configuration in configurations.values():
+            _check_env_id(parser, configuration["env"])
+        cells = sweep_cells(configurations, args.seeds, args.out, quick=args.quick, auto=args.auto)
+        for cell in cells[: len(configurations)]:  # a bad setting stops here, not in every cell
+            cell.config().validate()
+    except (argparse.ArgumentTypeError, ValueError, TypeError) as error:
+        parser.error(str(error))
+    result = run_sweep(
+        cells,
+        args.out,
+        backend=args.backend,
+        address=args.address,
+        cpus_per_task=args.cpus_per_task,
+        max_workers=args.max_workers,
+        progress_bar=not args.no_progress,
+        summarize_only=args.summarize_only,
+    )
+    status = result.cells["status"].value_counts()
+    print("\nCells: " + ", ".join(f"{n} {what}" for what, n in status.items()))
+    if len(result.pooled):
+        shown = result.pooled.drop(columns=["env", "step"]).round(3)
+        print(shown.to_string(index=False))
+    print(f"\nPooled table written to {Path(args.out) / 'pooled.csv'}")
+    return 1 if (result.cells["status"] == "failed").any() else 0
 
 
 if __name__ == "__main__":

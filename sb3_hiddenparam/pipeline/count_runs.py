@@ -11,15 +11,25 @@ from typing import Any
 
 import pandas as pd
 
-from sb3_hiddenparam.pipeline.config import default_config
-from sb3_hiddenparam.pipeline.run import run_pipeline
+from sb3_hiddenparam.pipeline.executor import run_cells
 from sb3_hiddenparam.pipeline.run_folder import RunFolder
 from sb3_hiddenparam.pipeline.stages import count_run
+from sb3_hiddenparam.pipeline.sweep import (
+    check_configurations,
+    folder_name,
+    load_configurations,
+    run_sweep_cell,
+    sweep_cells,
+)
 from sb3_hiddenparam.type_aliases import PathLike
 
-#: The keys of one configuration: the env id, and optionally its kwargs, settings and a
-#: description (for the reader; not used).
-CONFIGURATION_KEYS = ("env", "env_kwargs", "settings", "description")
+__all__ = [
+    "check_configurations",
+    "count_configurations",
+    "load_configurations",
+    "summarize_counts",
+]
+
 #: The disentanglement scores the tables show.
 _SCORES = (
     "dci_disentanglement",
@@ -31,64 +41,6 @@ _SCORES = (
 )
 
 
-def check_configurations(configurations: Any) -> dict[str, dict[str, Any]]:
-    """
-    Check configurations as ``hp-analyze count`` reads them (a JSON object, e.g. from a
-    file): name -> ``{"env": id, "env_kwargs": {...}, "settings": {...}, "description": ...}``
-    (``experiments/count_configs.json`` holds those of the docs' count).
-
-    :param configurations: the mapping
-    :return: name -> configuration with every key (empty kwargs and settings where not given)
-    :raises ValueError: naming the configuration and the key that is wrong
-    """
-    if not isinstance(configurations, Mapping) or not configurations:
-        raise ValueError(
-            'configurations must be a non-empty JSON object: name -> {"env": "<id>", '
-            '"env_kwargs": {...}, "settings": {...}}'
-        )
-    checked = {}
-    for name, configuration in configurations.items():
-        if not isinstance(configuration, Mapping) or not isinstance(configuration.get("env"), str):
-            raise ValueError(f'configuration {name!r} must be an object with an "env" id')
-        unknown = sorted(set(configuration) - set(CONFIGURATION_KEYS))
-        if unknown:
-            raise ValueError(
-                f"configuration {name!r} has unknown keys {unknown}; its keys are "
-                f"{list(CONFIGURATION_KEYS)}"
-            )
-        for key in ("env_kwargs", "settings"):
-            if not isinstance(configuration.get(key, {}), Mapping):
-                raise ValueError(f"configuration {name!r}: {key!r} must be an object")
-        checked[str(name)] = {
-            "env": configuration["env"],
-            "env_kwargs": dict(configuration.get("env_kwargs", {})),
-            "settings": dict(configuration.get("settings", {})),
-        }
-    return checked
-
-
-def load_configurations(*paths: PathLike) -> dict[str, dict[str, Any]]:
-    """
-    The configurations of JSON files (:func:`check_configurations`), in order, e.g.
-    ``load_configurations(*sorted(Path("experiments").glob("count_configs*.json")))``.
-
-    :param paths: the files
-    :return: name -> configuration
-    :raises ValueError: naming the file, for a name given twice or a bad configuration
-    """
-    configurations: dict[str, dict[str, Any]] = {}
-    for path in paths:
-        try:
-            found = check_configurations(json.loads(Path(path).read_text()))
-        except (OSError, json.JSONDecodeError, ValueError) as error:
-            raise ValueError(f"{path}: {error}") from error
-        twice = sorted(set(found) & set(configurations))
-        if twice:
-            raise ValueError(f"{path}: the configurations {twice} are named in an earlier file")
-        configurations.update(found)
-    return configurations
-
-
 def count_configurations(
     configurations: Mapping[str, Any],
     out: PathLike,
@@ -97,12 +49,14 @@ def count_configurations(
     quick: bool = False,
     recount: bool = False,
     summarize_only: bool = False,
+    backend: str = "auto",
     log: Callable[[str], Any] = print,
 ) -> dict[str, pd.DataFrame]:
     """
     The run of every configuration and seed (``<out>/<name>/seed<s>``, without the stateless
-    models of the state effects), reused when finished and continued from its checkpoints when
-    interrupted, then the tables: the count (Time-Invariant + Embedding) per configuration and
+    models of the state effects), side by side as the sweep runs them
+    (:func:`~.executor.run_cells`), reused when finished and continued from its checkpoints
+    when interrupted, then the tables: the count (Time-Invariant + Embedding) per configuration and
     seed against the number of parameters the env varies, the count of every feature set, the
     estimation at the last step, the disentanglement scores (mean ± sd over the seeds) and the
     run times.
@@ -114,6 +68,7 @@ def count_configurations(
     :param recount: run nothing; count the finished runs again from their saved models (a few
         seconds each) and rewrite their ``count.csv``
     :param summarize_only: run nothing; only the tables of the finished runs
+    :param backend: how the runs are run (:data:`~.executor.BACKENDS`)
     :param log: where progress lines go
     :return: table name -> table (``count``, ``count_all_features``, ``estimation``,
         ``disentanglement``, ``seconds``; those with no finished run are left out)
@@ -123,33 +78,24 @@ def count_configurations(
     if recount:
         _recount(out, configurations, seeds, log)
     elif not summarize_only:
-        for seed in seeds:  # every configuration once before the next seed
-            for name, configuration in configurations.items():
-                _run_one(out / name / f"seed{seed}", configuration, seed, quick, log, name)
+        without_stateless = {
+            name: {**c, "settings": {"n_stateless_seeds": 0, **c["settings"]}}
+            for name, c in configurations.items()
+        }
+        cells = sweep_cells(without_stateless, seeds, out, quick=quick)
+        todo = [cell for cell in cells if not cell.finished()]
+        outcomes = run_cells(
+            run_sweep_cell,
+            todo,
+            [f"{cell.configuration} seed {cell.seed}" for cell in todo],
+            backend=backend,
+            progress_bar=False,
+            log=log,
+        )
+        for outcome in outcomes:
+            if outcome.status == "finished":
+                log(f"{outcome.key}: {outcome.seconds:.0f} s")
     return summarize_counts(out, list(configurations), seeds)
-
-
-def _run_one(
-    folder: Path,
-    configuration: Mapping[str, Any],
-    seed: int,
-    quick: bool,
-    log: Callable[[str], Any],
-    name: str,
-) -> None:
-    """The run of one configuration and seed, unless it is finished."""
-    if (folder / "config.json").is_file() and (folder / "count.csv").is_file():
-        return
-    config = default_config(
-        configuration["env"],
-        quick=quick,
-        seed=seed,
-        env_kwargs=configuration["env_kwargs"],
-        overrides={"n_stateless_seeds": 0, **configuration["settings"]},
-    )
-    start = time.perf_counter()
-    run_pipeline(config, folder, progress_bar=False, resume=True)  # a killed run continues
-    log(f"{name} seed {seed}: {time.perf_counter() - start:.0f} s")
 
 
 def _recount(
@@ -161,7 +107,7 @@ def _recount(
     """Count every finished run under ``out`` again from its saved models."""
     for name in configurations:
         for seed in seeds:
-            folder = RunFolder(out / name / f"seed{seed}")
+            folder = RunFolder(out / folder_name(name) / f"seed{seed}")
             if not folder.file("count.csv").is_file():
                 continue
             start = time.perf_counter()
@@ -186,7 +132,7 @@ def summarize_counts(
     counts, estimates, scores, times = [], [], [], []
     for name in names:
         for seed in seeds:
-            folder = RunFolder(Path(out) / name / f"seed{seed}")
+            folder = RunFolder(Path(out) / folder_name(name) / f"seed{seed}")
             if not folder.file("count.csv").is_file():
                 continue
             meta = json.loads(folder.file("config.json").read_text())

@@ -1,0 +1,196 @@
+"""``hp-analyze sweep``: a grid of runs on local Ray (3 envs x 3 seeds, quick budget), resumed
+after a kill without redoing finished cells; the executor's backends and failures; the pooled
+table's stratified-bootstrap interval."""
+
+import contextlib
+import io
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from sb3_hiddenparam.analysis import stratified_bootstrap
+from sb3_hiddenparam.pipeline.cli import main
+from sb3_hiddenparam.pipeline.executor import resolve_backend, run_cells
+from sb3_hiddenparam.pipeline.sweep import grid_configurations, sweep_cells
+
+ENVS = ["HP-MountainCar-v0", "HP-Pendulum-v0", "HP-Pusher-v0"]
+SEEDS = ["0", "1", "2"]
+
+
+def _sweep_command(out: Path, *extra: str) -> list[str]:
+    return ["sweep", "--env", *ENVS, "--seeds", *SEEDS, "--quick", "--out", str(out), *extra]
+
+
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory):
+    """The sweep killed once its first cell has finished, then run again on local Ray."""
+    pytest.importorskip("ray")
+    out = tmp_path_factory.mktemp("sweep")
+    argv = [sys.executable, "-m", "sb3_hiddenparam", *_sweep_command(out)]
+    argv += ["--backend", "processes", "--max-workers", "1", "--no-progress"]
+    killed = subprocess.Popen(argv, start_new_session=True, stdout=subprocess.DEVNULL)
+    first = out / ENVS[0] / "seed0" / "config.json"
+    deadline = time.monotonic() + 240
+    while not first.is_file() and killed.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.2)
+    os.killpg(killed.pid, signal.SIGKILL)  # the runner and its worker, mid-sweep
+    killed.wait()
+    assert first.is_file(), "the first cell did not finish before the kill"
+    finished_before = {
+        path.parent: path.stat().st_mtime_ns for path in out.glob("*/seed*/config.json")
+    }
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        code = main([*_sweep_command(out), "--backend", "ray", "--no-progress"])
+    return out, code, printed.getvalue(), finished_before
+
+
+def test_a_killed_sweep_resumes_on_ray_without_redoing_finished_cells(swept):
+    out, code, printed, finished_before = swept
+    assert code == 0, printed
+    cells = pd.read_csv(out / "cells.csv")
+    assert len(cells) == len(ENVS) * len(SEEDS)
+    kept = cells[cells["status"] == "kept"]
+    assert len(kept) == len(finished_before) >= 1
+    assert set(cells["status"]) <= {"kept", "finished"}
+    for folder, mtime in finished_before.items():  # untouched by the second run
+        assert (folder / "config.json").stat().st_mtime_ns == mtime
+    assert "local Ray" in printed and f"{len(kept)} kept" in printed
+    for folder in cells["folder"]:  # every cell is an ordinary, finished run folder
+        assert (Path(folder) / "results.csv").is_file()
+        assert not (Path(folder) / "checkpoints").exists()
+
+
+def test_the_pooled_table_has_every_env_and_feature_set_over_three_seeds(swept):
+    out = swept[0]
+    pooled = pd.read_csv(out / "pooled.csv")
+    assert set(pooled["configuration"]) == set(ENVS)
+    assert (pooled["n_seeds"] == len(SEEDS)).all()
+    assert set(pooled["features"]) == {"Baseline", "Time-Invariant", "Time-Invariant + Embedding"}
+    assert (pooled["ci_low"] <= pooled["mean"]).all() and (
+        pooled["mean"] <= pooled["ci_high"]
+    ).all()
+    assert (out / "pooled.png").stat().st_size > 10_000
+    # the mean is over seeds and evaluation sets of each cell's results_per_seed.csv
+    row = pooled[(pooled["configuration"] == ENVS[0]) & (pooled["features"] == "Baseline")]
+    values = []
+    for seed in SEEDS:
+        per_set = pd.read_csv(out / ENVS[0] / f"seed{seed}" / "results_per_seed.csv")
+        last = per_set[
+            (per_set["features"] == "Baseline") & (per_set["step"] == per_set["step"].max())
+        ]
+        values.append(last["value"].to_numpy())
+    assert row["mean"].iloc[0] == pytest.approx(np.mean(values))
+    # a rerun keeps every cell and writes the same table
+    again = io.StringIO()
+    with contextlib.redirect_stdout(again):
+        assert main([*_sweep_command(out), "--summarize-only", "--no-progress"]) == 0
+    assert pd.read_csv(out / "pooled.csv").equals(pooled)
+
+
+def test_grid_configurations_name_each_combination():
+    configurations = grid_configurations(
+        ["HP-MountainCar-v0"],
+        settings={"n_train": 100},
+        settings_grid={"n_epochs": [2, 3], "decoder_sizes": [[8, 8]]},
+        env_kwargs_grid={"gravity_values": [[0.5, 1.0]]},
+    )
+    assert list(configurations) == [
+        "HP-MountainCar-v0,n_epochs=2,decoder_sizes=[8,8],gravity_values=[0.5,1.0]",
+        "HP-MountainCar-v0,n_epochs=3,decoder_sizes=[8,8],gravity_values=[0.5,1.0]",
+    ]
+    first = next(iter(configurations.values()))
+    assert first["settings"] == {"n_train": 100, "n_epochs": 2, "decoder_sizes": [8, 8]}
+    assert first["env_kwargs"] == {"gravity_values": [0.5, 1.0]}
+    cells = sweep_cells(configurations, [0, 1], "/tmp/x")
+    assert [cell.key for cell in cells][:2] == [f"{name}/seed0" for name in configurations]
+    with pytest.raises(ValueError, match=r"settings_grid\['n_epochs'\] must be a non-empty list"):
+        grid_configurations(["HP-MountainCar-v0"], settings_grid={"n_epochs": 3})
+    with pytest.raises(ValueError, match="seeds must name at least one"):
+        sweep_cells(configurations, [], "/tmp/x")
+
+
+def test_a_bad_setting_stops_the_sweep_before_any_run(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main(
+            [
+                "sweep",
+                "--env",
+                "HP-MountainCar-v0",
+                "--out",
+                str(tmp_path),
+                "--grid",
+                "n_epochs=[0]",
+            ]
+        )
+    assert "n_epochs" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())
+
+
+def _square_or_fail(cell: int, threads: int) -> int:
+    if cell < 0:
+        raise RuntimeError(f"cell {cell} is negative")
+    return cell * cell + threads
+
+
+@pytest.mark.parametrize("backend", ["serial", "processes"])
+def test_a_failing_cell_is_reported_and_the_others_go_on(backend):
+    lines = []
+    outcomes = run_cells(
+        _square_or_fail,
+        [2, -1, 3],
+        ["a", "b", "c"],
+        backend=backend,
+        progress_bar=False,
+        log=lines.append,
+    )
+    assert [o.status for o in outcomes] == ["finished", "failed", "finished"]
+    assert [o.value for o in outcomes] == [5, None, 10]
+    assert "RuntimeError: cell -1 is negative" in outcomes[1].error
+    assert any(line.startswith("b failed: RuntimeError") for line in lines)
+
+
+def test_the_backend_is_resolved_with_a_clear_line():
+    assert resolve_backend("serial") == (
+        "serial",
+        "the cells run on this process, one after the other",
+    )
+    backend, line = resolve_backend("processes")
+    assert backend == "processes" and "local processes" in line
+    with pytest.raises(ValueError, match="backend must be one of"):
+        resolve_backend("threads")
+    with pytest.raises(ValueError, match="needs backend 'ray'"):
+        resolve_backend("processes", address="ray://head:10001")
+
+
+def test_without_ray_auto_runs_local_processes_and_says_so(monkeypatch):
+    from sb3_hiddenparam.pipeline import executor
+
+    monkeypatch.setattr(executor, "ray_installed", lambda: False)
+    backend, line = resolve_backend("auto")
+    assert backend == "processes" and "ray is not installed" in line
+    with pytest.raises(ValueError, match=r"needs Ray: pip install -e '\.\[ray\]'"):
+        resolve_backend("ray")
+
+
+def test_stratified_bootstrap_resamples_runs_within_each_task():
+    scores = np.array([[0.9, 0.8], [0.7, 0.6], [0.8, 0.7]])
+    point, low, high = stratified_bootstrap(scores, reps=500)
+    assert point == pytest.approx(scores.mean())
+    assert low < point < high
+    assert low >= scores.mean(axis=1).min() and high <= scores.mean(axis=1).max()
+    assert stratified_bootstrap(scores, reps=500) == (point, low, high)  # seeded
+    assert stratified_bootstrap([[0.5, 0.7]]) == (0.6, 0.6, 0.6)  # one run: the point
+    with pytest.raises(ValueError, match="scores must be finite"):
+        stratified_bootstrap([[np.nan]])
+    with pytest.raises(ValueError, match="confidence"):
+        stratified_bootstrap(scores, confidence=1.0)
+    json.dumps(stratified_bootstrap(scores, reps=10))  # plain floats

@@ -24,20 +24,21 @@ and split: the mean return over seeds (± sd), the IQM over seeds x values with 
 stratified-bootstrap interval (``rliable``), and the fraction of the oracle gap closed,
 ``(R - R_blind) / (R_oracle - R_blind)``, with a 95 % bootstrap interval over seeds. Writes to
 ``--out``: ``episodes.csv``, ``runs.csv``, ``summary.csv``, ``learning_curves.csv`` and
-``learning_curves.png``.
+``learning_curves.png``. The arms x seeds run through the sweep's runner
+(``sb3_hiddenparam.pipeline.executor.run_cells``: ``--backend processes``, the default, or
+``ray``); a failing job is reported and the others go on.
 
     python experiments/features_benefit.py --jobs 2       # 3 seeds x 6 arms, about 1 h
+    python experiments/features_benefit.py --jobs 2 --backend ray
     python experiments/features_benefit.py --quick --out /tmp/benefit   # a smoke test
 """
 
 from __future__ import annotations
 
 import argparse
-import concurrent.futures
 import dataclasses
 import functools
 import itertools
-import multiprocessing
 import re
 import sys
 import time
@@ -128,6 +129,9 @@ class Args:
     out: Path = Path("runs/features_benefit")
     #: processes training in parallel (one torch thread each)
     jobs: int = 1
+    #: how the arms x seeds run (sb3_hiddenparam.pipeline.executor.run_cells): "processes"
+    #: (local processes), "ray" (Ray tasks), "auto" (Ray when installed) or "serial"
+    backend: str = "processes"
     #: tiny sizes (and a tiny pre-training run), a smoke test whose numbers mean nothing
     quick: bool = False
     #: train nothing: summarise the episodes.csv and learning_curves.csv in --out
@@ -399,6 +403,11 @@ def splits(args: Args) -> list[tuple[str, float]]:
     )
 
 
+def run_job(job: tuple[Args, str, int], threads: int) -> dict[str, Any]:
+    """One (arm, seed) job of the runner (``run_cells``): :func:`run_one`."""
+    return run_one(*job)
+
+
 def run_one(args: Args, arm: str, seed: int) -> dict[str, Any]:
     """Train and evaluate one (arm, seed) in this process (one torch thread)."""
     import torch
@@ -641,30 +650,43 @@ def main(argv: Sequence[str] | None = None) -> int:
     episodes: list[dict[str, Any]] = []
     curves: list[dict[str, Any]] = []
     runs: list[dict[str, Any]] = []
-    context = multiprocessing.get_context("spawn")
-    with concurrent.futures.ProcessPoolExecutor(args.jobs, mp_context=context) as pool:
-        futures = {pool.submit(run_one, args, arm, seed): (arm, seed) for arm, seed in jobs}
-        for future in concurrent.futures.as_completed(futures):
-            result = future.result()
-            episodes += result["episodes"]
-            curves += result["curve"]
-            pre = result["run"]["arm"] in PRETRAINED
-            run = result["run"] | {key: value if pre else 0 for key, value in facts.items()}
-            runs.append(run)
-            print(
-                f"{run['arm']} seed {run['seed']}: trained {args.total_timesteps} steps in "
-                f"{run['train_s']:.0f} s, evaluated in {run['eval_s']:.0f} s",
-                flush=True,
-            )
-            # as it goes: a killed run keeps what finished
-            write_csv(args.out / "episodes.csv", episodes)
-            write_csv(args.out / "runs.csv", runs)
-            if curves:
-                write_csv(args.out / "learning_curves.csv", curves)
-    report(args, facts)
+
+    def finished(outcome: Any) -> None:
+        if outcome.status != "finished":  # reported by the runner; the other jobs go on
+            return
+        result = outcome.value
+        episodes.extend(result["episodes"])
+        curves.extend(result["curve"])
+        pre = result["run"]["arm"] in PRETRAINED
+        run = result["run"] | {key: value if pre else 0 for key, value in facts.items()}
+        runs.append(run)
+        print(
+            f"{run['arm']} seed {run['seed']}: trained {args.total_timesteps} steps in "
+            f"{run['train_s']:.0f} s, evaluated in {run['eval_s']:.0f} s",
+            flush=True,
+        )
+        # as it goes: a killed run keeps what finished
+        write_csv(args.out / "episodes.csv", episodes)
+        write_csv(args.out / "runs.csv", runs)
+        if curves:
+            write_csv(args.out / "learning_curves.csv", curves)
+
+    from sb3_hiddenparam.pipeline.executor import run_cells
+
+    outcomes = run_cells(
+        run_job,
+        [(args, arm, seed) for arm, seed in jobs],
+        [f"{arm} seed {seed}" for arm, seed in jobs],
+        backend=args.backend,
+        max_workers=args.jobs,
+        progress_bar=False,
+        on_done=finished,
+    )
+    if runs:
+        report(args, facts)
     total = sum(r["train_s"] + r["eval_s"] for r in runs)
     print(f"compute: {total / 60:.1f} min of one core ({args.jobs} jobs); CSVs in {args.out}")
-    return 0
+    return 1 if any(outcome.status == "failed" for outcome in outcomes) else 0
 
 
 if __name__ == "__main__":

@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from sb3_hiddenparam.pipeline import EXPLAIN_FILES, STATE_EFFECT_CHECK_FILES, STRUCTURE_FILES
+from sb3_hiddenparam.pipeline.sweep import SWEEP_FILES
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
@@ -36,6 +37,7 @@ REPORT_OUTPUTS = {
     "report.md",
     "config.json",
     "training_history.csv",
+    "timings.csv",
     "baseline_world_model.safetensors",
     "time_invariant_world_model.safetensors",
     "embedder.safetensors",
@@ -46,6 +48,7 @@ REPORT_OUTPUTS = {
     *EXPLAIN_FILES,
     *STATE_EFFECT_CHECK_FILES,
     *STRUCTURE_FILES,
+    *SWEEP_FILES,
 }
 #: Paths in other projects' repositories that the docs cite (e.g. "like Gymnasium's
 #: `box2d/car_dynamics.py`"); add one here only if it is not meant to be a path of ours.

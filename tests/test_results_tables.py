@@ -2,7 +2,7 @@
 
 Every CSV of ``docs/results`` is listed once, with its kind: ``run`` (gathered from the runs
 of ``hp-analyze run`` by ``scripts/results.py``), ``script`` (written by the command given,
-which names the script and the table) or ``recorded`` (transcribed from the notes of the day
+which names the script, or an ``hp-analyze`` command, and the table) or ``recorded`` (transcribed from the notes of the day
 it was measured, which the entry gives). Every listed table is shown by a page.
 """
 
@@ -42,6 +42,9 @@ def test_every_table_is_listed_once_and_shown():
 )
 def test_script_tables_name_their_script_and_file(table, command):
     words = shlex.split(command)
+    if words[0] == "hp-analyze":  # the package's own command writes it (sweep --pooled-csv)
+        assert f"docs/results/{table}" in words, command
+        return
     assert words[0] == "python" and (ROOT / words[1]).is_file(), command
     # the command writes this very table: its path, or the folder with the file named
     target = f"docs/results/{table}"

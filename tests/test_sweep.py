@@ -101,15 +101,15 @@ def test_grid_configurations_name_each_combination():
         ["HP-MountainCar-v0"],
         settings={"n_train": 100},
         settings_grid={"n_epochs": [2, 3], "decoder_sizes": [[8, 8]]},
-        env_kwargs_grid={"gravity_values": [[0.5, 1.0]]},
+        env_kwargs_grid={"goal_velocity": [0.01]},
     )
     assert list(configurations) == [
-        "HP-MountainCar-v0,n_epochs=2,decoder_sizes=[8,8],gravity_values=[0.5,1.0]",
-        "HP-MountainCar-v0,n_epochs=3,decoder_sizes=[8,8],gravity_values=[0.5,1.0]",
+        "HP-MountainCar-v0,n_epochs=2,decoder_sizes=[8,8],goal_velocity=0.01",
+        "HP-MountainCar-v0,n_epochs=3,decoder_sizes=[8,8],goal_velocity=0.01",
     ]
     first = next(iter(configurations.values()))
     assert first["settings"] == {"n_train": 100, "n_epochs": 2, "decoder_sizes": [8, 8]}
-    assert first["env_kwargs"] == {"gravity_values": [0.5, 1.0]}
+    assert first["env_kwargs"] == {"goal_velocity": 0.01}
     cells = sweep_cells(configurations, [0, 1], "/tmp/x")
     assert [cell.key for cell in cells][:2] == [f"{name}/seed0" for name in configurations]
     with pytest.raises(ValueError, match=r"settings_grid\['n_epochs'\] must be a non-empty list"):

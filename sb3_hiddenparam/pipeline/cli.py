@@ -156,14 +156,17 @@ def build_parser() -> argparse.ArgumentParser:
         '"settings": {...}}, as hp-analyze count reads them',
     )
     _add_grid_arguments(sweep)
-    for flag, what in (("--grid", "setting"), ("--env-kwargs-grid", "env kwarg")):
+    for flag, what, example in (
+        ("--grid", "a setting", "'n_epochs=[60,120]'"),
+        ("--env-kwargs-grid", "an env kwarg", "'goal_velocity=[0,0.01]'"),
+    ):
         sweep.add_argument(
             flag,
             nargs="*",
             action="extend",
             default=[],
             metavar="KEY=[V1,V2]",
-            help=f"a {what} and the JSON list of its values to try, e.g. 'n_epochs=[60,120]'",
+            help=f"{what} and the JSON list of its values to try, e.g. {example}",
         )
     sweep.add_argument(
         "--auto", action="store_true", help="the automatic settings instead of the presets"
@@ -179,6 +182,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sweep.add_argument(
         "--summarize-only", action="store_true", help="run nothing: pool the finished cells"
+    )
+    sweep.add_argument(
+        "--pooled-csv",
+        metavar="FILE",
+        default=None,
+        help="also write the pooled table there (e.g. a docs Results table)",
     )
     _add_no_progress(sweep)
     return parser
@@ -523,6 +532,10 @@ def _sweep(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     if len(result.pooled):
         shown = result.pooled.drop(columns=["env", "step"]).round(3)
         print(shown.to_string(index=False))
+    if args.pooled_csv:
+        from sb3_hiddenparam.io import atomic_write_text
+
+        atomic_write_text(args.pooled_csv, result.pooled.to_csv(index=False))
     print(f"\nPooled table written to {Path(args.out) / 'pooled.csv'}")
     return 1 if (result.cells["status"] == "failed").any() else 0
 

@@ -89,6 +89,7 @@ def run_cells(
     progress_bar: bool = True,
     desc: str = "cells",
     log: Callable[[str], Any] = print,
+    on_done: Callable[[CellOutcome], Any] | None = None,
 ) -> list[CellOutcome]:
     """
     Call ``function(cell, threads)`` for every cell, side by side, each with ``cpus_per_task``
@@ -107,6 +108,8 @@ def run_cells(
     :param progress_bar: a tqdm bar over the cells
     :param desc: the bar's label
     :param log: where the backend line and each failure go
+    :param on_done: called with each outcome as its cell ends, in the order they end (e.g. to
+        write what has finished so far, so that a killed run keeps it)
     :return: one outcome per cell, in the order of ``cells``
     """
     if len(keys) != len(cells):
@@ -126,6 +129,8 @@ def run_cells(
         outcomes[index] = outcome
         if outcome.status == "failed":
             log(f"{outcome.key} failed: {outcome.error.splitlines()[-1]}")
+        if on_done is not None:
+            on_done(outcome)
         bar.update()
 
     jobs = list(enumerate(zip(keys, cells, strict=True)))

@@ -2,8 +2,9 @@
 
 Every CSV of ``docs/results`` is listed once, with its kind: ``run`` (gathered from the runs
 of ``hp-analyze run`` by ``scripts/results.py``), ``script`` (written by the command given,
-which names the script, or an ``hp-analyze`` command, and the table) or ``recorded`` (transcribed from the notes of the day
-it was measured, which the entry gives). Every listed table is shown by a page.
+which names the script, or an ``hp-analyze`` command, and the table) or ``recorded``
+(transcribed from the notes of the day it was measured, which the entry gives). Every listed
+table is shown by a page.
 """
 
 import re

@@ -58,6 +58,7 @@ bench: install
 	$(PY) benchmarks/bench_mountain_car.py --csv docs/results/benchmarks_mountain_car.csv
 	$(PY) benchmarks/bench_envs.py --csv docs/results/benchmarks_envs.csv
 	$(PY) benchmarks/bench_online_memory.py --csv docs/results/benchmarks_online_memory.csv
+	$(PY) benchmarks/bench_pipeline.py --csv docs/results/benchmarks_pipeline.csv
 	$(PY) benchmarks/bench_sb3_wrapper.py --threads 1 --csv docs/results/benchmarks_sb3_wrapper.csv
 
 # The Sphinx site, warnings as errors (-E: a fresh read, so no warning hides in a cached page);

@@ -50,7 +50,7 @@ def compare(preset: Path, auto: Path) -> pd.DataFrame:
         table[f"{name} fit s"] = round(float(meta["timings_s"]["fit_world_models"]), 1)
         table[f"{name} settings"] = (
             f"hidden {config['hidden_size']}, decoder {tuple(config['decoder_sizes'])}, "
-            f"{config['n_epochs']} epochs"
+            f"{config['n_epochs']} epochs of {config['batch_size']}"
             + (f", patience {config['patience']}" if config.get("patience") else "")
         )
     epochs = metas["auto"].get("epochs") or {}

@@ -194,3 +194,11 @@ def test_stratified_bootstrap_resamples_runs_within_each_task():
     with pytest.raises(ValueError, match="confidence"):
         stratified_bootstrap(scores, confidence=1.0)
     json.dumps(stratified_bootstrap(scores, reps=10))  # plain floats
+
+
+def test_a_finished_cell_with_other_settings_is_not_kept_silently(swept):
+    out = swept[0]
+    configurations = grid_configurations([ENVS[0]], settings={"n_epochs": 3})
+    cell = sweep_cells(configurations, [0], out, quick=True)[0]
+    with pytest.raises(ValueError, match=r"other settings \(n_epochs=2 there, 3 here\)"):
+        cell.finished()

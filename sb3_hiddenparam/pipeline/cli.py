@@ -187,7 +187,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--pooled-csv",
         metavar="FILE",
         default=None,
-        help="also write the pooled table there (e.g. a docs Results table)",
+        help="also write the pooled table there, rounded to 3 decimals (e.g. a docs Results table)",
     )
     _add_no_progress(sweep)
     return parser
@@ -535,7 +535,7 @@ def _sweep(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     if args.pooled_csv:
         from sb3_hiddenparam.io import atomic_write_text
 
-        atomic_write_text(args.pooled_csv, result.pooled.to_csv(index=False))
+        atomic_write_text(args.pooled_csv, result.pooled.round(3).to_csv(index=False))
     print(f"\nPooled table written to {Path(args.out) / 'pooled.csv'}")
     return 1 if (result.cells["status"] == "failed").any() else 0
 

@@ -286,24 +286,32 @@ RENAMED_FIELDS = {"n_pairs": "n_state_action_pairs"}
 
 #: Per-env settings that differ from the defaults.
 ENV_PRESETS: dict[str, dict[str, Any]] = {
-    "HP-MountainCar-v0": {"horizon": 50, "hidden_size": 32, "n_epochs": 120},
+    # batches of 64 for 30 epochs: the optimizer steps of 120 epochs of 256 in a quarter of
+    # the passes, and as good a read of gravity (docs/results/fit_budget_mountain_car.csv)
+    "HP-MountainCar-v0": {"horizon": 50, "hidden_size": 32, "n_epochs": 30, "batch_size": 64},
     "HP-Pusher-v0": {"horizon": 30, "hidden_size": 64, "n_epochs": 120},
+    # batches of 64 for 30 epochs: more optimizer steps than 80 epochs of 256 (2130 against
+    # 1440) in less than half the passes, with the payload and temperature read as well
     "HP-UAV-v0": {
         "horizon": 50,
         "hidden_size": 64,
-        "n_epochs": 80,
+        "n_epochs": 30,
+        "batch_size": 64,
         "decoder_sizes": (256, 256),
         "ordinary_loss_weight": 0.0,
     },
 }
+#: The UAV's world models as they were measured for the hover task and the puck: 80 epochs of
+#: batches of 256 (the hover task's run gives the PPO study's models).
+_UAV_MEASURED = {**ENV_PRESETS["HP-UAV-v0"], "n_epochs": 80, "batch_size": 256}
 #: The hover task flies the same vehicle: the same world-model settings.
-ENV_PRESETS["HP-UAVHover-v0"] = dict(ENV_PRESETS["HP-UAV-v0"])
+ENV_PRESETS["HP-UAVHover-v0"] = dict(_UAV_MEASURED)
 #: The puck's settings are the UAV's (a small decoder kept transient state in the memory).
-ENV_PRESETS["HP-PuckPush-v0"] = dict(ENV_PRESETS["HP-UAV-v0"])
+ENV_PRESETS["HP-PuckPush-v0"] = dict(_UAV_MEASURED)
 #: The towed puck: the same, in batches of 64 trajectories for 60 epochs. Its models were still
 #: learning at 80 epochs of batches of 256 (1440 steps; 240 epochs, 4320 steps, read the
 #: parameters better); 60 epochs of 64 take those 4320 steps in a quarter of the time.
-ENV_PRESETS["HP-PuckTow-v0"] = {**ENV_PRESETS["HP-UAV-v0"], "batch_size": 64, "n_epochs": 60}
+ENV_PRESETS["HP-PuckTow-v0"] = {**_UAV_MEASURED, "batch_size": 64, "n_epochs": 60}
 
 #: A tiny budget for smoke tests (``--quick``).
 QUICK_OVERRIDES: dict[str, Any] = {

@@ -193,9 +193,28 @@ class SweepCell:
         )
 
     def finished(self) -> bool:
-        """Whether the run folder holds a finished run (its report, and no checkpoints)."""
+        """
+        Whether the run folder holds a finished run (its report, and no checkpoints) of this
+        cell's settings.
+
+        :raises ValueError: if it holds a finished run with other settings (naming them)
+        """
         folder = Path(self.folder)
-        return (folder / "config.json").is_file() and not (folder / CHECKPOINT_DIR).exists()
+        if not (folder / "config.json").is_file() or (folder / CHECKPOINT_DIR).exists():
+            return False
+        saved = PipelineConfig.from_dict(json.loads((folder / "config.json").read_text())["config"])
+        before, wanted = saved.to_dict(), self.config().to_dict()
+        if wanted["probe"] == "auto":  # a run records the probe "auto" stood for
+            wanted["probe"] = before["probe"]
+        differ = [
+            f"{k}={before[k]!r} there, {v!r} here" for k, v in wanted.items() if before[k] != v
+        ]
+        if differ:
+            raise ValueError(
+                f"{folder} holds a finished run with other settings ({'; '.join(differ)}): "
+                "remove it, or sweep into another --out"
+            )
+        return True
 
 
 def folder_name(configuration: str) -> str:

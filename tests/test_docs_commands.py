@@ -60,14 +60,15 @@ def _in_tmp(argv: list[str], tmp: Path) -> list[str]:
 
 
 def _hp_analyze(args: list[str], monkeypatch) -> None:
-    """``hp-analyze ARGS`` until it would run, collect, explain or count."""
+    """``hp-analyze ARGS`` until it would run, collect, explain, count or sweep."""
 
     def reached(*_args, **_kwargs):
         raise Reached
 
-    from sb3_hiddenparam.pipeline import count_runs, datasets, explain, run
+    from sb3_hiddenparam.pipeline import count_runs, datasets, explain, run, sweep
 
     monkeypatch.setattr(run, "run_pipeline", reached)
+    monkeypatch.setattr(sweep, "run_sweep", reached)
     monkeypatch.setattr(datasets, "save_collection", reached)
     monkeypatch.setattr(explain, "explain_run", reached)
     monkeypatch.setattr(count_runs, "count_configurations", reached)

@@ -671,7 +671,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if curves:
             write_csv(args.out / "learning_curves.csv", curves)
 
-    from sb3_hiddenparam.pipeline.executor import run_cells
+    from sb3_hiddenparam.pipeline import run_cells
 
     outcomes = run_cells(
         run_job,

@@ -80,10 +80,11 @@ def test_inside_the_pipeline_nothing_calls_back_up():
 def test_the_packages_do_not_import_each_other_but_for_the_env_metadata():
     """gym_hp_envs never imports sb3_hiddenparam; sb3_hiddenparam reads the observation
     metadata an env declares through gym_hp_envs' public readers, its command line
-    registers the HP-* ids, and the run checks the hidden-parameter contract before it
-    collects (``check_hidden_param_env``)."""
+    registers the HP-* ids (and so does a sweep's worker), and the run checks the
+    hidden-parameter contract before it collects (``check_hidden_param_env``)."""
     allowed = {"sb3_hiddenparam.data.collect", "sb3_hiddenparam.data.buffers"}
     allowed |= {"sb3_hiddenparam.pipeline.cli", "sb3_hiddenparam.pipeline.datasets"}
+    allowed |= {"sb3_hiddenparam.pipeline.sweep"}
     found = set()
     for package, other in (("gym_hp_envs", "sb3_hiddenparam"), ("sb3_hiddenparam", "gym_hp_envs")):
         for name, path in import_graph.modules([package]).items():

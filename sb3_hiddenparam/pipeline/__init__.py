@@ -24,6 +24,7 @@ from sb3_hiddenparam.pipeline.datasets import (
     save_collection,
     training_data,
 )
+from sb3_hiddenparam.pipeline.executor import BACKENDS, CellOutcome, run_cells
 from sb3_hiddenparam.pipeline.explain import (
     explain_run,
     state_effect_null,
@@ -53,8 +54,17 @@ from sb3_hiddenparam.pipeline.stages import (
     structure_stage,
     understanding_stage,
 )
+from sb3_hiddenparam.pipeline.sweep import (
+    SweepCell,
+    SweepResult,
+    grid_configurations,
+    pool_sweep,
+    run_sweep,
+    sweep_cells,
+)
 
 __all__ = [
+    "BACKENDS",
     "CHECKPOINT_DIR",
     "ENV_PRESETS",
     "EXPLAIN_FILES",
@@ -67,12 +77,15 @@ __all__ = [
     "STATE_EFFECT_MODELS",
     "STRUCTURE_FILES",
     "WORLD_MODELS",
+    "CellOutcome",
     "EstimationResult",
     "ExplainResult",
     "PipelineConfig",
     "PipelineResult",
     "RunFolder",
     "StructureResult",
+    "SweepCell",
+    "SweepResult",
     "auto_settings",
     "count_configurations",
     "count_run",
@@ -83,10 +96,14 @@ __all__ = [
     "evaluation_sets",
     "explain_run",
     "fit_concurrently",
+    "grid_configurations",
     "load_configurations",
     "load_run",
     "load_run_models",
+    "pool_sweep",
+    "run_cells",
     "run_pipeline",
+    "run_sweep",
     "save_collection",
     "state_effect_model",
     "state_effect_null",
@@ -94,6 +111,7 @@ __all__ = [
     "stateless_models",
     "structure_stage",
     "summarize_counts",
+    "sweep_cells",
     "torch_threads",
     "training_data",
     "understanding_stage",

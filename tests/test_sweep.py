@@ -37,15 +37,21 @@ def swept(tmp_path_factory):
     argv = [sys.executable, "-m", "sb3_hiddenparam", *_sweep_command(out)]
     argv += ["--backend", "processes", "--max-workers", "1", "--no-progress"]
     killed = subprocess.Popen(argv, start_new_session=True, stdout=subprocess.DEVNULL)
-    first = out / ENVS[0] / "seed0" / "config.json"
+
+    def finished(folder: Path) -> bool:  # its report written and its checkpoints removed
+        return (folder / "config.json").is_file() and not (folder / "checkpoints").exists()
+
+    first = out / ENVS[0] / "seed0"
     deadline = time.monotonic() + 240
-    while not first.is_file() and killed.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.2)
+    while not finished(first) and killed.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.1)
     os.killpg(killed.pid, signal.SIGKILL)  # the runner and its worker, mid-sweep
     killed.wait()
-    assert first.is_file(), "the first cell did not finish before the kill"
+    assert finished(first), "the first cell did not finish before the kill"
     finished_before = {
-        path.parent: path.stat().st_mtime_ns for path in out.glob("*/seed*/config.json")
+        path.parent: path.stat().st_mtime_ns
+        for path in out.glob("*/seed*/config.json")
+        if finished(path.parent)
     }
     printed = io.StringIO()
     with contextlib.redirect_stdout(printed):

@@ -35,6 +35,7 @@ import torch as th
 
 import gym_hp_envs  # noqa: F401  (registers HP-MountainCar-v0)
 from sb3_hiddenparam.io import atomic_write_text
+from sb3_hiddenparam.models.concurrency import fit_with_options
 from sb3_hiddenparam.pipeline import default_config, run_pipeline, stages
 from sb3_hiddenparam.pipeline import run as run_module
 
@@ -60,15 +61,10 @@ def one_after_the_other(
 ) -> list[Any]:
     """The reference's fits: each model after the other, with torch's default threads (and
     what comes after one, the embedder after the time-invariant model, right after it)."""
-    seconds = []
-    for model, options in zip(models, fit_kwargs or [{} for _ in models], strict=True):
-        options = dict(options)
-        then = options.pop("then", None)
-        start = time.perf_counter()
-        model.fit(options.pop("data", data), **options)
-        seconds.append(time.perf_counter() - start)
-        if then is not None:
-            then(model)
+    seconds = [
+        fit_with_options(model, data, dict(options))[1]
+        for model, options in zip(models, fit_kwargs or [{} for _ in models], strict=True)
+    ]
     if durations is not None:
         durations[:] = seconds
     return list(models)

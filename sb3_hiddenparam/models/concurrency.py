@@ -70,15 +70,24 @@ def fit_concurrently(
     workers = check_int(max_workers, "max_workers", low=1) if max_workers else th.get_num_threads()
     with torch_threads(1), ThreadPoolExecutor(max_workers=min(len(models), workers)) as pool:
         jobs = zip(models, kwargs, strict=True)
-        timed = list(pool.map(lambda job: _fit(job[0], data, dict(job[1])), jobs))
+        timed = list(pool.map(lambda job: fit_with_options(job[0], data, dict(job[1])), jobs))
     if durations is not None:
         durations[:] = [seconds for _, seconds in timed]
     return [model for model, _ in timed]
 
 
-def _fit(
+def fit_with_options(
     model: FittedModel, data: TrajectoryDataset, options: dict[str, Any]
 ) -> tuple[FittedModel, float]:
+    """
+    One model's fit as :func:`fit_concurrently` runs it, in this thread.
+
+    :param model: the unfitted model
+    :param data: training trajectories (unless ``options`` has ``"data"``)
+    :param options: its ``fit_kwargs`` entry (consumed: ``"data"`` and ``"then"`` as in
+        :func:`fit_concurrently`, the rest passed to ``fit``)
+    :return: the fitted model and its fit time in seconds (without ``"then"``)
+    """
     then = options.pop("then", None)
     start = time.perf_counter()
     fitted = model.fit(options.pop("data", data), **options)  # type: ignore[attr-defined]

@@ -514,7 +514,7 @@ def _sweep(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             _check_env_id(parser, configuration["env"])
         cells = sweep_cells(configurations, args.seeds, args.out, quick=args.quick, auto=args.auto)
         for cell in cells[: len(configurations)]:  # a bad setting stops here, not in every cell
-            cell.config().validate()
+            cell.config()
     except (argparse.ArgumentTypeError, ValueError, TypeError) as error:
         parser.error(str(error))
     result = run_sweep(

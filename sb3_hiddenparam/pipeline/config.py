@@ -220,6 +220,22 @@ class PipelineConfig:
             return NotImplemented
         return self.to_dict() == other.to_dict()
 
+    def differences(self, other: PipelineConfig, *, now: str = "now") -> list[str]:
+        """
+        The settings in which ``other`` differs from these, as :meth:`to_dict` gives them, each
+        as ``"key=<this value> there, <other's value> <now>"`` (for error messages).
+
+        :param other: the settings to compare
+        :param now: the word for ``other``'s side
+        :return: one entry per differing setting, in field order
+        """
+        before, current = self.to_dict(), other.to_dict()
+        return [
+            f"{key}={before.get(key)!r} there, {value!r} {now}"
+            for key, value in current.items()
+            if before.get(key) != value
+        ]
+
     def world_model_kwargs(self) -> dict[str, Any]:
         """Keyword arguments of both world models (``RecurrentWorldModel``) for these settings."""
         return {

@@ -246,12 +246,7 @@ class RunFolder:
                 f"cannot resume: {self.pending_config} is unreadable ({error}); run without "
                 "--resume to start over"
             ) from error
-        before, current = saved.to_dict(), config.to_dict()
-        differ = [
-            f"{key}={before.get(key)!r} there, {current.get(key)!r} now"
-            for key in current
-            if before.get(key) != current.get(key)
-        ]
+        differ = saved.differences(config)
         if differ:
             raise ValueError(
                 f"cannot resume the run in {self.out}: it has other settings "

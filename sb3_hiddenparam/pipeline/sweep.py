@@ -5,6 +5,7 @@ its figure."""
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import re
@@ -203,12 +204,10 @@ class SweepCell:
         if not (folder / "config.json").is_file() or (folder / CHECKPOINT_DIR).exists():
             return False
         saved = PipelineConfig.from_dict(json.loads((folder / "config.json").read_text())["config"])
-        before, wanted = saved.to_dict(), self.config().to_dict()
-        if wanted["probe"] == "auto":  # a run records the probe "auto" stood for
-            wanted["probe"] = before["probe"]
-        differ = [
-            f"{k}={before[k]!r} there, {v!r} here" for k, v in wanted.items() if before[k] != v
-        ]
+        wanted = self.config()
+        if wanted.probe == "auto":  # a run records the probe "auto" stood for
+            wanted = dataclasses.replace(wanted, probe=saved.probe)
+        differ = saved.differences(wanted, now="here")
         if differ:
             raise ValueError(
                 f"{folder} holds a finished run with other settings ({'; '.join(differ)}): "
@@ -325,8 +324,9 @@ def run_sweep(
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    kept = [cell for cell in cells if cell.finished()]
-    todo = [] if summarize_only else [cell for cell in cells if not cell.finished()]
+    done = [cell.finished() for cell in cells]
+    kept = [cell for cell, finished in zip(cells, done, strict=True) if finished]
+    todo = [] if summarize_only else [c for c, f in zip(cells, done, strict=True) if not f]
     if kept:
         log(f"{len(kept)} of {len(cells)} cells finished before: kept")
     outcomes = {
@@ -345,9 +345,9 @@ def run_sweep(
         )
     }
     rows = []
-    for cell in cells:
+    for cell, finished in zip(cells, done, strict=True):
         outcome = outcomes.get(cell.key)
-        status = "kept" if cell in kept else "not run" if outcome is None else outcome.status
+        status = "kept" if finished else "not run" if outcome is None else outcome.status
         rows.append(
             {
                 "configuration": cell.configuration,

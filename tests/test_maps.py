@@ -84,6 +84,17 @@ def test_frames_are_tidy():
     }
 
 
+def test_panels_drawn_in_threads_are_the_serial_ones():
+    values = discrete_values()
+    features = {"a": clustered(values), "b": noise()}
+    serial = feature_maps(features, values, kind="classification", steps=STEPS)
+    threaded = feature_maps(features, values, kind="classification", steps=STEPS, n_jobs=3)
+    for one, other in zip(serial, threaded, strict=True):
+        pd.testing.assert_frame_equal(one, other)
+    with pytest.raises(ValueError, match="n_jobs must be"):
+        feature_maps(features, values, kind="classification", steps=STEPS, n_jobs=0)
+
+
 def test_separated_clusters_against_shuffled_labels():
     values = discrete_values(60)  # 20 a cluster: t-SNE keeps clusters above its perplexity whole
     features = {"clusters": clustered(values)}

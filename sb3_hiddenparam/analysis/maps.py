@@ -48,6 +48,7 @@ import math
 import os
 import warnings
 from collections.abc import Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -96,6 +97,7 @@ def feature_maps(
     perplexity: float = 30.0,
     umap_neighbors: int = 15,
     method_kwargs: Mapping[str, Any] | None = None,
+    n_jobs: int = 1,
 ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """
     2-D maps of every feature set at every step in ``steps``, and their scores.
@@ -121,6 +123,8 @@ def feature_maps(
     :param umap_neighbors: ``n_neighbors`` of UMAP, clipped to at most N - 1
     :param method_kwargs: further keyword arguments of ``TSNE`` or ``umap.UMAP`` (they
         override the defaults above, e.g. ``{"init": "random"}``)
+    :param n_jobs: t-SNE panels drawn at once, in threads (each panel is seeded, so the maps
+        are the same for any value); UMAP's panels are drawn one after the other
     :return: ``(coords, scores)``: ``coords`` has one row per (features, step, trajectory),
         columns ``features``, ``step``, ``trajectory``, ``x``, ``y``, ``value``; ``scores``
         one row per (features, step, space, score_name), columns ``features``, ``step``,
@@ -142,38 +146,41 @@ def feature_maps(
     metrics = {name: (metrics or KNN_METRICS).get(name, "euclidean") for name in arrays}
     options = dict(method_kwargs or {})
     k = min(n_neighbors, math.ceil(n / 2) - 1)
-    coord_rows, score_rows = [], []
-    for name, array in arrays.items():
-        for step in steps:
-            x = _standardized(array[:, step].astype(np.float64), standardize)
-            if method == "tsne":
-                mapped = _tsne(x, metrics[name], seed, perplexity, options)
-            else:
-                mapped = _umap(x, metrics[name], seed, umap_neighbors, options)
-            coord_rows.append(
-                pd.DataFrame(
-                    {
-                        "features": name,
-                        "step": step,
-                        "trajectory": np.arange(n),
-                        "x": mapped[:, 0],
-                        "y": mapped[:, 1],
-                        "value": values,
-                    }
-                )
-            )
-            panel = {"features": name, "step": step, "method": method}
-            for space, points, metric in (("map", mapped, "euclidean"), ("features", x, None)):
-                for score_name, score in _value_scores(
-                    points, values, task, k, metric or metrics[name]
-                ):
-                    score_rows.append(
-                        {**panel, "space": space, "score_name": score_name, "score": score}
-                    )
-            trust = trustworthiness(x, mapped, n_neighbors=k, metric=metrics[name])
-            score_rows.append(
-                {**panel, "space": "map", "score_name": "trustworthiness", "score": float(trust)}
-            )
+    n_jobs = check_int(n_jobs, "n_jobs", low=1) if method == "tsne" else 1
+
+    def panel(name: str, step: int) -> tuple[pd.DataFrame, list[dict[str, Any]]]:
+        x = _standardized(arrays[name][:, step].astype(np.float64), standardize)
+        if method == "tsne":
+            mapped = _tsne(x, metrics[name], seed, perplexity, options)
+        else:
+            mapped = _umap(x, metrics[name], seed, umap_neighbors, options)
+        coords = pd.DataFrame(
+            {
+                "features": name,
+                "step": step,
+                "trajectory": np.arange(n),
+                "x": mapped[:, 0],
+                "y": mapped[:, 1],
+                "value": values,
+            }
+        )
+        about = {"features": name, "step": step, "method": method}
+        rows = [
+            {**about, "space": space, "score_name": score_name, "score": score}
+            for space, points, metric in (("map", mapped, "euclidean"), ("features", x, None))
+            for score_name, score in _value_scores(points, values, task, k, metric or metrics[name])
+        ]
+        trust = trustworthiness(x, mapped, n_neighbors=k, metric=metrics[name])
+        rows.append(
+            {**about, "space": "map", "score_name": "trustworthiness", "score": float(trust)}
+        )
+        return coords, rows
+
+    panels = [(name, step) for name in arrays for step in steps]
+    with ThreadPoolExecutor(max_workers=n_jobs) as pool:
+        drawn = list(pool.map(lambda p: panel(*p), panels))
+    coord_rows = [coords for coords, _ in drawn]
+    score_rows = [row for _, rows in drawn for row in rows]
     coords = pd.concat(coord_rows, ignore_index=True)
     return coords, pd.DataFrame(score_rows, columns=list(SCORE_COLUMNS))
 

@@ -5,6 +5,7 @@ the analysis and writes its files into the run folder; the report module writes 
 
 from __future__ import annotations
 
+import contextvars
 import functools
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -13,6 +14,7 @@ from typing import Any, TypeVar
 
 import gymnasium as gym
 import pandas as pd
+import torch as th
 from threadpoolctl import threadpool_limits
 
 from sb3_hiddenparam.analysis.count import count_for_models
@@ -55,6 +57,9 @@ STATE_EFFECT_LABELS = {"time_invariant": "Time-Invariant (GRU)", "baseline": "Ba
 #: stage: their problems are small, and a library that starts a thread per core stalls when
 #: the cores are busy (t-SNE took minutes instead of seconds beside another run).
 LIBRARY_THREADS = 1
+#: The CPUs a bounded stage may use (torch's thread count when it started): the t-SNE panels
+#: of the maps are drawn that many at once, in threads of one BLAS thread each.
+STAGE_CPUS: contextvars.ContextVar[int] = contextvars.ContextVar("STAGE_CPUS", default=1)
 
 Stage = TypeVar("Stage", bound=Callable[..., Any])
 
@@ -66,8 +71,12 @@ def bounded_threads(stage: Stage) -> Stage:
 
     @functools.wraps(stage)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
-        with threadpool_limits(limits=LIBRARY_THREADS):
-            return stage(*args, **kwargs)
+        token = STAGE_CPUS.set(th.get_num_threads())  # the budget, before it is bounded
+        try:
+            with threadpool_limits(limits=LIBRARY_THREADS):
+                return stage(*args, **kwargs)
+        finally:
+            STAGE_CPUS.reset(token)
 
     return wrapper  # type: ignore[return-value]
 
@@ -412,7 +421,12 @@ def understanding_stage(
     data = datasets.map_data(config) if parameters else test
     for name in parameters:
         coords, scores = maps_for_models(
-            data, models, seed=config.seed, method=config.map_method, parameter=name
+            data,
+            models,
+            seed=config.seed,
+            method=config.map_method,
+            parameter=name,
+            n_jobs=STAGE_CPUS.get(),
         )
         figure = "maps.png" if len(parameters) == 1 else f"maps_{name}.png"
         plot_feature_maps(coords, scores, folder.file(figure), title=f"{config.env_id}: {name}")

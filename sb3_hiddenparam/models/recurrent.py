@@ -89,6 +89,11 @@ class RecurrentWorldModel(TransitionModel, OnlineMemoryMixin):
     :param max_grad_norm: gradient clipping
     :param device: ``"auto"``, ``"cpu"``, ``"cuda"`` or a ``torch.device``, resolved by SB3's
         ``get_device`` (the attribute holds the resolved ``torch.device``)
+    :param precision: the arithmetic of the training passes: ``"float32"``, ``"bfloat16"``
+        (mixed precision: the forward passes under ``torch.autocast``, the weights, the
+        gradients' steps and the validation losses in float32) or ``"auto"`` (bfloat16 on a CPU
+        that computes it natively, with AVX512-BF16 or AMX; else float32, on CUDA too).
+        Prediction and the memories are always float32
     :param seed: seed of the initial weights, the batches and the permutations
     :param progress_bar: show a tqdm bar during ``fit``
     """
@@ -127,6 +132,7 @@ class RecurrentWorldModel(TransitionModel, OnlineMemoryMixin):
         validation_fraction: float = 0.1,
         max_grad_norm: float = 10.0,
         device: th.device | str = "auto",
+        precision: str = "float32",
         seed: int = 0,
         progress_bar: bool = True,
     ) -> None:
@@ -339,7 +345,8 @@ class RecurrentWorldModel(TransitionModel, OnlineMemoryMixin):
         for step in range(steps_per_epoch):
             rows = order[step * self.batch_size : (step + 1) * self.batch_size]
             batch = {key: value[rows] for key, value in tensors.items()}
-            loss, loss_perm = self._losses(batch, state.generator)
+            with self._training_precision():
+                loss, loss_perm = self._losses(batch, state.generator)
             if loss is None or loss_perm is None:
                 total = loss_perm if loss is None else loss
             else:  # the paper's sum for weight 1 (multiplying by 1.0 is exact)

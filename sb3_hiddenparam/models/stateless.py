@@ -51,6 +51,7 @@ class MLPWorldModel(TransitionModel):
     :param validation_fraction: share of trajectories held out for the validation loss
     :param max_grad_norm: gradient clipping
     :param device: ``"auto"``, ``"cpu"``, ``"cuda"`` or a ``torch.device``
+    :param precision: ``"float32"``, ``"bfloat16"`` (mixed precision in training) or ``"auto"``
     :param seed: seed of the initial weights and the batches
     :param split_seed: seed of the validation split (default: ``seed``); a stateful model
         splits with its ``seed``, so :meth:`matching` passes it, and models of other seeds
@@ -91,7 +92,8 @@ class MLPWorldModel(TransitionModel):
     def matching(cls, world_model: RecurrentWorldModel, **overrides: Any) -> MLPWorldModel:
         """
         An unfitted stateless model with a stateful world model's spaces, decoder and training
-        budget (learning rate, batch size, epochs, validation share, clipping, seed, device).
+        budget (learning rate, batch size, epochs, validation share, clipping, seed, device,
+        precision).
 
         :param world_model: a fitted :class:`~sb3_hiddenparam.models.RecurrentWorldModel` (or
             :class:`~sb3_hiddenparam.models.TimeInvariantWorldModel`)
@@ -151,7 +153,8 @@ class MLPWorldModel(TransitionModel):
             total = th.zeros((), dtype=th.float64, device=self.device)  # no host sync per step
             for step in range(steps_per_epoch):
                 rows = order[step * self.batch_size : (step + 1) * self.batch_size]
-                loss = self._loss({key: value[rows] for key, value in tensors.items()})
+                with self._training_precision():
+                    loss = self._loss({key: value[rows] for key, value in tensors.items()})
                 optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 th.nn.utils.clip_grad_norm_(self.network.parameters(), self.max_grad_norm)
@@ -210,6 +213,7 @@ SHARED_SETTINGS = (
     "validation_fraction",
     "max_grad_norm",
     "device",
+    "precision",
     "seed",
     "progress_bar",
 )

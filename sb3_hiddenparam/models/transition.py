@@ -3,6 +3,7 @@ share (spaces, normalisation, training settings, archives)."""
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Mapping
 from typing import Any, cast
 
@@ -25,6 +26,7 @@ from sb3_hiddenparam.common import (
 from sb3_hiddenparam.data.dataset import TrajectoryDataset
 from sb3_hiddenparam.data.sources import as_trajectory_dataset
 from sb3_hiddenparam.models.base import BaseEstimator, check_device
+from sb3_hiddenparam.models.precision import check_precision, training_autocast
 
 #: The world models' normalisation statistics (fitted attributes).
 NORMALISATION = ("obs_mean_", "obs_std_", "delta_mean_", "delta_std_")
@@ -180,6 +182,7 @@ class TransitionModel(BaseEstimator):
             arguments["max_grad_norm"], "max_grad_norm", low=0.0, low_open=True
         )
         self.device = check_device(arguments["device"])
+        self.precision = check_precision(arguments["precision"])
         self.seed = check_int(arguments["seed"], "seed", low=0)
         self.progress_bar = check_bool(arguments["progress_bar"], "progress_bar")
         self.obs_mean_ = None
@@ -191,6 +194,10 @@ class TransitionModel(BaseEstimator):
         #: and its ``digest`` (:meth:`TrajectoryDataset.digest`)
         self.data_metadata_ = None
         self._progress_position: int | None = None  # tqdm row when fitted beside other models
+
+    def _training_precision(self) -> contextlib.AbstractContextManager:
+        """The context of a training forward pass (bfloat16 autocast, or nothing)."""
+        return training_autocast(self.precision, self.device)
 
     def _build_when_ready(self) -> None:
         """Build the network now if both spaces are known (else ``fit`` builds it)."""

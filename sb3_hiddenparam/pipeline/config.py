@@ -12,6 +12,7 @@ from sb3_hiddenparam.analysis.probes import PROBE_CHOICES
 from sb3_hiddenparam.common import check_bool, check_choice, check_float, check_int, check_sizes
 from sb3_hiddenparam.data.collect import DEFAULT_HOLD_PROBABILITY, DEFAULT_POLICY
 from sb3_hiddenparam.data.policies import ALGORITHMS
+from sb3_hiddenparam.models.precision import PRECISIONS
 
 
 @dataclass
@@ -84,6 +85,10 @@ class PipelineConfig:
         default: CUDA when present, else the CPU), ``"cpu"``, ``"cuda"`` or ``"cuda:N"``
         (a CUDA device that is not there is an error when the run starts, not a silent
         fall-back); the fitted models are read back on any machine
+    :param precision: the arithmetic the world models train in (their ``precision``):
+        ``"float32"``, ``"bfloat16"`` (mixed precision) or ``"auto"`` (bfloat16 on a CPU
+        that computes it natively, else float32); ``config.json`` records what it resolved
+        to. Runs saved before this setting trained in float32 and read back so
     """
 
     env_id: str
@@ -119,6 +124,7 @@ class PipelineConfig:
     quick: bool = False
     data: str | None = None
     device: str = "auto"
+    precision: str = "float32"
 
     def __post_init__(self) -> None:
         self.validate()
@@ -174,6 +180,7 @@ class PipelineConfig:
             raise ValueError(
                 f"{name('device')} must be 'auto', 'cpu', 'cuda' or 'cuda:N', got {self.device!r}"
             )
+        check_choice(self.precision, name("precision"), PRECISIONS)
         if self.n_labelled < self.n_neighbors:
             raise ValueError(
                 f"{name('n_labelled')} must be >= n_neighbors ({self.n_neighbors}) for the kNN "
@@ -203,6 +210,19 @@ class PipelineConfig:
         if "env_id" not in values:
             raise ValueError("PipelineConfig settings need an env_id")
         return cls(**values)
+
+    @classmethod
+    def from_saved(cls, data: Mapping[str, Any]) -> PipelineConfig:
+        """
+        The settings a run saved (``config.json``'s ``"config"``): a setting added since reads
+        as what runs had before it (:data:`SAVED_DEFAULTS`), not as today's default.
+
+        :param data: field name -> value
+        :return: the checked config
+        """
+        if not isinstance(data, Mapping):
+            return cls.from_dict(data)  # its error
+        return cls.from_dict({**SAVED_DEFAULTS, **data})
 
     def to_dict(self) -> dict[str, Any]:
         """The settings as JSON-serialisable data, as JSON reads them back: the tuples in
@@ -247,6 +267,7 @@ class PipelineConfig:
             "learning_rate": self.learning_rate,
             "seed": self.seed,
             "device": self.device,
+            "precision": self.precision,
         }
 
     def embedder_kwargs(self) -> dict[str, Any]:
@@ -274,9 +295,9 @@ class PipelineConfig:
 #: The choices of :attr:`PipelineConfig.state_effect_model`.
 STATE_EFFECT_MODELS = ("time_invariant", "baseline")
 
-#: Integer fields of :class:`PipelineConfig` and their smallest allowed values.
 #: The devices a run may name (resolved by :func:`~sb3_hiddenparam.models.check_device`).
 _DEVICE = re.compile(r"auto|cpu|cuda(:\d+)?")
+#: Integer fields of :class:`PipelineConfig` and their smallest allowed values.
 _INT_FIELDS = {
     "n_train": 1,
     "horizon": 1,
@@ -296,6 +317,8 @@ _INT_FIELDS = {
     "n_map_trajectories": 30,
     "seed": 0,
 }
+#: What runs saved before a setting existed had: ``PipelineConfig.from_saved`` reads these.
+SAVED_DEFAULTS: dict[str, Any] = {"precision": "float32"}
 #: Old field name -> new one (read by :meth:`PipelineConfig.from_dict`).
 RENAMED_FIELDS = {"n_pairs": "n_state_action_pairs"}
 

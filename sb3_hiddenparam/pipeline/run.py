@@ -21,6 +21,7 @@ from sb3_hiddenparam.models.base import check_device
 from sb3_hiddenparam.models.concurrency import fit_concurrently
 from sb3_hiddenparam.models.embedding import LatentBisimEmbedder
 from sb3_hiddenparam.models.features import FeatureModels
+from sb3_hiddenparam.models.precision import resolve_precision
 from sb3_hiddenparam.models.recurrent import RecurrentWorldModel, TimeInvariantWorldModel
 from sb3_hiddenparam.models.stateless import MLPWorldModel
 from sb3_hiddenparam.pipeline import datasets
@@ -160,6 +161,7 @@ def run_pipeline(
         for label, model in (("Baseline", baseline), ("Time-Invariant", time_invariant))
     }
     meta["fit_timings_s"] = run.fit_timings
+    meta["precision"] = resolve_precision(config.precision, time_invariant.device)
     meta["structure_timings_s"] = structure.timings
     if understanding is not None:
         meta["explain_timings_s"] = understanding.timings

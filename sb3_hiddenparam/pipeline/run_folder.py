@@ -147,7 +147,7 @@ class RunFolder:
         meta = json.loads(path.read_text())
         if not isinstance(meta, dict) or "config" not in meta:
             raise ValueError(f"{path} is not the config.json of a finished run (no 'config')")
-        return meta, PipelineConfig.from_dict(meta["config"])
+        return meta, PipelineConfig.from_saved(meta["config"])
 
     # ------------------------------------------------------------------ models
     def model_file(self, name: str) -> Path:
@@ -240,7 +240,7 @@ class RunFolder:
             self.remove()
             return False
         try:
-            saved = PipelineConfig.from_dict(json.loads(self.pending_config.read_text()))
+            saved = PipelineConfig.from_saved(json.loads(self.pending_config.read_text()))
         except (ValueError, TypeError) as error:
             raise ValueError(
                 f"cannot resume: {self.pending_config} is unreadable ({error}); run without "

@@ -203,7 +203,9 @@ class SweepCell:
         folder = Path(self.folder)
         if not (folder / "config.json").is_file() or (folder / CHECKPOINT_DIR).exists():
             return False
-        saved = PipelineConfig.from_dict(json.loads((folder / "config.json").read_text())["config"])
+        saved = PipelineConfig.from_saved(
+            json.loads((folder / "config.json").read_text())["config"]
+        )
         wanted = self.config()
         if wanted.probe == "auto":  # a run records the probe "auto" stood for
             wanted = dataclasses.replace(wanted, probe=saved.probe)

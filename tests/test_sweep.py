@@ -102,6 +102,31 @@ def test_the_pooled_table_has_every_env_and_feature_set_over_three_seeds(swept):
     assert pd.read_csv(out / "pooled.csv").equals(pooled)
 
 
+def test_the_pooled_state_effects_are_the_geometric_mean_over_seeds(swept, tmp_path):
+    out = swept[0]
+    pooled = pd.read_csv(out / "pooled_state_effects.csv", dtype={"group": str})
+    assert set(pooled["configuration"]) == set(ENVS)
+    assert (pooled["n_seeds"] == len(SEEDS)).all()
+    assert (pooled["ratio_min"] <= pooled["ratio"]).all()
+    assert (pooled["ratio"] <= pooled["ratio_max"]).all()
+    ratios = [
+        pd.read_csv(
+            out / ENVS[0] / f"seed{seed}" / "state_effects.csv", dtype={"group": str}
+        ).set_index(["variable", "group"])["ratio"]
+        for seed in SEEDS
+    ]
+    first = pooled[pooled["configuration"] == ENVS[0]].iloc[0]
+    key = (first["variable"], first["group"])
+    expected = np.exp(np.mean([np.log(r.loc[key]) for r in ratios]))
+    assert first["ratio"] == pytest.approx(expected)
+    written = tmp_path / "effects.csv"
+    with contextlib.redirect_stdout(io.StringIO()):
+        argv = [*_sweep_command(out), "--summarize-only", "--no-progress"]
+        assert main([*argv, "--pooled-state-effects-csv", str(written)]) == 0
+    overall = pooled[pooled["group"] == "all"].drop(columns="group").reset_index(drop=True)
+    assert pd.read_csv(written).equals(overall.round(3))
+
+
 def test_grid_configurations_name_each_combination():
     configurations = grid_configurations(
         ["HP-MountainCar-v0"],

@@ -189,6 +189,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="also write the pooled table there, rounded to 3 decimals (e.g. a docs Results table)",
     )
+    sweep.add_argument(
+        "--pooled-state-effects-csv",
+        metavar="FILE",
+        default=None,
+        help="also write the pooled state effects over all held-out trajectories (group "
+        "'all'; pooled_state_effects.csv has every group) there, rounded to 3 decimals",
+    )
     _add_no_progress(sweep)
     return parser
 
@@ -532,10 +539,13 @@ def _sweep(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     if len(result.pooled):
         shown = result.pooled.drop(columns=["env", "step"]).round(3)
         print(shown.to_string(index=False))
-    if args.pooled_csv:
-        from sb3_hiddenparam.io import atomic_write_text
+    from sb3_hiddenparam.io import atomic_write_text
 
-        atomic_write_text(args.pooled_csv, result.pooled.round(3).to_csv(index=False))
+    effects = result.state_effects
+    overall = effects[effects["group"] == "all"].drop(columns="group")
+    for path, table in ((args.pooled_csv, result.pooled), (args.pooled_state_effects_csv, overall)):
+        if path:
+            atomic_write_text(path, table.round(3).to_csv(index=False))
     print(f"\nPooled table written to {Path(args.out) / 'pooled.csv'}")
     return 1 if (result.cells["status"] == "failed").any() else 0
 

@@ -29,7 +29,18 @@ from sb3_hiddenparam.type_aliases import PathLike
 #: description (for the reader; not used).
 CONFIGURATION_KEYS = ("env", "env_kwargs", "settings", "description")
 #: The files a sweep writes into its folder, beside one folder per configuration.
-SWEEP_FILES = ("sweep.json", "cells.csv", "pooled.csv", "pooled.png")
+SWEEP_FILES = ("sweep.json", "cells.csv", "pooled.csv", "pooled.png", "pooled_state_effects.csv")
+#: The columns of the pooled state effects (:func:`pool_state_effects`).
+STATE_EFFECT_COLUMNS = (
+    "configuration",
+    "env",
+    "variable",
+    "group",
+    "ratio",
+    "ratio_min",
+    "ratio_max",
+    "n_seeds",
+)
 #: The columns of the pooled table (:func:`pool_sweep`).
 POOLED_COLUMNS = (
     "configuration",
@@ -288,11 +299,13 @@ class SweepResult:
         ``folder`` (``cells.csv``)
     :param pooled: :func:`pool_sweep` (``pooled.csv``)
     :param figure: the pooled figure (``None`` when nothing is pooled)
+    :param state_effects: :func:`pool_state_effects` (``pooled_state_effects.csv``)
     """
 
     cells: pd.DataFrame
     pooled: pd.DataFrame
     figure: Path | None
+    state_effects: pd.DataFrame
 
 
 def run_sweep(
@@ -309,9 +322,9 @@ def run_sweep(
 ) -> SweepResult:
     """
     Run the unfinished cells (:func:`~.executor.run_cells`: Ray tasks by default, local
-    processes without Ray), keep the finished ones, then write ``cells.csv``, ``pooled.csv``
-    and ``pooled.png`` into ``out``. An interrupted cell continues from its checkpoints; a
-    failing cell is reported and does not stop the others.
+    processes without Ray), keep the finished ones, then write ``cells.csv``, ``pooled.csv``,
+    ``pooled.png`` and ``pooled_state_effects.csv`` into ``out``. An interrupted cell
+    continues from its checkpoints; a failing cell is reported and does not stop the others.
 
     :param cells: from :func:`sweep_cells`
     :param out: the sweep's folder
@@ -366,7 +379,9 @@ def run_sweep(
     pooled = pool_sweep(cells)
     atomic_write_text(out / "pooled.csv", pooled.to_csv(index=False))
     figure = plot_pooled(pooled, out / "pooled.png") if len(pooled) else None
-    return SweepResult(table, pooled, figure)
+    effects = pool_state_effects(cells)
+    atomic_write_text(out / "pooled_state_effects.csv", effects.to_csv(index=False))
+    return SweepResult(table, pooled, figure, effects)
 
 
 def pool_sweep(cells: Sequence[SweepCell], *, reps: int = 2000, seed: int = 0) -> pd.DataFrame:
@@ -424,6 +439,36 @@ def pool_sweep(cells: Sequence[SweepCell], *, reps: int = 2000, seed: int = 0) -
             }
         )
     return pd.DataFrame(rows, columns=list(POOLED_COLUMNS))
+
+
+def pool_state_effects(cells: Sequence[SweepCell]) -> pd.DataFrame:
+    """
+    The state effects of the finished cells (each run's ``state_effects.csv``: the stateless
+    model's error over the stateful one's, per variable and group), pooled over training seeds
+    per configuration: the geometric mean of the seeds' ratios, as the report pools its
+    stateless seeds, and their lowest and highest.
+
+    :param cells: the sweep's cells (unfinished ones, runs without the understanding stage and
+        variables without a ratio are left out)
+    :return: :data:`STATE_EFFECT_COLUMNS`
+    """
+    frames = []
+    for cell in cells:
+        path = Path(cell.folder) / "state_effects.csv"
+        if cell.finished() and path.is_file():
+            table = pd.read_csv(path, dtype={"group": str}).dropna(subset=["ratio"])
+            frames.append(table.assign(configuration=cell.configuration, env=cell.env))
+    if not frames:
+        return pd.DataFrame(columns=list(STATE_EFFECT_COLUMNS))
+    effects = pd.concat(frames, ignore_index=True)
+    keys = ["configuration", "env", "variable", "group"]
+    pooled = effects.groupby(keys, sort=False)["ratio"].agg(
+        ratio=lambda r: float(np.exp(np.log(r).mean())),
+        ratio_min="min",
+        ratio_max="max",
+        n_seeds="count",
+    )
+    return pooled.reset_index()[list(STATE_EFFECT_COLUMNS)]
 
 
 def plot_pooled(pooled: pd.DataFrame, path: PathLike) -> Path:

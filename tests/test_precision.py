@@ -2,6 +2,10 @@
 passes only (weights, predictions and validation losses stay float32), ``"auto"`` resolving by
 the hardware, checked settings, archives and the pipeline's record of it."""
 
+import ast
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 import torch as th
@@ -73,6 +77,38 @@ def test_bfloat16_training_keeps_float32_weights_and_outputs_and_is_deterministi
     loaded = TimeInvariantWorldModel.load(tmp_path / "wm")
     assert loaded.precision == "bfloat16"
     np.testing.assert_array_equal(loaded.memory(hp_data), memory)
+
+
+#: Fits two bfloat16 models side by side three times, then one alone, and prints the last
+#: validation loss of each (in a fresh interpreter: the race below showed there, not in pytest's
+#: process).
+SIDE_BY_SIDE = """
+import gym_hp_envs
+from sb3_hiddenparam import TimeInvariantWorldModel, collect_trajectories
+from sb3_hiddenparam.models.concurrency import fit_concurrently, torch_threads
+data = collect_trajectories("HP-MountainCar-v0", 200, 20, seed=0, progress_bar=False)
+settings = dict(hidden_size=16, decoder_sizes=(32,), n_epochs=2, batch_size=32, progress_bar=False,
+                precision="bfloat16")
+fitted = []
+for _ in range(3):
+    pair = [TimeInvariantWorldModel(**settings) for _ in range(2)]
+    with torch_threads(2):
+        fit_concurrently(pair, data)
+    fitted += pair
+with torch_threads(1):
+    fitted.append(TimeInvariantWorldModel(**settings).fit(data))
+print([float(m.history_["val_loss"].iloc[-1]).hex() for m in fitted])
+"""
+
+
+def test_bfloat16_fits_side_by_side_are_the_fit_alone():
+    """Two bfloat16 fits in threads at once give the fit alone, bit for bit (with autocast's
+    cast cache on they did not)."""
+    done = subprocess.run(
+        [sys.executable, "-c", SIDE_BY_SIDE], capture_output=True, text=True, check=True
+    )
+    losses = ast.literal_eval(done.stdout.strip().splitlines()[-1])
+    assert len(losses) == 7 and len(set(losses)) == 1, losses
 
 
 def test_the_stateless_model_matches_the_world_models_precision(hp_data):

@@ -67,5 +67,7 @@ def training_autocast(precision: str, device: th.device) -> contextlib.AbstractC
     :return: the context manager
     """
     if resolve_precision(precision, device) == "bfloat16":
-        return th.autocast(device_type=device.type, dtype=th.bfloat16)
+        # no cast cache: with it, fits side by side in threads (the pipeline's fit_concurrently)
+        # gave other results than each fit alone
+        return th.autocast(device_type=device.type, dtype=th.bfloat16, cache_enabled=False)
     return contextlib.nullcontext()

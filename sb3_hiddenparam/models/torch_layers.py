@@ -134,7 +134,10 @@ class WorldModelNetwork(nn.Module):
         :return: memories (B, T+1, hidden_size); index 0 is the zero initial memory
         """
         parts = [obs, act, delta] if self.memory_input == "transition" else [obs, act]
-        outputs, _ = self.gru(self.encoder(th.cat(parts, dim=-1)))
+        # always float32, also under a bfloat16 autocast (``precision``): oneDNN's bfloat16
+        # GRU gave results that depended on the fits running beside it in other threads
+        with th.autocast(device_type=obs.device.type, enabled=False):
+            outputs, _ = self.gru(self.encoder(th.cat(parts, dim=-1).float()))
         return th.cat([outputs.new_zeros(outputs.shape[0], 1, outputs.shape[2]), outputs], dim=1)
 
     def project_memory(self, memory: th.Tensor, units: slice = slice(None)) -> th.Tensor:

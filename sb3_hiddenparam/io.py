@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 from safetensors import SafetensorError, safe_open
-from safetensors.numpy import load_file, save_file
+from safetensors.numpy import load_file, save
 
 __all__ = [
     "ARCHIVE_VERSION",
@@ -153,7 +153,9 @@ def save_archive(
         "sha256": _digest(arrays, kind, metadata_json),
         "metadata": metadata_json,
     }
-    return _write_atomically(path, lambda tmp: save_file(arrays, tmp, metadata=header))
+    # serialised here and written by our atomic writer: safetensors' save_file writes through
+    # a temporary file of its own (.tmpXXXXXX), which a kill mid-write left behind
+    return atomic_write_bytes(path, save(arrays, metadata=header))
 
 
 def load_archive(

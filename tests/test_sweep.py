@@ -106,7 +106,9 @@ def test_the_pooled_state_effects_are_the_geometric_mean_over_seeds(swept, tmp_p
     out = swept[0]
     pooled = pd.read_csv(out / "pooled_state_effects.csv", dtype={"group": str})
     assert set(pooled["configuration"]) == set(ENVS)
-    assert (pooled["n_seeds"] == len(SEEDS)).all()
+    overall = pooled["group"] == "all"  # a group of values may be missing from a seed's run
+    assert (pooled.loc[overall, "n_seeds"] == len(SEEDS)).all()
+    assert pooled["n_seeds"].between(1, len(SEEDS)).all()
     assert (pooled["ratio_min"] <= pooled["ratio"]).all()
     assert (pooled["ratio"] <= pooled["ratio_max"]).all()
     ratios = [
@@ -115,7 +117,7 @@ def test_the_pooled_state_effects_are_the_geometric_mean_over_seeds(swept, tmp_p
         ).set_index(["variable", "group"])["ratio"]
         for seed in SEEDS
     ]
-    first = pooled[pooled["configuration"] == ENVS[0]].iloc[0]
+    first = pooled[(pooled["configuration"] == ENVS[0]) & overall].iloc[0]
     key = (first["variable"], first["group"])
     expected = np.exp(np.mean([np.log(r.loc[key]) for r in ratios]))
     assert first["ratio"] == pytest.approx(expected)

@@ -90,10 +90,10 @@ class RecurrentWorldModel(TransitionModel, OnlineMemoryMixin):
     :param device: ``"auto"``, ``"cpu"``, ``"cuda"`` or a ``torch.device``, resolved by SB3's
         ``get_device`` (the attribute holds the resolved ``torch.device``)
     :param precision: the arithmetic of the training passes: ``"float32"``, ``"bfloat16"``
-        (mixed precision: the forward passes under ``torch.autocast``, the weights, the
-        gradients' steps and the validation losses in float32) or ``"auto"`` (bfloat16 on a CPU
-        that computes it natively, with AVX512-BF16 or AMX; else float32, on CUDA too).
-        Prediction and the memories are always float32
+        (mixed precision: the decoder's training passes under ``torch.autocast``; the memory,
+        the weights, the gradients' steps and the validation losses in float32) or ``"auto"``
+        (bfloat16 on a CPU that computes it natively, with AVX512-BF16 or AMX; else float32,
+        on CUDA too). Prediction and the memories are always float32
     :param seed: seed of the initial weights, the batches and the permutations
     :param progress_bar: show a tqdm bar during ``fit``
     """

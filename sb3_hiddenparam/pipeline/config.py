@@ -338,11 +338,18 @@ ENV_PRESETS: dict[str, dict[str, Any]] = {
         "batch_size": 64,
         "decoder_sizes": (256, 256),
         "ordinary_loss_weight": 0.0,
+        # bfloat16 on a CPU that has it: the same estimates in far less time
+        "precision": "auto",
     },
 }
 #: The UAV's world models as they were measured for the hover task and the puck: 80 epochs of
-#: batches of 256 (the hover task's run gives the PPO study's models).
-_UAV_MEASURED = {**ENV_PRESETS["HP-UAV-v0"], "n_epochs": 80, "batch_size": 256}
+#: batches of 256 in float32 (the hover task's run gives the PPO study's models).
+_UAV_MEASURED = {
+    **ENV_PRESETS["HP-UAV-v0"],
+    "n_epochs": 80,
+    "batch_size": 256,
+    "precision": "float32",
+}
 #: The hover task flies the same vehicle: the same world-model settings.
 ENV_PRESETS["HP-UAVHover-v0"] = dict(_UAV_MEASURED)
 #: The puck's settings are the UAV's (a small decoder kept transient state in the memory).

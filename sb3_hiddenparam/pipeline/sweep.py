@@ -30,6 +30,8 @@ from sb3_hiddenparam.type_aliases import PathLike
 CONFIGURATION_KEYS = ("env", "env_kwargs", "settings", "description")
 #: The files a sweep writes into its folder, beside one folder per configuration.
 SWEEP_FILES = ("sweep.json", "cells.csv", "pooled.csv", "pooled.png", "pooled_state_effects.csv")
+#: Bootstrap resamples of the pooled table's intervals.
+BOOTSTRAP_REPS = 2000
 #: The columns of the pooled state effects (:func:`pool_state_effects`).
 STATE_EFFECT_COLUMNS = (
     "configuration",
@@ -376,15 +378,20 @@ def run_sweep(
         )
     table = pd.DataFrame(rows)
     atomic_write_text(out / "cells.csv", table.to_csv(index=False))
-    pooled = pool_sweep(cells)
+    # the cells kept or finished now: read once, not again by each pooled table
+    ready = [row["status"] in ("kept", "finished") for row in rows]
+    finished_cells = [cell for cell, ok in zip(cells, ready, strict=True) if ok]
+    pooled = _pool_sweep(finished_cells)
     atomic_write_text(out / "pooled.csv", pooled.to_csv(index=False))
     figure = plot_pooled(pooled, out / "pooled.png") if len(pooled) else None
-    effects = pool_state_effects(cells)
+    effects = _pool_state_effects(finished_cells)
     atomic_write_text(out / "pooled_state_effects.csv", effects.to_csv(index=False))
     return SweepResult(table, pooled, figure, effects)
 
 
-def pool_sweep(cells: Sequence[SweepCell], *, reps: int = 2000, seed: int = 0) -> pd.DataFrame:
+def pool_sweep(
+    cells: Sequence[SweepCell], *, reps: int = BOOTSTRAP_REPS, seed: int = 0
+) -> pd.DataFrame:
     """
     The last step's estimation of the finished cells, pooled over training seeds per
     configuration, parameter and feature set: the mean over seeds and evaluation sets, the
@@ -397,10 +404,17 @@ def pool_sweep(cells: Sequence[SweepCell], *, reps: int = 2000, seed: int = 0) -
     :param seed: seed of the resampling
     :return: :data:`POOLED_COLUMNS`
     """
+    return _pool_sweep([cell for cell in cells if cell.finished()], reps=reps, seed=seed)
+
+
+def _pool_sweep(
+    cells: Sequence[SweepCell], *, reps: int = BOOTSTRAP_REPS, seed: int = 0
+) -> pd.DataFrame:
+    """:func:`pool_sweep` of cells known to be finished."""
     frames, seconds = [], {}
     for cell in cells:
         folder = Path(cell.folder)
-        if not cell.finished() or not (folder / "results_per_seed.csv").is_file():
+        if not (folder / "results_per_seed.csv").is_file():
             continue
         per_set = pd.read_csv(folder / "results_per_seed.csv")
         if not len(per_set):
@@ -452,10 +466,15 @@ def pool_state_effects(cells: Sequence[SweepCell]) -> pd.DataFrame:
         variables without a ratio are left out)
     :return: :data:`STATE_EFFECT_COLUMNS`
     """
+    return _pool_state_effects([cell for cell in cells if cell.finished()])
+
+
+def _pool_state_effects(cells: Sequence[SweepCell]) -> pd.DataFrame:
+    """:func:`pool_state_effects` of cells known to be finished."""
     frames = []
     for cell in cells:
         path = Path(cell.folder) / "state_effects.csv"
-        if cell.finished() and path.is_file():
+        if path.is_file():
             table = pd.read_csv(path, dtype={"group": str}).dropna(subset=["ratio"])
             frames.append(table.assign(configuration=cell.configuration, env=cell.env))
     if not frames:

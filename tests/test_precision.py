@@ -33,9 +33,11 @@ def test_auto_resolves_by_the_hardware_and_float32_is_the_models_default():
     assert MLPWorldModel().precision == "float32"
 
 
-def test_auto_is_float32_on_a_cpu_without_bfloat16_instructions(monkeypatch):
+def test_auto_is_float32_on_a_cpu_without_bfloat16_instructions(monkeypatch, request):
     for name in ("_is_avx512_bf16_supported", "_is_amx_tile_supported"):
         monkeypatch.setattr(th.cpu, name, lambda: False, raising=False)
+    native_bfloat16.cache_clear()  # the answer is cached per process: ask this "CPU" again
+    request.addfinalizer(native_bfloat16.cache_clear)  # and the real one after
     assert not native_bfloat16(CPU)
     assert resolve_precision("auto", CPU) == "float32"
     with training_autocast("auto", CPU):

@@ -4,6 +4,7 @@ where the hardware computes it natively."""
 from __future__ import annotations
 
 import contextlib
+import functools
 from typing import Any
 
 import torch as th
@@ -11,12 +12,13 @@ import torch as th
 from sb3_hiddenparam.common import check_choice
 
 #: What ``precision`` may be: ``"float32"`` (every operation in float32), ``"bfloat16"``
-#: (the training passes under ``torch.autocast``: matrix products in bfloat16, accumulated, kept
-#: and stepped in float32) or ``"auto"`` (bfloat16 on a CPU that computes it natively, else
-#: float32).
+#: (the decoder's training passes under ``torch.autocast``: its matrix products in bfloat16,
+#: accumulated, kept and stepped in float32) or ``"auto"`` (bfloat16 on a CPU that computes it
+#: natively, else float32).
 PRECISIONS = ("float32", "bfloat16", "auto")
 
 
+@functools.cache  # the machine's instructions: asked once, not at every training step
 def native_bfloat16(device: th.device) -> bool:
     """
     Whether ``"auto"`` takes bfloat16 on ``device``: a CPU that multiplies bfloat16 matrices

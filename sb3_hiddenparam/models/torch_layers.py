@@ -134,8 +134,8 @@ class WorldModelNetwork(nn.Module):
         :return: memories (B, T+1, hidden_size); index 0 is the zero initial memory
         """
         parts = [obs, act, delta] if self.memory_input == "transition" else [obs, act]
-        # always float32, also under a bfloat16 autocast (``precision``): oneDNN's bfloat16
-        # GRU gave results that depended on the fits running beside it in other threads
+        # always float32, also under a bfloat16 autocast (``precision``): the GRU's small
+        # products gained nothing in bfloat16, and the memories stay those of prediction
         with th.autocast(device_type=obs.device.type, enabled=False):
             outputs, _ = self.gru(self.encoder(th.cat(parts, dim=-1).float()))
         return th.cat([outputs.new_zeros(outputs.shape[0], 1, outputs.shape[2]), outputs], dim=1)

@@ -57,8 +57,9 @@ STATE_EFFECT_LABELS = {"time_invariant": "Time-Invariant (GRU)", "baseline": "Ba
 #: stage: their problems are small, and a library that starts a thread per core stalls when
 #: the cores are busy (t-SNE took minutes instead of seconds beside another run).
 LIBRARY_THREADS = 1
-#: The CPUs a bounded stage may use (torch's thread count when it started): the t-SNE panels
-#: of the maps are drawn that many at once, in threads of one BLAS thread each.
+#: Threads of :data:`LIBRARY_THREADS` each that a bounded stage may run at once (its CPUs,
+#: torch's thread count when it started, over that bound; 1 where the libraries are left
+#: unbounded to start their own): the t-SNE panels of the maps are drawn that many at once.
 STAGE_CPUS: contextvars.ContextVar[int] = contextvars.ContextVar("STAGE_CPUS", default=1)
 
 Stage = TypeVar("Stage", bound=Callable[..., Any])
@@ -71,7 +72,8 @@ def bounded_threads(stage: Stage) -> Stage:
 
     @functools.wraps(stage)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
-        token = STAGE_CPUS.set(th.get_num_threads())  # the budget, before it is bounded
+        cpus = th.get_num_threads()  # the budget, before it is bounded
+        token = STAGE_CPUS.set(max(1, cpus // LIBRARY_THREADS) if LIBRARY_THREADS else 1)
         try:
             with threadpool_limits(limits=LIBRARY_THREADS):
                 return stage(*args, **kwargs)

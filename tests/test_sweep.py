@@ -1,6 +1,6 @@
-"""``hp-analyze sweep``: a grid of runs on local Ray (3 envs x 3 seeds, quick budget), resumed
-after a kill without redoing finished cells; the executor's backends and failures; the pooled
-table's stratified-bootstrap interval."""
+"""``hp-analyze sweep``: a grid of runs on local Ray (2 envs x 2 seeds, quick budget; 3 x 3 in
+``make test-slow``), resumed after a kill without redoing finished cells; the executor's
+backends and failures; the pooled table's stratified-bootstrap interval."""
 
 import contextlib
 import io
@@ -11,6 +11,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -25,23 +26,45 @@ ENVS = ["HP-MountainCar-v0", "HP-Pendulum-v0", "HP-Pusher-v0"]
 SEEDS = ["0", "1", "2"]
 
 
-def _sweep_command(out: Path, *extra: str) -> list[str]:
-    return ["sweep", "--env", *ENVS, "--seeds", *SEEDS, "--quick", "--out", str(out), *extra]
+class Swept(NamedTuple):
+    """A sweep killed once and resumed: its folder, the resumed run's exit code and printout, the
+    cells finished before the resume (folder -> config.json's mtime), its envs and seeds."""
+
+    out: Path
+    code: int
+    printed: str
+    finished_before: dict[Path, int]
+    envs: list[str]
+    seeds: list[str]
+
+    def command(self, *extra: str) -> list[str]:
+        return _sweep_command(self.out, self.envs, self.seeds, *extra)
 
 
-@pytest.fixture(scope="module")
-def swept(tmp_path_factory):
+def _sweep_command(out: Path, envs: list[str], seeds: list[str], *extra: str) -> list[str]:
+    return ["sweep", "--env", *envs, "--seeds", *seeds, "--quick", "--out", str(out), *extra]
+
+
+@pytest.fixture(
+    scope="module",
+    params=[
+        pytest.param((ENVS[:2], SEEDS[:2]), id="2x2"),
+        pytest.param((ENVS, SEEDS), id="3x3", marks=pytest.mark.slow),
+    ],
+)
+def swept(request, tmp_path_factory) -> Swept:
     """The sweep killed once its first cell has finished, then run again on local Ray."""
     pytest.importorskip("ray")
+    envs, seeds = request.param
     out = tmp_path_factory.mktemp("sweep")
-    argv = [sys.executable, "-m", "sb3_hiddenparam", *_sweep_command(out)]
+    argv = [sys.executable, "-m", "sb3_hiddenparam", *_sweep_command(out, envs, seeds)]
     argv += ["--backend", "processes", "--max-workers", "1", "--no-progress"]
     killed = subprocess.Popen(argv, start_new_session=True, stdout=subprocess.DEVNULL)
 
     def finished(folder: Path) -> bool:  # its report written and its checkpoints removed
         return (folder / "config.json").is_file() and not (folder / "checkpoints").exists()
 
-    first = out / ENVS[0] / "seed0"
+    first = out / envs[0] / "seed0"
     deadline = time.monotonic() + 240
     while not finished(first) and killed.poll() is None and time.monotonic() < deadline:
         time.sleep(0.1)
@@ -55,15 +78,15 @@ def swept(tmp_path_factory):
     }
     printed = io.StringIO()
     with contextlib.redirect_stdout(printed):
-        code = main([*_sweep_command(out), "--backend", "ray", "--no-progress"])
-    return out, code, printed.getvalue(), finished_before
+        code = main([*_sweep_command(out, envs, seeds), "--backend", "ray", "--no-progress"])
+    return Swept(out, code, printed.getvalue(), finished_before, envs, seeds)
 
 
 def test_a_killed_sweep_resumes_on_ray_without_redoing_finished_cells(swept):
-    out, code, printed, finished_before = swept
+    out, code, printed, finished_before = swept[:4]
     assert code == 0, printed
     cells = pd.read_csv(out / "cells.csv")
-    assert len(cells) == len(ENVS) * len(SEEDS)
+    assert len(cells) == len(swept.envs) * len(swept.seeds)
     kept = cells[cells["status"] == "kept"]
     assert len(kept) == len(finished_before) >= 1
     assert set(cells["status"]) <= {"kept", "finished"}
@@ -75,21 +98,21 @@ def test_a_killed_sweep_resumes_on_ray_without_redoing_finished_cells(swept):
         assert not (Path(folder) / "checkpoints").exists()
 
 
-def test_the_pooled_table_has_every_env_and_feature_set_over_three_seeds(swept):
-    out = swept[0]
+def test_the_pooled_table_has_every_env_and_feature_set_over_the_seeds(swept):
+    out = swept.out
     pooled = pd.read_csv(out / "pooled.csv")
-    assert set(pooled["configuration"]) == set(ENVS)
-    assert (pooled["n_seeds"] == len(SEEDS)).all()
+    assert set(pooled["configuration"]) == set(swept.envs)
+    assert (pooled["n_seeds"] == len(swept.seeds)).all()
     assert set(pooled["features"]) == {"Baseline", "Time-Invariant", "Time-Invariant + Embedding"}
     assert (pooled["ci_low"] <= pooled["mean"]).all() and (
         pooled["mean"] <= pooled["ci_high"]
     ).all()
     assert (out / "pooled.png").stat().st_size > 10_000
     # the mean is over seeds and evaluation sets of each cell's results_per_seed.csv
-    row = pooled[(pooled["configuration"] == ENVS[0]) & (pooled["features"] == "Baseline")]
+    row = pooled[(pooled["configuration"] == swept.envs[0]) & (pooled["features"] == "Baseline")]
     values = []
-    for seed in SEEDS:
-        per_set = pd.read_csv(out / ENVS[0] / f"seed{seed}" / "results_per_seed.csv")
+    for seed in swept.seeds:
+        per_set = pd.read_csv(out / swept.envs[0] / f"seed{seed}" / "results_per_seed.csv")
         last = per_set[
             (per_set["features"] == "Baseline") & (per_set["step"] == per_set["step"].max())
         ]
@@ -98,32 +121,32 @@ def test_the_pooled_table_has_every_env_and_feature_set_over_three_seeds(swept):
     # a rerun keeps every cell and writes the same table
     again = io.StringIO()
     with contextlib.redirect_stdout(again):
-        assert main([*_sweep_command(out), "--summarize-only", "--no-progress"]) == 0
+        assert main([*swept.command(), "--summarize-only", "--no-progress"]) == 0
     assert pd.read_csv(out / "pooled.csv").equals(pooled)
 
 
 def test_the_pooled_state_effects_are_the_geometric_mean_over_seeds(swept, tmp_path):
-    out = swept[0]
+    out = swept.out
     pooled = pd.read_csv(out / "pooled_state_effects.csv", dtype={"group": str})
-    assert set(pooled["configuration"]) == set(ENVS)
+    assert set(pooled["configuration"]) == set(swept.envs)
     overall = pooled["group"] == "all"  # a group of values may be missing from a seed's run
-    assert (pooled.loc[overall, "n_seeds"] == len(SEEDS)).all()
-    assert pooled["n_seeds"].between(1, len(SEEDS)).all()
+    assert (pooled.loc[overall, "n_seeds"] == len(swept.seeds)).all()
+    assert pooled["n_seeds"].between(1, len(swept.seeds)).all()
     assert (pooled["ratio_min"] <= pooled["ratio"]).all()
     assert (pooled["ratio"] <= pooled["ratio_max"]).all()
     ratios = [
         pd.read_csv(
-            out / ENVS[0] / f"seed{seed}" / "state_effects.csv", dtype={"group": str}
+            out / swept.envs[0] / f"seed{seed}" / "state_effects.csv", dtype={"group": str}
         ).set_index(["variable", "group"])["ratio"]
-        for seed in SEEDS
+        for seed in swept.seeds
     ]
-    first = pooled[(pooled["configuration"] == ENVS[0]) & overall].iloc[0]
+    first = pooled[(pooled["configuration"] == swept.envs[0]) & overall].iloc[0]
     key = (first["variable"], first["group"])
     expected = np.exp(np.mean([np.log(r.loc[key]) for r in ratios]))
     assert first["ratio"] == pytest.approx(expected)
     written = tmp_path / "effects.csv"
     with contextlib.redirect_stdout(io.StringIO()):
-        argv = [*_sweep_command(out), "--summarize-only", "--no-progress"]
+        argv = [*swept.command(), "--summarize-only", "--no-progress"]
         assert main([*argv, "--pooled-state-effects-csv", str(written)]) == 0
     overall = pooled[pooled["group"] == "all"].drop(columns="group").reset_index(drop=True)
     assert pd.read_csv(written).equals(overall.round(3))
@@ -230,8 +253,27 @@ def test_stratified_bootstrap_resamples_runs_within_each_task():
 
 
 def test_a_finished_cell_with_other_settings_is_not_kept_silently(swept):
-    out = swept[0]
-    configurations = grid_configurations([ENVS[0]], settings={"n_epochs": 3})
+    out = swept.out
+    configurations = grid_configurations([swept.envs[0]], settings={"n_epochs": 3})
     cell = sweep_cells(configurations, [0], out, quick=True)[0]
     with pytest.raises(ValueError, match=r"other settings \(n_epochs=2 there, 3 here\)"):
         cell.finished()
+
+
+def test_a_finished_cell_matches_precision_auto_by_what_it_resolves_to(swept, monkeypatch):
+    """A run in float32 is kept for a cell asking ``"auto"`` where ``"auto"`` means float32,
+    and not where it means bfloat16."""
+    from sb3_hiddenparam.pipeline import sweep
+
+    out = swept.out
+    configurations = grid_configurations([swept.envs[0]], settings={"precision": "auto"})
+    cell = sweep_cells(configurations, [0], out, quick=True)[0]
+    for meaning in ("float32", "bfloat16"):
+        monkeypatch.setattr(
+            sweep, "resolve_precision", lambda p, d, m=meaning: m if p == "auto" else p
+        )
+        if meaning == "float32":
+            assert cell.finished()
+        else:
+            with pytest.raises(ValueError, match="precision='float32' there, 'auto' here"):
+                cell.finished()

@@ -19,6 +19,8 @@ import pandas as pd
 
 from sb3_hiddenparam.analysis.intervals import stratified_bootstrap
 from sb3_hiddenparam.io import atomic_write_text, save_figure
+from sb3_hiddenparam.models.base import check_device
+from sb3_hiddenparam.models.precision import resolve_precision
 from sb3_hiddenparam.pipeline.config import PipelineConfig, default_config
 from sb3_hiddenparam.pipeline.executor import run_cells
 from sb3_hiddenparam.pipeline.run import run_pipeline
@@ -209,19 +211,23 @@ class SweepCell:
     def finished(self) -> bool:
         """
         Whether the run folder holds a finished run (its report, and no checkpoints) of this
-        cell's settings.
+        cell's settings. A ``precision`` of ``"auto"`` on either side matches the precision it
+        resolves to here, as the run recorded it.
 
         :raises ValueError: if it holds a finished run with other settings (naming them)
         """
         folder = Path(self.folder)
         if not (folder / "config.json").is_file() or (folder / CHECKPOINT_DIR).exists():
             return False
-        saved = PipelineConfig.from_saved(
-            json.loads((folder / "config.json").read_text())["config"]
-        )
+        meta = json.loads((folder / "config.json").read_text())
+        saved = PipelineConfig.from_saved(meta["config"])
         wanted = self.config()
         if wanted.probe == "auto":  # a run records the probe "auto" stood for
             wanted = dataclasses.replace(wanted, probe=saved.probe)
+        if "auto" in (wanted.precision, saved.precision):  # the same arithmetic, however named
+            here = resolve_precision(wanted.precision, check_device(wanted.device))
+            if here == meta.get("precision", saved.precision):
+                wanted = dataclasses.replace(wanted, precision=saved.precision)
         differ = saved.differences(wanted, now="here")
         if differ:
             raise ValueError(

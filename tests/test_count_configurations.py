@@ -57,9 +57,15 @@ def test_the_configurations_are_checked():
 def test_the_repositorys_configurations_are_valid():
     from pathlib import Path
 
+    from sb3_hiddenparam.pipeline.sweep import sweep_cells
+
     root = Path(__file__).resolve().parents[1] / "experiments"
-    for path in root.glob("count_configs*.json"):
-        assert check_configurations(json.loads(path.read_text()))
+    paths = sorted(root.glob("*configs*.json"))  # those of hp-analyze count and sweep
+    assert len(paths) >= 8
+    for path in paths:
+        configurations = check_configurations(json.loads(path.read_text()))
+        for cell in sweep_cells(configurations, [0], "/tmp/unused"):
+            assert cell.config().env_id == cell.env, path.name  # the settings are valid
 
 
 def test_count_directions_reads_a_finished_run(counted):

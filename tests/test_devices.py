@@ -65,7 +65,7 @@ def _gpu_check(out: Path, **env: str) -> subprocess.CompletedProcess:
     return subprocess.run(
         ["bash", str(ROOT / "scripts" / "gpu_check.sh"), str(out), "--quick"],
         cwd=ROOT,
-        env={**os.environ, "PY": python, **env},
+        env={**os.environ, "PY": python, "OMP_NUM_THREADS": "1", **env},  # one core, as a worker
         capture_output=True,
         text=True,
         timeout=300,

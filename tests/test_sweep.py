@@ -78,7 +78,9 @@ def swept(request, tmp_path_factory) -> Swept:
     }
     printed = io.StringIO()
     with contextlib.redirect_stdout(printed):
-        code = main([*_sweep_command(out, envs, seeds), "--backend", "ray", "--no-progress"])
+        # one cell at a time: the test shares the machine with the rest of the suite
+        argv = [*_sweep_command(out, envs, seeds), "--backend", "ray", "--max-workers", "1"]
+        code = main([*argv, "--no-progress"])
     return Swept(out, code, printed.getvalue(), finished_before, envs, seeds)
 
 

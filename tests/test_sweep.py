@@ -154,6 +154,35 @@ def test_the_pooled_state_effects_are_the_geometric_mean_over_seeds(swept, tmp_p
     assert pd.read_csv(written).equals(overall.round(3))
 
 
+def test_the_pooled_imagined_check_is_the_mean_over_seeds_with_the_lowest(swept, tmp_path):
+    out = swept.out
+    pooled = pd.read_csv(out / "pooled_imagined.csv")
+    drawn = {  # a run with several hidden parameters draws none
+        env for env in swept.envs if (out / env / "seed0" / "imagined_summary.csv").is_file()
+    }
+    assert set(pooled["configuration"]) == drawn and swept.envs[0] in drawn
+    # each seed's run picks the variable it checks: a row per variable, every seed in one
+    assert (pooled.groupby("configuration")["n_seeds"].sum() == len(swept.seeds)).all()
+    summaries = pd.concat(
+        [
+            pd.read_csv(out / swept.envs[0] / f"seed{seed}" / "imagined_summary.csv")
+            for seed in swept.seeds
+        ]
+    )
+    first = pooled[pooled["configuration"] == swept.envs[0]].iloc[0]
+    summaries = summaries[summaries["variable"] == first["variable"]]
+    assert first["n_seeds"] == len(summaries)
+    assert first["fraction_closer"] == pytest.approx(summaries["fraction_closer"].mean())
+    assert first["fraction_closer_min"] == pytest.approx(summaries["fraction_closer"].min())
+    assert first["spearman_mean_min"] == pytest.approx(summaries["spearman_mean"].min())
+    assert (pooled["fraction_closer_min"] <= pooled["fraction_closer"]).all()
+    written = tmp_path / "imagined.csv"
+    with contextlib.redirect_stdout(io.StringIO()):
+        argv = [*swept.command(), "--summarize-only", "--no-progress"]
+        assert main([*argv, "--pooled-imagined-csv", str(written)]) == 0
+    assert pd.read_csv(written).equals(pooled.round(3))
+
+
 def test_grid_configurations_name_each_combination():
     configurations = grid_configurations(
         ["HP-MountainCar-v0"],

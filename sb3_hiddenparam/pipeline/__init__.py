@@ -31,6 +31,7 @@ from sb3_hiddenparam.pipeline.explain import (
     state_effect_seeds,
     stateless_models,
 )
+from sb3_hiddenparam.pipeline.pooling import pool_imagined, pool_state_effects, pool_sweep
 from sb3_hiddenparam.pipeline.run import PipelineResult, run_pipeline
 from sb3_hiddenparam.pipeline.run_folder import (
     CHECKPOINT_DIR,
@@ -58,8 +59,6 @@ from sb3_hiddenparam.pipeline.sweep import (
     SweepCell,
     SweepResult,
     grid_configurations,
-    pool_state_effects,
-    pool_sweep,
     run_sweep,
     sweep_cells,
 )
@@ -101,6 +100,7 @@ __all__ = [
     "load_configurations",
     "load_run",
     "load_run_models",
+    "pool_imagined",
     "pool_state_effects",
     "pool_sweep",
     "run_cells",

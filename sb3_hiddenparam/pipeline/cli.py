@@ -196,6 +196,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="also write the pooled state effects over all held-out trajectories (group "
         "'all'; pooled_state_effects.csv has every group) there, rounded to 3 decimals",
     )
+    sweep.add_argument(
+        "--pooled-imagined-csv",
+        metavar="FILE",
+        default=None,
+        help="also write the pooled imagined-vs-real check (pooled_imagined.csv) there, "
+        "rounded to 3 decimals",
+    )
     _add_no_progress(sweep)
     return parser
 
@@ -543,7 +550,11 @@ def _sweep(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
 
     effects = result.state_effects
     overall = effects[effects["group"] == "all"].drop(columns="group")
-    for path, table in ((args.pooled_csv, result.pooled), (args.pooled_state_effects_csv, overall)):
+    for path, table in (
+        (args.pooled_csv, result.pooled),
+        (args.pooled_state_effects_csv, overall),
+        (args.pooled_imagined_csv, result.imagined),
+    ):
         if path:
             atomic_write_text(path, table.round(3).to_csv(index=False))
     print(f"\nPooled table written to {Path(args.out) / 'pooled.csv'}")

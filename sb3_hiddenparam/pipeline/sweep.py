@@ -1,7 +1,6 @@
 """``hp-analyze sweep``: runs over configurations (envs x settings x env kwargs) and training
 seeds, as Ray tasks or local processes, each an ordinary run folder; finished cells are kept on
-a rerun; then the pooled table (mean, sd and a stratified-bootstrap interval over seeds) and
-its figure."""
+a rerun; then the pooled tables (:mod:`~sb3_hiddenparam.pipeline.pooling`) and the figure."""
 
 from __future__ import annotations
 
@@ -17,12 +16,23 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from sb3_hiddenparam.analysis.intervals import stratified_bootstrap
-from sb3_hiddenparam.io import atomic_write_text, save_figure
+from sb3_hiddenparam.io import atomic_write_text
 from sb3_hiddenparam.models.base import check_device
 from sb3_hiddenparam.models.precision import resolve_precision
 from sb3_hiddenparam.pipeline.config import PipelineConfig, default_config
 from sb3_hiddenparam.pipeline.executor import run_cells
+from sb3_hiddenparam.pipeline.pooling import (  # noqa: F401  (their names here before)
+    BOOTSTRAP_REPS,
+    POOLED_COLUMNS,
+    STATE_EFFECT_COLUMNS,
+    _pool_imagined,
+    _pool_state_effects,
+    _pool_sweep,
+    plot_pooled,
+    pool_imagined,
+    pool_state_effects,
+    pool_sweep,
+)
 from sb3_hiddenparam.pipeline.run import run_pipeline
 from sb3_hiddenparam.pipeline.run_folder import CHECKPOINT_DIR
 from sb3_hiddenparam.type_aliases import PathLike
@@ -31,34 +41,12 @@ from sb3_hiddenparam.type_aliases import PathLike
 #: description (for the reader; not used).
 CONFIGURATION_KEYS = ("env", "env_kwargs", "settings", "description")
 #: The files a sweep writes into its folder, beside one folder per configuration.
-SWEEP_FILES = ("sweep.json", "cells.csv", "pooled.csv", "pooled.png", "pooled_state_effects.csv")
-#: Bootstrap resamples of the pooled table's intervals.
-BOOTSTRAP_REPS = 2000
-#: The columns of the pooled state effects (:func:`pool_state_effects`).
-STATE_EFFECT_COLUMNS = (
-    "configuration",
-    "env",
-    "variable",
-    "group",
-    "ratio",
-    "ratio_min",
-    "ratio_max",
-    "n_seeds",
-)
-#: The columns of the pooled table (:func:`pool_sweep`).
-POOLED_COLUMNS = (
-    "configuration",
-    "env",
-    "parameter",
-    "metric",
-    "features",
-    "step",
-    "mean",
-    "sd",
-    "ci_low",
-    "ci_high",
-    "n_seeds",
-    "seconds",
+SWEEP_FILES = (
+    "cells.csv",
+    "pooled.csv",
+    "pooled.png",
+    "pooled_state_effects.csv",
+    "pooled_imagined.csv",
 )
 
 
@@ -308,12 +296,14 @@ class SweepResult:
     :param pooled: :func:`pool_sweep` (``pooled.csv``)
     :param figure: the pooled figure (``None`` when nothing is pooled)
     :param state_effects: :func:`pool_state_effects` (``pooled_state_effects.csv``)
+    :param imagined: :func:`pool_imagined` (``pooled_imagined.csv``)
     """
 
     cells: pd.DataFrame
     pooled: pd.DataFrame
     figure: Path | None
     state_effects: pd.DataFrame
+    imagined: pd.DataFrame
 
 
 def run_sweep(
@@ -331,8 +321,9 @@ def run_sweep(
     """
     Run the unfinished cells (:func:`~.executor.run_cells`: Ray tasks by default, local
     processes without Ray), keep the finished ones, then write ``cells.csv``, ``pooled.csv``,
-    ``pooled.png`` and ``pooled_state_effects.csv`` into ``out``. An interrupted cell
-    continues from its checkpoints; a failing cell is reported and does not stop the others.
+    ``pooled.png``, ``pooled_state_effects.csv`` and ``pooled_imagined.csv`` into ``out``. An
+    interrupted cell continues from its checkpoints; a failing cell is reported and does not
+    stop the others.
 
     :param cells: from :func:`sweep_cells`
     :param out: the sweep's folder
@@ -392,155 +383,6 @@ def run_sweep(
     figure = plot_pooled(pooled, out / "pooled.png") if len(pooled) else None
     effects = _pool_state_effects(finished_cells)
     atomic_write_text(out / "pooled_state_effects.csv", effects.to_csv(index=False))
-    return SweepResult(table, pooled, figure, effects)
-
-
-def pool_sweep(
-    cells: Sequence[SweepCell], *, reps: int = BOOTSTRAP_REPS, seed: int = 0
-) -> pd.DataFrame:
-    """
-    The last step's estimation of the finished cells, pooled over training seeds per
-    configuration, parameter and feature set: the mean over seeds and evaluation sets, the
-    sd of the seeds' means, the 95 % stratified-bootstrap interval (training seeds resampled
-    within each evaluation set: the j-th set of every seed is one stratum;
-    :func:`~sb3_hiddenparam.analysis.stratified_bootstrap`) and the mean run time.
-
-    :param cells: the sweep's cells (unfinished ones are left out)
-    :param reps: bootstrap resamples
-    :param seed: seed of the resampling
-    :return: :data:`POOLED_COLUMNS`
-    """
-    return _pool_sweep([cell for cell in cells if cell.finished()], reps=reps, seed=seed)
-
-
-def _pool_sweep(
-    cells: Sequence[SweepCell], *, reps: int = BOOTSTRAP_REPS, seed: int = 0
-) -> pd.DataFrame:
-    """:func:`pool_sweep` of cells known to be finished."""
-    frames, seconds = [], {}
-    for cell in cells:
-        folder = Path(cell.folder)
-        if not (folder / "results_per_seed.csv").is_file():
-            continue
-        per_set = pd.read_csv(folder / "results_per_seed.csv")
-        if not len(per_set):
-            continue
-        last = per_set[per_set["step"] == per_set.groupby("parameter")["step"].transform("max")]
-        # each training seed has its own evaluation sets: the j-th of each is a stratum
-        order = {value: j for j, value in enumerate(sorted(set(last["seed"])))}
-        frames.append(
-            last.assign(
-                eval_set=last["seed"].map(order),
-                configuration=cell.configuration,
-                env=cell.env,
-                train_seed=cell.seed,
-            )
-        )
-        meta = json.loads((folder / "config.json").read_text())
-        seconds.setdefault(cell.configuration, []).append(meta["timings_s"]["total"])
-    if not frames:
-        return pd.DataFrame(columns=list(POOLED_COLUMNS))
-    results = pd.concat(frames, ignore_index=True)
-    rows = []
-    keys = ["configuration", "env", "parameter", "metric", "features", "step"]
-    for key, group in results.groupby(keys, sort=False):
-        scores = group.pivot_table(index="train_seed", columns="eval_set", values="value")
-        mean, low, high = stratified_bootstrap(scores.to_numpy(), reps=reps, seed=seed)
-        seed_means = scores.mean(axis=1)
-        rows.append(
-            {
-                **dict(zip(keys, key, strict=True)),
-                "mean": mean,
-                "sd": float(seed_means.std(ddof=1)) if len(seed_means) > 1 else 0.0,
-                "ci_low": low,
-                "ci_high": high,
-                "n_seeds": len(seed_means),
-                "seconds": float(np.mean(seconds[key[0]])),
-            }
-        )
-    return pd.DataFrame(rows, columns=list(POOLED_COLUMNS))
-
-
-def pool_state_effects(cells: Sequence[SweepCell]) -> pd.DataFrame:
-    """
-    The state effects of the finished cells (each run's ``state_effects.csv``: the stateless
-    model's error over the stateful one's, per variable and group), pooled over training seeds
-    per configuration: the geometric mean of the seeds' ratios, as the report pools its
-    stateless seeds, and their lowest and highest.
-
-    :param cells: the sweep's cells (unfinished ones, runs without the understanding stage and
-        variables without a ratio are left out)
-    :return: :data:`STATE_EFFECT_COLUMNS`
-    """
-    return _pool_state_effects([cell for cell in cells if cell.finished()])
-
-
-def _pool_state_effects(cells: Sequence[SweepCell]) -> pd.DataFrame:
-    """:func:`pool_state_effects` of cells known to be finished."""
-    frames = []
-    for cell in cells:
-        path = Path(cell.folder) / "state_effects.csv"
-        if path.is_file():
-            table = pd.read_csv(path, dtype={"group": str}).dropna(subset=["ratio"])
-            frames.append(table.assign(configuration=cell.configuration, env=cell.env))
-    if not frames:
-        return pd.DataFrame(columns=list(STATE_EFFECT_COLUMNS))
-    effects = pd.concat(frames, ignore_index=True)
-    keys = ["configuration", "env", "variable", "group"]
-    pooled = effects.groupby(keys, sort=False)["ratio"].agg(
-        ratio=lambda r: float(np.exp(np.log(r).mean())),
-        ratio_min="min",
-        ratio_max="max",
-        n_seeds="count",
-    )
-    return pooled.reset_index()[list(STATE_EFFECT_COLUMNS)]
-
-
-def plot_pooled(pooled: pd.DataFrame, path: PathLike) -> Path:
-    """
-    The pooled table as a figure: a panel per parameter, the last step's mean of each feature
-    set per configuration, with its interval.
-
-    :param pooled: :func:`pool_sweep`
-    :param path: the figure file
-    :return: the path
-    """
-    import matplotlib.pyplot as plt
-    import seaborn as sns
-
-    parameters = list(dict.fromkeys(pooled["parameter"]))
-    features = list(dict.fromkeys(pooled["features"]))
-    colours = sns.color_palette("colorblind", len(features))
-    sizes = [pooled.loc[pooled["parameter"] == p, "configuration"].nunique() for p in parameters]
-    fig, axes = plt.subplots(
-        1,
-        len(parameters),
-        figsize=(max(7.0, 2.0 + 1.1 * sum(sizes) + 0.6 * len(parameters)), 4.2),
-        squeeze=False,
-        width_ratios=sizes,
-    )
-    width = 0.8 / len(features)
-    for ax, parameter in zip(axes[0], parameters, strict=True):
-        rows = pooled[pooled["parameter"] == parameter]
-        configurations = list(dict.fromkeys(rows["configuration"]))
-        for i, name in enumerate(features):
-            part = rows[rows["features"] == name].set_index("configuration").reindex(configurations)
-            x = np.arange(len(configurations)) + (i - (len(features) - 1) / 2) * width
-            ax.errorbar(
-                x,
-                part["mean"],
-                yerr=[part["mean"] - part["ci_low"], part["ci_high"] - part["mean"]],
-                fmt="o",
-                color=colours[i],
-                label=name,
-                capsize=3,
-            )
-        ax.set_xticks(np.arange(len(configurations)), configurations, rotation=20, ha="right")
-        ax.set_xlim(-0.6, len(configurations) - 0.4)
-        ax.set_ylabel(f"{rows['metric'].iloc[0]} at the last step")
-        ax.set_title(parameter)
-    handles, labels = axes[0][0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=len(features), fontsize="small")
-    fig.suptitle("Mean over training seeds, 95 % stratified-bootstrap interval", fontsize="medium")
-    fig.tight_layout(rect=(0, 0.08, 1, 1))
-    return save_figure(fig, path)
+    imagined = _pool_imagined(finished_cells)
+    atomic_write_text(out / "pooled_imagined.csv", imagined.to_csv(index=False))
+    return SweepResult(table, pooled, figure, effects, imagined)

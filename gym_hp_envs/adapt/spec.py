@@ -64,11 +64,11 @@ def parse_hidden(text: str) -> tuple[str, dict[str, Any]]:
 def param_from_dict(spec: Mapping[str, Any]) -> HiddenParam:
     """The parameter of a JSON description (``kind``, ``low``/``high`` or ``values``,
     ``target``, ``scale``)."""
-    options = {"target": spec.get("target"), "scale": bool(spec.get("scale", False))}
+    target, scale = spec.get("target"), bool(spec.get("scale", False))
     if spec.get("kind") == "uniform":
-        return Uniform(float(spec["low"]), float(spec["high"]), **options)
+        return Uniform(float(spec["low"]), float(spec["high"]), target=target, scale=scale)
     if spec.get("kind") == "choice":
-        return Choice(tuple(float(v) for v in spec["values"]), **options)
+        return Choice(tuple(float(v) for v in spec["values"]), target=target, scale=scale)
     raise ValueError(f"a hidden parameter's kind must be 'uniform' or 'choice', got {spec!r}")
 
 

@@ -18,6 +18,8 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+import gymnasium as gym
+
 from gym_hp_envs.adapt.params import HiddenParam, Uniform
 from gym_hp_envs.adapt.wrapper import HiddenParams
 
@@ -65,6 +67,8 @@ def make_standard(
 
     path, params, _ = STANDARD_ENVS[env_id]
     env = load_env_creator(path)(**kwargs)
+    if not isinstance(env, gym.Env):
+        raise TypeError(f"{path} made a {type(env).__name__}, not a gymnasium.Env")
     return HiddenParams(
         env, params, hidden_param_values=hidden_param_values, hidden_param_range=hidden_param_range
     )
@@ -86,7 +90,7 @@ def _factory(env_id: str) -> Any:
     ]
     for name, param in params.items():
         prior = (
-            f"uniform in [{param.low}, {param.high}]"  # type: ignore[attr-defined]
+            f"uniform in [{param.low}, {param.high}]"
             if isinstance(param, Uniform)
             else f"in {list(param.values)}"  # type: ignore[attr-defined]
         )

@@ -97,7 +97,8 @@ def observation_names_of(env: Any) -> tuple[str, ...] | None:
     import mujoco
 
     model = env.model
-    positions, velocities = [], []
+    positions: list[str] = []
+    velocities: list[str] = []
     for joint in range(model.njnt):
         name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, joint) or f"joint{joint}"
         n_pos, n_vel = {0: (7, 6), 1: (4, 3)}.get(int(model.jnt_type[joint]), (1, 1))

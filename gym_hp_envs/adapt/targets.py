@@ -81,12 +81,14 @@ class _Target:
             model.opt.gravity[2] = value
         elif self.kind == "body_mass":  # the inertia scaled with the mass
             model.body_mass[self.where] = value
+            assert self.extra is not None  # the inertia, kept with the mass
             model.body_inertia[self.where] = self.extra * (value / self.original)
         elif self.kind == "geom_friction":
             model.geom_friction[self.where, 0] = value
         elif self.kind == "dof_damping":
             start, stop = self.where
             first = self.original
+            assert self.extra is not None  # the dofs' damping, kept with the joint
             model.dof_damping[start:stop] = self.extra * (value / first) if first else value
         else:
             model.actuator_gear[self.where, 0] = value
@@ -156,7 +158,7 @@ def _attribute_target(env: Any, name: str, target: str) -> _Target:
         )
     rule = "positive" if target in CLASSIC_POSITIVE.get(type(env).__name__, ()) else "finite"
     label = f"{type(env).__name__}.{target}"
-    return _Target(env, "attribute", target, label, float(value), rule)
+    return _Target(env, "attribute", target, label, float(value), rule)  # type: ignore[arg-type]
 
 
 def _is_number(value: Any) -> bool:
@@ -189,7 +191,7 @@ class Targets:
         target = self._targets[name]
         return target.original * drawn if self._scale[name] else drawn
 
-    def check(self, values: Mapping[str, float], field: str) -> None:
+    def check(self, values: Mapping[str, Any], field: str) -> None:
         """Raise a ``ValueError`` naming ``field`` if a value breaks its target's physics."""
         for name, drawn in values.items():
             target = self._targets[name]

@@ -131,6 +131,7 @@ class HiddenParams(gym.Wrapper):
 
     def _start_from(self, initial: np.ndarray) -> Any:
         """Set the state whose observation is ``initial``; raise if the env gives another."""
+        assert self._set_state is not None  # reset refused initial_state without a setter
         obs = self._set_state(self.env.unwrapped, initial)
         got = np.asarray(obs, dtype=np.float64)
         if got.shape != initial.shape or not np.allclose(got, initial, rtol=1e-6, atol=1e-6):

@@ -3,6 +3,7 @@ what ``hp-analyze sweep`` and ``hp-analyze count`` run their runs with."""
 
 from __future__ import annotations
 
+import functools
 import importlib.util
 import os
 import time
@@ -170,7 +171,7 @@ def _short_traceback(lines: int = 12) -> str:
     return "".join(traceback.format_exc().splitlines(keepends=True)[-lines:]).rstrip()
 
 
-def _outcome_of(result: Callable[[], CellOutcome], key: str) -> CellOutcome:
+def _outcome_of(result: Callable[[], Any], key: str) -> CellOutcome:
     """A worker's outcome, or a failed one where the worker itself died."""
     try:
         return result()
@@ -206,7 +207,7 @@ def _run_on_ray(
         while pending:
             ready, _ = ray.wait(list(pending), num_returns=1)
             index, key = pending.pop(ready[0])
-            done(index, _outcome_of(lambda ref=ready[0]: ray.get(ref), key))
+            done(index, _outcome_of(functools.partial(ray.get, ready[0]), key))
     finally:
         if started:
             ray.shutdown()

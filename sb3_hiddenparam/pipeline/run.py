@@ -157,7 +157,10 @@ def run_pipeline(
     history = _write_estimation(folder, config, estimation, models)
     meta = _run_meta(config, estimation, data, timings, stages)
     meta["epochs"] = {  # trained, and kept (early stopping keeps its lowest epoch)
-        label: {"trained": len(model.history_), "kept": model.best_epoch_}
+        label: {
+            "trained": 0 if model.history_ is None else len(model.history_),
+            "kept": model.best_epoch_,
+        }
         for label, model in (("Baseline", baseline), ("Time-Invariant", time_invariant))
     }
     meta["fit_timings_s"] = run.fit_timings

@@ -6,6 +6,7 @@ import io
 
 import pandas as pd
 import pytest
+from env_helpers import load_script
 
 from sb3_hiddenparam.pipeline import default_config, run_pipeline
 from sb3_hiddenparam.pipeline.cli import main
@@ -42,6 +43,21 @@ def test_explain_checks_the_state_effects(tmp_path):
     assert "## State effects with the parameter held" in report
     assert "the Time-Invariant (GRU) world model and a stateless one" in report
     assert "## State effects over the stateful model's seeds" in report
+    # the docs table of the null check, from the run (here its own baseline, for the column)
+    script = load_script("scripts/state_effect_null_table.py")
+    written = tmp_path / "null.csv"
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert script.main([f"{run}:{run}", "--csv", str(written)]) == 0
+    docs = pd.read_csv(written).set_index("variable")
+    assert list(docs.columns) == [
+        "gravity scale: run", "held at 1", "run / null", "baseline GRU held"
+    ]  # fmt: skip
+    assert docs["held at 1"].to_dict() == table["null_ratio"].round(2).to_dict()
+    assert docs["run / null"].to_dict() == table["run_over_null"].round(2).to_dict()
+    assert docs["gravity scale: run"].is_monotonic_decreasing
+    with pytest.raises(SystemExit):  # a run without the null check: named
+        with contextlib.redirect_stderr(io.StringIO()):
+            script.main([str(tmp_path / "nothing")])
 
 
 def test_the_held_value_must_lie_in_the_prior():

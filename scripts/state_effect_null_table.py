@@ -1,0 +1,96 @@
+"""The docs table of the state effects with nothing to infer, from finished runs that
+``hp-analyze explain RUN --null`` has checked (their ``state_effect_null_compare.csv``).
+
+Each argument is a run, or ``RUN:BASELINE_RUN``: the same configuration run again with
+``--set state_effect_model=baseline`` and checked the same way, whose null ratio is the table's
+``baseline GRU held`` column. One row per variable (in the order of the first run's ratio),
+for each run its ratio, the null ratio (the parameter held at the middle of its prior), their
+ratio and the baseline GRU's null ratio. The docs table is written by
+
+    hp-analyze explain runs/uav_payload --null
+    hp-analyze run --env HP-UAV-v0 --set state_effect_model=baseline --out runs/uav_payload_baseline
+    hp-analyze explain runs/uav_payload_baseline --null
+    (and the same for uav_temperature, with --env-kwargs hidden=ambient_temperature)
+    python scripts/state_effect_null_table.py runs/uav_payload:runs/uav_payload_baseline \\
+        runs/uav_temperature:runs/uav_temperature_baseline \\
+        --csv docs/results/state_effect_null_uav.csv
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import pandas as pd
+
+from sb3_hiddenparam.io import atomic_write_text
+from sb3_hiddenparam.pipeline.explain import held_env_kwargs
+
+#: What ``hp-analyze explain --null`` writes into a run folder.
+COMPARE_FILE = "state_effect_null_compare.csv"
+
+
+def held_value(run: Path) -> tuple[str, float]:
+    """The run's hidden parameter and the value the null check held it at (its prior's middle)."""
+    meta = json.loads((run / "config.json").read_text())
+    ((name, task),) = meta["tasks"].items()
+    _, held = held_env_kwargs(dict(meta["config"]["env_kwargs"] or {}), task, name, None)
+    return name, held
+
+
+def run_columns(run: Path, baseline: Path | None) -> pd.DataFrame:
+    """One run's columns of the table (indexed by variable)."""
+    for folder in (run, baseline):
+        if folder is not None and not (folder / COMPARE_FILE).is_file():
+            raise FileNotFoundError(
+                f"{folder / COMPARE_FILE} not found: run `hp-analyze explain {folder} --null` first"
+            )
+    name, held = held_value(run)
+    words = name.replace("_", " ")
+    table = pd.read_csv(run / COMPARE_FILE).set_index("variable")
+    columns = pd.DataFrame(
+        {
+            f"{words}: run": table["run_ratio"],
+            f"held at {held:g}": table["null_ratio"],
+            "run / null": table["run_over_null"],
+        }
+    )
+    if baseline is not None:
+        held_baseline = pd.read_csv(baseline / COMPARE_FILE).set_index("variable")
+        columns["baseline GRU held"] = held_baseline["null_ratio"].reindex(columns.index)
+    return columns
+
+
+def null_table(pairs: Sequence[tuple[Path, Path | None]]) -> pd.DataFrame:
+    """The docs table: the runs' columns side by side, rounded to 2 decimals."""
+    parts = [run_columns(run, baseline) for run, baseline in pairs]
+    order = parts[0].iloc[:, 0].sort_values(ascending=False).index
+    table = pd.concat([part.reindex(order) for part in parts], axis=1)
+    return table.round(2).reset_index()
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("runs", nargs="+", help="RUN or RUN:BASELINE_RUN")
+    parser.add_argument("--csv", type=Path, default=None, help="write the table there")
+    args = parser.parse_args(argv)
+    pairs = []
+    for spec in args.runs:
+        run, _, baseline = spec.partition(":")
+        pairs.append((Path(run), Path(baseline) if baseline else None))
+    try:
+        table = null_table(pairs)
+    except (FileNotFoundError, ValueError) as error:
+        parser.error(str(error))
+    print(table.to_string(index=False))
+    if args.csv is not None:
+        atomic_write_text(args.csv, table.to_csv(index=False))
+        print(f"wrote {args.csv}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

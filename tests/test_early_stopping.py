@@ -98,11 +98,19 @@ def test_patience_is_checked_and_reaches_the_world_models():
 def test_auto_settings_follow_the_sizes_and_replace_the_preset():
     from sb3_hiddenparam.pipeline import auto_settings
 
-    assert auto_settings(2, 1) == {"hidden_size": 32, "decoder_sizes": (64, 64), "patience": 10}
+    assert auto_settings(2, 1) == {
+        "hidden_size": 32,
+        "decoder_sizes": (64, 64),
+        "batch_size": 64,
+        "n_epochs": 30,
+        "patience": 10,
+        "precision": "float32",
+    }
     assert auto_settings(13, 4)["decoder_sizes"] == (256, 256)
+    assert auto_settings(13, 4)["precision"] == "auto"
     assert auto_settings(23, 7)["hidden_size"] == 64
-    config = default_config("HP-UAV-v0", auto=True)  # the preset's loss weight and epochs go
-    assert (config.patience, config.ordinary_loss_weight, config.n_epochs) == (10, 1.0, 120)
+    config = default_config("HP-UAV-v0", auto=True)  # the preset's loss weight goes
+    assert (config.patience, config.ordinary_loss_weight, config.n_epochs) == (10, 1.0, 30)
     assert config.horizon == 50 and config.decoder_sizes == (256, 256)
     quick = default_config("HP-MountainCar-v0", auto=True, quick=True)
     assert quick.patience == 10 and quick.hidden_size == 8

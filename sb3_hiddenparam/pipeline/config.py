@@ -379,9 +379,11 @@ QUICK_OVERRIDES: dict[str, Any] = {
 
 
 #: What :func:`auto_settings` watches the world models' training with: epochs without a new
-#: lowest validation loss before they stop (the longest they train is the default
-#: ``n_epochs``).
+#: lowest validation loss before they stop.
 AUTO_PATIENCE = 10
+#: The longest :func:`auto_settings` trains (epochs) and its batch (trajectories per step).
+AUTO_MAX_EPOCHS = 30
+AUTO_BATCH_SIZE = 64
 
 
 def auto_settings(obs_dim: int, act_dim: int) -> dict[str, Any]:
@@ -393,6 +395,13 @@ def auto_settings(obs_dim: int, act_dim: int) -> dict[str, Any]:
     on the UAV and the puck); and the training length from the data: early stopping with
     :data:`AUTO_PATIENCE`, the best epoch's weights kept.
 
+    The budget is the mountain car's and the UAV's presets': at most 30 epochs of batches of
+    64 trajectories (on a CPU a pass costs about the same at any batch size of these models,
+    so small batches give the optimizer steps cheaply). The wide decoder trains in
+    ``precision="auto"`` (bfloat16 on a CPU that has it: on the UAV it read both parameters as
+    well in far less time); the narrow one in float32 (it gains less, and on the mountain car
+    one seed read gravity less well).
+
     :param obs_dim: observation entries
     :param act_dim: action entries (1 for a ``Discrete`` space)
     :return: ``PipelineConfig`` field -> value
@@ -401,7 +410,10 @@ def auto_settings(obs_dim: int, act_dim: int) -> dict[str, Any]:
     return {
         "hidden_size": 32 if obs_dim <= 4 else 64,
         "decoder_sizes": (width, width),
+        "batch_size": AUTO_BATCH_SIZE,
+        "n_epochs": AUTO_MAX_EPOCHS,
         "patience": AUTO_PATIENCE,
+        "precision": "auto" if width > 64 else "float32",
     }
 
 

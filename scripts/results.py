@@ -111,6 +111,21 @@ def state_effect_rows(name: str, run: Path, meta: dict) -> pd.DataFrame:
     return table.round(3)
 
 
+#: The variables per run of the by-value table: those with the highest overall ratio.
+BY_VALUE_VARIABLES = 2
+
+
+def state_effect_value_rows(name: str, run: Path, meta: dict) -> pd.DataFrame:
+    """The state-effect ratio per value (or value bin) of the hidden parameters, for the
+    run's :data:`BY_VALUE_VARIABLES` variables with the highest overall ratio."""
+    table = pd.read_csv(run / "state_effects.csv", dtype={"group": str})
+    overall = table[table["group"] == "all"].nlargest(BY_VALUE_VARIABLES, "ratio")["variable"]
+    rows = table[table["variable"].isin(overall) & (table["group"] != "all")]
+    rows = rows.sort_values("variable", key=lambda v: v.map(list(overall).index), kind="stable")
+    rows.insert(0, "run", name)
+    return rows.round(3)
+
+
 def imagined_rows(name: str, run: Path, meta: dict) -> pd.DataFrame:
     """The imagined-vs-real check's summary."""
     keep = [
@@ -241,6 +256,7 @@ def time_rows(name: str, run: Path, meta: dict) -> pd.DataFrame:
 TOPICS = {
     "estimation": estimation_rows,
     "state_effects": state_effect_rows,
+    "state_effects_by_value": state_effect_value_rows,
     "imagined": imagined_rows,
     "maps": map_rows,
     "count": count_rows,
@@ -256,6 +272,7 @@ TOPICS = {
 TOPIC_FILES = {
     "estimation": "results.csv",
     "state_effects": "state_effects.csv",
+    "state_effects_by_value": "state_effects.csv",
     "imagined": "imagined_summary.csv",
     "maps": "maps_scores.csv",
     "count": "count.csv",

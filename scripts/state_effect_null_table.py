@@ -65,10 +65,11 @@ def run_columns(run: Path, baseline: Path | None) -> pd.DataFrame:
 
 
 def null_table(pairs: Sequence[tuple[Path, Path | None]]) -> pd.DataFrame:
-    """The docs table: the runs' columns side by side, rounded to 2 decimals."""
+    """The docs table: the runs' columns side by side, rounded to 2 decimals (variables
+    without a ratio in any run, the observed constants, left out)."""
     parts = [run_columns(run, baseline) for run, baseline in pairs]
     order = parts[0].iloc[:, 0].sort_values(ascending=False).index
-    table = pd.concat([part.reindex(order) for part in parts], axis=1)
+    table = pd.concat([part.reindex(order) for part in parts], axis=1).dropna(how="all")
     return table.round(2).reset_index()
 
 

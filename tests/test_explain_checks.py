@@ -58,6 +58,21 @@ def test_explain_checks_the_state_effects(tmp_path):
     with pytest.raises(SystemExit):  # a run without the null check: named
         with contextlib.redirect_stderr(io.StringIO()):
             script.main([str(tmp_path / "nothing")])
+    # the docs table of the stateful models (here the run stands in for its baseline twin)
+    models = load_script("scripts/state_effect_models_table.py")
+    written = tmp_path / "models.csv"
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert models.main([f"{run}:{run}", "--csv", str(written)]) == 0
+    rows = pd.read_csv(written).set_index("variable")
+    effects = pd.read_csv(run / "state_effects.csv")
+    effects = effects[effects["group"] == "all"].set_index("variable")
+    assert list(rows.index) == list(effects.index) and rows["paper"].isna().all()
+    assert rows["baseline GRU"].to_dict() == effects["ratio"].round(2).to_dict()
+    assert (
+        rows["time-invariant GRU [95 % interval]"]
+        .iloc[0]
+        .startswith(f"{effects['ratio'].iloc[0]:.2f} [")
+    )
 
 
 def test_the_held_value_must_lie_in_the_prior():

@@ -64,6 +64,15 @@ RUNS: dict[str, tuple[str, str]] = {
         "--env-kwargs terminate_when_unhealthy=false",
         "Hopper-v5's thigh motor gear (scaled)",
     ),
+    "hopper_gear_auto": (
+        "--env Hopper-v5 --hidden 'thigh_joint_gear=uniform(0.5, 2, scale)' "
+        "--env-kwargs terminate_when_unhealthy=false --auto",
+        "Hopper-v5's thigh motor gear (scaled), automatic settings",
+    ),
+    "pendulum_auto": (
+        "--env HP-Pendulum-v0 --auto",
+        "Pendulum-v1's mass and length, both hidden, automatic settings",
+    ),
 }
 #: The estimation table's steps (besides the last).
 STEPS = (1, 5, 10, 20)
@@ -196,6 +205,8 @@ STANDARD = (
     "half_cheetah_gear",
     "half_cheetah_gear_auto",
     "hopper_gear",
+    "hopper_gear_auto",
+    "pendulum_auto",
 )
 
 

@@ -25,8 +25,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import pandas as pd
-
-from sb3_hiddenparam.io import atomic_write_text
+from state_effect_null_table import check_twin, show
 
 #: The paper's error ratios (RNN over MLP) on its UAV, by hidden parameter and our variable
 #: names (its "Velocity Roll" is our roll rate).
@@ -75,11 +74,8 @@ def overall(run: Path) -> pd.DataFrame:
 
 def run_rows(run: Path, baseline: Path) -> pd.DataFrame:
     """One run's rows: the variables with a ratio, the two stateful models and the paper."""
+    check_twin(run, baseline)
     meta = json.loads((run / "config.json").read_text())
-    for key in ("env_id", "env_kwargs"):
-        there = json.loads((baseline / "config.json").read_text())["config"][key]
-        if there != meta["config"][key]:
-            raise ValueError(f"{baseline} has {key}={there!r}, {run} {meta['config'][key]!r}")
     parameters = list(meta.get("tasks") or {})
     paper = PAPER.get(parameters[0], {}) if meta["config"]["env_id"] == "HP-UAV-v0" else {}
     ours, theirs = overall(run).dropna(subset=["ratio"]), overall(baseline)
@@ -112,11 +108,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             parts.append(run_rows(Path(run), Path(baseline)))
         except (FileNotFoundError, ValueError) as error:
             parser.error(str(error))
-    table = pd.concat(parts, ignore_index=True)
-    print(table.to_string(index=False))
-    if args.csv is not None:
-        atomic_write_text(args.csv, table.to_csv(index=False))
-        print(f"wrote {args.csv}", file=sys.stderr)
+    show(pd.concat(parts, ignore_index=True), args.csv)
     return 0
 
 

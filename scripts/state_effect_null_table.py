@@ -27,10 +27,42 @@ from pathlib import Path
 import pandas as pd
 
 from sb3_hiddenparam.io import atomic_write_text
+from sb3_hiddenparam.pipeline import PipelineConfig
 from sb3_hiddenparam.pipeline.explain import held_env_kwargs
 
 #: What ``hp-analyze explain --null`` writes into a run folder.
 COMPARE_FILE = "state_effect_null_compare.csv"
+
+
+def check_twin(run: Path, baseline: Path) -> None:
+    """
+    Check that ``baseline`` is ``run``'s configuration run again with the baseline GRU as the
+    stateful model: their settings (``PipelineConfig.differences``) differ in nothing else.
+
+    :raises ValueError: naming the settings that differ
+    """
+    saved = [
+        PipelineConfig.from_saved(json.loads((folder / "config.json").read_text())["config"])
+        for folder in (run, baseline)
+    ]
+    differ = [
+        entry
+        for entry in saved[0].differences(saved[1], now=f"in {baseline}")
+        if not entry.startswith("state_effect_model=")
+    ]
+    if differ:
+        raise ValueError(
+            f"{baseline} is not {run} run again with state_effect_model=baseline: "
+            + "; ".join(differ)
+        )
+
+
+def show(table: pd.DataFrame, csv: Path | None) -> None:
+    """Print the table, and write it to ``csv`` (atomically) when one is given."""
+    print(table.to_string(index=False))
+    if csv is not None:
+        atomic_write_text(csv, table.to_csv(index=False))
+        print(f"wrote {csv}", file=sys.stderr)
 
 
 def held_value(run: Path) -> tuple[str, float]:
@@ -59,6 +91,7 @@ def run_columns(run: Path, baseline: Path | None) -> pd.DataFrame:
         }
     )
     if baseline is not None:
+        check_twin(run, baseline)
         held_baseline = pd.read_csv(baseline / COMPARE_FILE).set_index("variable")
         columns["baseline GRU held"] = held_baseline["null_ratio"].reindex(columns.index)
     return columns
@@ -86,10 +119,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         table = null_table(pairs)
     except (FileNotFoundError, ValueError) as error:
         parser.error(str(error))
-    print(table.to_string(index=False))
-    if args.csv is not None:
-        atomic_write_text(args.csv, table.to_csv(index=False))
-        print(f"wrote {args.csv}", file=sys.stderr)
+    show(table, args.csv)
     return 0
 
 

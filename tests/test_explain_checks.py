@@ -3,6 +3,7 @@ pooled over the stateful model's seeds, on a finished (quick) run; into its repo
 
 import contextlib
 import io
+import json
 
 import pandas as pd
 import pytest
@@ -68,6 +69,15 @@ def test_explain_checks_the_state_effects(tmp_path):
     effects = effects[effects["group"] == "all"].set_index("variable")
     assert list(rows.index) == list(effects.index) and rows["paper"].isna().all()
     assert rows["baseline GRU"].to_dict() == effects["ratio"].round(2).to_dict()
+    other = tmp_path / "other"  # a "twin" with other settings than the run's: refused
+    other.mkdir()
+    meta = json.loads((run / "config.json").read_text())
+    meta["config"]["n_epochs"] += 1
+    (other / "config.json").write_text(json.dumps(meta))
+    errors = io.StringIO()
+    with pytest.raises(SystemExit), contextlib.redirect_stderr(errors):
+        models.main([f"{run}:{other}"])
+    assert "is not" in errors.getvalue() and "n_epochs=" in errors.getvalue()
     assert (
         rows["time-invariant GRU [95 % interval]"]
         .iloc[0]

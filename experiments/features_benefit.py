@@ -184,6 +184,24 @@ def parse_args(argv: Sequence[str] | None = None) -> Args:
     return args
 
 
+def recorded_pretrain(runs_csv: Path) -> dict[str, Any] | None:
+    """The pre-training facts the runs of ``runs_csv`` recorded (its first pre-trained arm's
+    row), or ``None`` where it has none: summarising fits nothing."""
+    import pandas as pd
+
+    if not runs_csv.is_file():
+        return None
+    runs = pd.read_csv(runs_csv)
+    pre = runs[runs["arm"].isin(list(PRETRAINED)) & (runs.get("pretrain_transitions", 0) > 0)]
+    if pre.empty:
+        return None
+    row = pre.iloc[0]
+    return {
+        "pretrain_transitions": int(row["pretrain_transitions"]),
+        "pretrain_s": row["pretrain_s"],
+    }
+
+
 def pretrain(args: Args) -> dict[str, float]:
     """The pre-training facts of the world models: transitions and seconds (from the
     pipeline's report). In ``--quick`` mode, runs a tiny pipeline first."""
@@ -630,7 +648,6 @@ def report(args: Args, facts: dict[str, float]) -> Any:
 def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
-    facts = pretrain(args)
     if args.summarize_from:
         import pandas as pd
 
@@ -640,8 +657,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 pooled = pd.concat([pd.read_csv(part) for part in parts], ignore_index=True)
                 write_csv(args.out / name, pooled.to_dict("records"))
     if args.summarize_only or args.summarize_from:
-        report(args, facts)
+        report(args, recorded_pretrain(args.out / "runs.csv") or pretrain(args))
         return 0
+    facts = pretrain(args)
     # the longest runs first, so that parallel workers finish together
     jobs = sorted(
         ((arm, seed) for seed in args.seeds for arm in args.arms),

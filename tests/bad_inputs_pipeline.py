@@ -65,6 +65,7 @@ CONFIG_OTHERS = [
     ("decoder_sizes", 64, TypeError, r"PipelineConfig\.decoder_sizes must be a sequence of lay"),
     ("learning_rate", 0.0, ValueError, r"PipelineConfig\.learning_rate must be a finite number"),
     ("n_labelled", 4, ValueError, r"PipelineConfig\.n_labelled must be >= n_neighbors \(5\)"),
+    ("map_iterations", 100, ValueError, r"PipelineConfig\.map_iterations must be an integer >= 2"),
     ("probe", "ridge", ValueError, r"PipelineConfig\.probe must be one of \('knn', 'lin"),
     (
         "state_effect_model",

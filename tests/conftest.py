@@ -107,3 +107,18 @@ def ti_model(hp_data) -> TimeInvariantWorldModel:
 def embedder(hp_data, ti_model) -> LatentBisimEmbedder:
     """A tiny embedder fitted on ``ti_model`` (do not refit it)."""
     return LatentBisimEmbedder(ti_model, seed=0, **TINY_EMBEDDER).fit(hp_data)
+
+
+@pytest.fixture(scope="session")
+def quick_run(tmp_path_factory):
+    """A finished ``--quick`` run of HP-MountainCar-v0 (the default settings, seed 0), made once
+    per test process and shared: its folder is read-only (``env_helpers.copy_run`` gives a
+    writable copy)."""
+    from sb3_hiddenparam.pipeline import default_config, run_pipeline
+
+    out = tmp_path_factory.mktemp("shared") / "mountain_car"
+    run_pipeline(default_config(ENV_ID, quick=True), out, progress_bar=False)
+    for path in sorted(out.rglob("*"), reverse=True):  # files first, then their folders
+        path.chmod(path.stat().st_mode & ~0o222)
+    out.chmod(out.stat().st_mode & ~0o222)
+    return out

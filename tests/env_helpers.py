@@ -4,6 +4,7 @@ import contextlib
 import functools
 import os
 import re
+import shutil
 import subprocess
 import sys
 import warnings
@@ -291,3 +292,34 @@ def run_experiment(name, argv):
         except SystemExit as exit_info:
             code = exit_info.code
     return Finished(0 if code is None else int(code), out.getvalue(), err.getvalue())
+
+
+def run_script(path, argv):
+    """Run the script at ``path`` (relative to the repository root) as ``python path *argv``
+    would, but in this process (``runpy``, as ``__main__``; no second import of torch): the
+    exit status and what it printed."""
+    import contextlib
+    import io
+    import runpy
+
+    out, err = io.StringIO(), io.StringIO()
+    saved = sys.argv
+    sys.argv = [str(ROOT / path), *map(str, argv)]
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                runpy.run_path(str(ROOT / path), run_name="__main__")
+                code = 0
+            except SystemExit as exit_info:
+                code = exit_info.code
+    finally:
+        sys.argv = saved
+    return Finished(0 if code is None else int(code), out.getvalue(), err.getvalue())
+
+
+def copy_run(run: Path, to: Path) -> Path:
+    """A writable copy of the run folder ``run`` (e.g. the shared ``quick_run``) at ``to``."""
+    shutil.copytree(run, to)
+    for path in [to, *to.rglob("*")]:
+        path.chmod(path.stat().st_mode | 0o200)
+    return to

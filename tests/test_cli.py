@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from env_helpers import run_script
 from safetensors.numpy import load_file
 
 import sb3_hiddenparam.pipeline.run as run_module
@@ -308,22 +309,10 @@ def test_paper_ordering_at_full_scale(tmp_path):
     assert last["Baseline"] < last["Time-Invariant"] < last["Time-Invariant + Embedding"]
 
 
-def test_example_script_runs_quick(tmp_path):
+def test_example_script_runs_quick(tmp_path, monkeypatch):
     """The CleanRL-style example runs end to end with a tiny budget."""
-    import os
-    import subprocess
-    import sys
-    from pathlib import Path
-
-    script = Path(__file__).resolve().parents[1] / "examples" / "mountain_car_hidden_params.py"
-    result = subprocess.run(
-        [sys.executable, str(script), "--quick"],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        cwd=tmp_path,
-        env={**os.environ, "OMP_NUM_THREADS": "1"},
-    )
+    monkeypatch.chdir(tmp_path)
+    result = run_script("examples/mountain_car_hidden_params.py", ["--quick"])
     assert result.returncode == 0, result.stderr[-2000:]
     assert "Time-Invariant + Embedding" in result.stdout
 
@@ -343,12 +332,13 @@ def test_env_without_hidden_parameters_fails_before_training(tmp_path, capsys):
     [
         ("HP-Pusher-v0", [], "accuracy.png", "accuracy", "torque_strength"),
         ("HP-UAV-v0", [], "error.png", "normalised_mae", "payload_mass"),
-        (
+        pytest.param(  # the same path as the payload's; both hidden: the test below
             "HP-UAV-v0",
             ["hidden=ambient_temperature"],
             "error.png",
             "normalised_mae",
             "ambient_temperature",
+            marks=pytest.mark.slow,
         ),
     ],
 )

@@ -60,10 +60,14 @@ def test_run_device_cuda_stops_before_anything_is_written(tmp_path, capsys):
     assert not out.exists()
 
 
+QUICK_NO_UNDERSTANDING = ("--quick", "--set", "n_stateless_seeds=0")
+
+
 def _gpu_check(out: Path, **env: str) -> subprocess.CompletedProcess:
     python = sys.executable
     return subprocess.run(
-        ["bash", str(ROOT / "scripts" / "gpu_check.sh"), str(out), "--quick"],
+        # the understanding stage left out: the script times whatever stages the runs have
+        ["bash", str(ROOT / "scripts" / "gpu_check.sh"), str(out), *QUICK_NO_UNDERSTANDING],
         cwd=ROOT,
         env={**os.environ, "PY": python, "OMP_NUM_THREADS": "1", **env},  # one core, as a worker
         capture_output=True,

@@ -214,12 +214,9 @@ def test_constructor_defaults_table_is_the_code():
         assert tuple(default) == value if isinstance(value, tuple) else default == value, row
 
 
-def test_report_page_lists_every_file_the_pipeline_writes(tmp_path):
-    from sb3_hiddenparam.pipeline import default_config, run_pipeline
-
-    run_pipeline(default_config("HP-MountainCar-v0", quick=True), tmp_path, progress_bar=False)
+def test_report_page_lists_every_file_the_pipeline_writes(quick_run):
     written = set()
-    for path in tmp_path.iterdir():
+    for path in quick_run.iterdir():
         if path.is_dir():
             written.add(f"{path.name}/")
             written.update(f"{path.name}/{inner.name}" for inner in path.iterdir())

@@ -7,16 +7,14 @@ import json
 
 import pandas as pd
 import pytest
-from env_helpers import load_script
+from env_helpers import copy_run, load_script
 
-from sb3_hiddenparam.pipeline import default_config, run_pipeline
 from sb3_hiddenparam.pipeline.cli import main
 from sb3_hiddenparam.pipeline.explain import held_env_kwargs
 
 
-def test_explain_checks_the_state_effects(tmp_path):
-    run = tmp_path / "run"
-    run_pipeline(default_config("HP-MountainCar-v0", quick=True), run, progress_bar=False)
+def test_explain_checks_the_state_effects(quick_run, tmp_path):
+    run = copy_run(quick_run, tmp_path / "run")
     printed = io.StringIO()
     argv = ["explain", str(run), "--null", "--seeds", "0", "1", "--no-progress"]
     with contextlib.redirect_stdout(printed):

@@ -6,7 +6,7 @@ closed) are right on scores whose answers are known."""
 import numpy as np
 import pandas as pd
 import pytest
-from env_helpers import load_experiment, run_experiment
+from env_helpers import copy_run, load_experiment, run_experiment
 
 
 def test_iqm_interval_on_known_scores():
@@ -41,9 +41,16 @@ def test_unknown_arm_is_refused():
     assert done.returncode == 2 and "unknown ['psychic']" in done.stderr
 
 
-def test_quick_mode_runs_every_arm_and_writes_its_report(tmp_path):
-    out = tmp_path / "benefit"
-    done = run_experiment("features_benefit", ["--quick", "--out", str(out)])
+@pytest.fixture(scope="module")
+def benefit(tmp_path_factory):
+    """The default arms' ``--quick`` run: its folder (with the tiny pre-training run in
+    ``pretrained/``) and how it finished."""
+    out = tmp_path_factory.mktemp("benefit")
+    return out, run_experiment("features_benefit", ["--quick", "--out", str(out)])
+
+
+def test_quick_mode_runs_every_arm_and_writes_its_report(benefit, tmp_path):
+    out, done = benefit
     assert done.returncode == 0, done.stderr
     assert "gap closed" in done.stdout and "IQM" in done.stdout
     assert "| ours_unnormalised |" not in done.stdout  # a default run has the six arms
@@ -78,10 +85,8 @@ def test_quick_mode_runs_every_arm_and_writes_its_report(tmp_path):
         "features_benefit", ["--quick", "--summarize-from", str(out), "--out", str(pooled)]
     )
     assert again.returncode == 0, again.stderr
-    pd.testing.assert_frame_equal(
-        pd.read_csv(pooled / "summary.csv").drop(columns=["pretrain_s"]),
-        summary.drop(columns=["pretrain_s"]),
-    )
+    pd.testing.assert_frame_equal(pd.read_csv(pooled / "summary.csv"), summary)
+    assert not (pooled / "pretrained").exists()  # summarising fits nothing
 
 
 def test_position_integral_sums_the_error_clips_and_restarts_at_reset():
@@ -103,8 +108,9 @@ def test_position_integral_sums_the_error_clips_and_restarts_at_reset():
     assert np.all(obs[-3:] == 0)
 
 
-def test_quick_mode_runs_the_diagnosis_arms(tmp_path):
+def test_quick_mode_runs_the_diagnosis_arms(benefit, tmp_path):
     out = tmp_path / "diagnosis"
+    copy_run(benefit[0] / "pretrained", out / "pretrained")  # its world models: not fitted again
     arms = ["blind", "oracle", "blind_integral", "oracle_integral", "ours_recurrent"]
     arms += ["oracle_deep", "ours_deep"]
     done = run_experiment(

@@ -31,16 +31,16 @@ def _tensors_and_metadata(path: Path) -> tuple[dict[str, np.ndarray], dict[str, 
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory):
-    """A quick run on the env, the same run's collection saved, and the run on that file."""
+def runs(tmp_path_factory, quick_run):
+    """A quick run on the env (the shared one), the same run's collection saved, and the run on
+    that file."""
     root = tmp_path_factory.mktemp("data_runs")
     config = default_config(ENV, quick=True)
     file = root / "collection.safetensors"
     n = datasets.save_collection(config, file)
-    env_run = run_pipeline(config, root / "env", progress_bar=False)
     data_config = datasets.data_config(file, quick=True)
     data_run = run_pipeline(data_config, root / "data", progress_bar=False)
-    return {"n": n, "file": file, "config": config, "env": env_run, "data": data_run}
+    return {"n": n, "file": file, "config": config, "env": quick_run, "data": data_run}
 
 
 def test_collection_holds_the_training_data_then_the_evaluation_sets(runs):
@@ -64,7 +64,7 @@ def test_collection_holds_the_training_data_then_the_evaluation_sets(runs):
 
 
 def test_data_run_fits_the_same_models_and_scores_as_the_env_run(runs):
-    env_dir, data_dir = runs["env"].out_dir, runs["data"].out_dir
+    env_dir, data_dir = runs["env"], runs["data"].out_dir
     files = sorted(path.name for path in (env_dir / "models").glob("*.safetensors"))
     assert files == sorted(path.name for path in (data_dir / "models").glob("*.safetensors"))
     assert len(files) == 6  # the three, two stateless, the one told the parameters
@@ -237,7 +237,7 @@ def test_compare_runs_script_finds_the_runs_identical_and_a_change(runs, tmp_pat
     from env_helpers import load_script
 
     script = load_script("scripts/compare_runs.py")
-    env_dir, data_dir = runs["env"].out_dir, runs["data"].out_dir
+    env_dir, data_dir = runs["env"], runs["data"].out_dir
     assert script.main([str(env_dir), str(data_dir)]) == 0
     assert "tensors and the metadata identical" in capsys.readouterr().out
     other = tmp_path / "other"

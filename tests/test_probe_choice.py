@@ -7,8 +7,6 @@ import pandas as pd
 import pytest
 from env_helpers import load_experiment
 
-from sb3_hiddenparam.pipeline import default_config, run_pipeline
-
 
 def test_shift_on_hand_made_features():
     module = load_experiment("probe_choice")
@@ -24,9 +22,8 @@ def test_shift_on_hand_made_features():
     assert shift["b"] == pytest.approx(0.5, rel=0.01)
 
 
-def test_quick_mode_writes_the_probe_tables(tmp_path, capsys):
-    run = tmp_path / "run"
-    run_pipeline(default_config("HP-MountainCar-v0", quick=True), run, progress_bar=False)
+def test_quick_mode_writes_the_probe_tables(quick_run, tmp_path, capsys):
+    run = quick_run
     out = tmp_path / "out"
     assert load_experiment("probe_choice").main([str(run), "--quick", "--out", str(out)]) == 0
     table = pd.read_csv(out / "probe_choice.csv")

@@ -7,13 +7,20 @@ display, and without one its clear error is tested instead.
 """
 
 import pickle
-import subprocess
 import sys
 
 import gymnasium as gym
 import numpy as np
 import pytest
-from env_helpers import ENV_IDS, ROOT, actions, mujoco_render_error, needs_window, uses_mujoco
+from env_helpers import (
+    ENV_IDS,
+    ROOT,
+    actions,
+    mujoco_render_error,
+    needs_window,
+    run_script,
+    uses_mujoco,
+)
 from gymnasium.envs.registration import load_env_creator
 from stable_baselines3.common.env_util import make_vec_env
 
@@ -114,12 +121,7 @@ def test_record_video_example(tmp_path):
     pytest.importorskip("moviepy")
     for env_id in ENV_IDS:
         offscreen(env_id)
-    result = subprocess.run(
-        [sys.executable, str(ROOT / "examples" / "record_video.py"), "--quick", "--out", tmp_path],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    result = run_script("examples/record_video.py", ["--quick", "--out", tmp_path])
     assert result.returncode == 0, result.stderr[-2000:]
     from moviepy import VideoFileClip
 

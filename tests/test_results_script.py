@@ -4,16 +4,11 @@ import pandas as pd
 import pytest
 from env_helpers import load_script
 
-from sb3_hiddenparam.pipeline import default_config, run_pipeline
-
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory):
+def runs(quick_run):
     """A parent folder with a --quick run of HP-MountainCar-v0 as ``mountain_car``."""
-    parent = tmp_path_factory.mktemp("runs")
-    config = default_config("HP-MountainCar-v0", quick=True)
-    run_pipeline(config, parent / "mountain_car", progress_bar=False)
-    return parent
+    return quick_run.parent
 
 
 @pytest.fixture

@@ -195,7 +195,9 @@ def test_a_run_reuses_every_finished_stage(tmp_path, monkeypatch):
 
 
 def test_resume_without_an_unfinished_run_starts_one(tmp_path):
-    result = run_pipeline(quick_config(), tmp_path, progress_bar=False, resume=True)
+    result = run_pipeline(
+        quick_config(n_stateless_seeds=0), tmp_path, progress_bar=False, resume=True
+    )
     assert result.stages["collect"] == "collected"
     assert set(result.stages.values()) == {"collected", "fitted"}
 
@@ -229,7 +231,7 @@ def test_a_new_run_removes_what_an_unfinished_one_left(tmp_path):
     stale.write_bytes(b"from an older run")
     leftover = folder.checkpoints / f".{stale.name}.abc123.tmp"  # an atomic write that was killed
     leftover.write_bytes(b"half")
-    result = run_pipeline(quick_config(), tmp_path, progress_bar=False)
+    result = run_pipeline(quick_config(n_stateless_seeds=0), tmp_path, progress_bar=False)
     assert result.stages[WORLD_MODELS[0]] == "fitted" and not folder.checkpoints.exists()
 
 
@@ -239,7 +241,7 @@ def test_only_the_runs_own_files_are_removed(tmp_path):
     theirs = folder.checkpoints / "ppo_100000_steps.zip"
     folder.checkpoints.mkdir()
     theirs.write_bytes(b"an SB3 checkpoint")
-    run_pipeline(quick_config(), tmp_path, progress_bar=False)
+    run_pipeline(quick_config(n_stateless_seeds=0), tmp_path, progress_bar=False)
     assert sorted(p.name for p in folder.checkpoints.iterdir()) == [theirs.name]
 
 
@@ -247,7 +249,7 @@ def test_only_the_runs_own_files_are_removed(tmp_path):
 #: Enough epochs that the world-model fits take a good half second, however loaded the machine.
 N_EPOCHS = 60
 ARGV = ["run", "--env", ENV_ID, "--quick", "--no-progress", "--set", f"n_epochs={N_EPOCHS}"]
-ARGV += ["n_train=64", "n_eval_seeds=1"]
+ARGV += ["n_train=64", "n_eval_seeds=1", "n_stateless_seeds=0"]  # no understanding stage
 
 
 def hp_analyze(out: Path) -> subprocess.Popen:

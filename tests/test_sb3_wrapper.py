@@ -4,14 +4,13 @@ load, bad input, and the example's --quick run."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 import pytest
 from conftest import TINY_EMBEDDER, TINY_WORLD_MODEL
+from env_helpers import run_script
 from stable_baselines3 import PPO, SAC, TD3
 from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 from stable_baselines3.common.env_util import make_vec_env
@@ -484,18 +483,8 @@ def test_other_bad_arguments(ti_model, embedder, hp_data):
 
 # ---------------------------------------------------------------------------- example
 def test_example_quick_run(tmp_path):
-    result = subprocess.run(
-        [
-            sys.executable,
-            str(ROOT / "examples" / "ppo_with_hidden_param_features.py"),
-            "--quick",
-            "--out",
-            str(tmp_path),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        cwd=ROOT,
+    result = run_script(
+        "examples/ppo_with_hidden_param_features.py", ["--quick", "--out", tmp_path]
     )
     assert result.returncode == 0, result.stdout + result.stderr
     assert "PPO.load round trip: same actions: True" in result.stdout

@@ -58,7 +58,7 @@ def swept(request, tmp_path_factory) -> Swept:
     envs, seeds = request.param
     out = tmp_path_factory.mktemp("sweep")
     argv = [sys.executable, "-m", "sb3_hiddenparam", *_sweep_command(out, envs, seeds)]
-    argv += ["--backend", "processes", "--max-workers", "1", "--no-progress"]
+    argv += ["--backend", "serial", "--no-progress"]  # the cells in the runner: one import
     killed = subprocess.Popen(argv, start_new_session=True, stdout=subprocess.DEVNULL)
 
     def finished(folder: Path) -> bool:  # its report written and its checkpoints removed
@@ -68,7 +68,7 @@ def swept(request, tmp_path_factory) -> Swept:
     deadline = time.monotonic() + 240
     while not finished(first) and killed.poll() is None and time.monotonic() < deadline:
         time.sleep(0.1)
-    os.killpg(killed.pid, signal.SIGKILL)  # the runner and its worker, mid-sweep
+    os.killpg(killed.pid, signal.SIGKILL)  # the runner, mid-sweep
     killed.wait()
     assert finished(first), "the first cell did not finish before the kill"
     finished_before = {

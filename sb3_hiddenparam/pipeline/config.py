@@ -73,6 +73,8 @@ class PipelineConfig:
     :param n_effect_trajectories: held-out trajectories of the state-effect table
     :param map_method: ``"tsne"`` or ``"umap"`` (the optional ``maps`` extra), for the maps
     :param n_map_trajectories: fresh trajectories in the maps (one point each per panel)
+    :param map_iterations: iterations of each map (t-SNE's ``max_iter``, at least 250; UMAP's
+        ``n_epochs``), or ``None`` for the library's default (t-SNE: 1000)
     :param seed: seed of everything
     :param quick: the settings are ``--quick``'s tiny budget (:data:`QUICK_OVERRIDES`), a
         smoke test: the report says its numbers mean nothing
@@ -120,6 +122,7 @@ class PipelineConfig:
     n_effect_trajectories: int = 500
     map_method: str = "tsne"
     n_map_trajectories: int = 300
+    map_iterations: int | None = None
     seed: int = 0
     quick: bool = False
     data: str | None = None
@@ -168,6 +171,8 @@ class PipelineConfig:
             check_int(self.invariant_size, name("invariant_size"), low=1, high=self.hidden_size)
         if self.patience is not None:
             check_int(self.patience, name("patience"), low=1)
+        if self.map_iterations is not None:
+            check_int(self.map_iterations, name("map_iterations"), low=250)
         check_float(self.ordinary_loss_weight, name("ordinary_loss_weight"), low=0.0)
         self.decoder_sizes = check_sizes(
             self.decoder_sizes, name("decoder_sizes"), allow_empty=False
@@ -375,6 +380,7 @@ QUICK_OVERRIDES: dict[str, Any] = {
     "n_stateless_seeds": 2,
     "n_effect_trajectories": 40,
     "n_map_trajectories": 40,
+    "map_iterations": 250,
 }
 
 

@@ -5,9 +5,11 @@ import contextlib
 import io
 import json
 
+import pandas as pd
 import pytest
 from env_helpers import load_experiment
 
+from sb3_hiddenparam.analysis import FEATURE_SETS
 from sb3_hiddenparam.pipeline import count_configurations
 from sb3_hiddenparam.pipeline.cli import main
 from sb3_hiddenparam.pipeline.count_runs import check_configurations
@@ -43,6 +45,24 @@ def test_count_runs_every_configuration_and_gives_its_tables(counted):
     assert again["count"].equals(count) and lines == []
     recounted = count_configurations(CONFIGS, out, [0], recount=True, log=lines.append)
     assert recounted["count"].equals(count) and lines[0].startswith("mountain_car seed 0: count")
+
+
+def test_summarize_only_writes_the_docs_tables(counted, tmp_path):
+    out, _ = counted
+    csv, dis = tmp_path / "count.csv", tmp_path / "disentanglement.csv"
+    argv = ["count", "--out", str(out), "--configs", str(out / "configs.json"), "--seeds", "0"]
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert (
+            main([*argv, "--summarize-only", "--csv", str(csv), "--disentanglement-csv", str(dis)])
+            == 0
+        )
+    table = pd.read_csv(csv)
+    assert list(table.columns) == ["configuration", "true", "seed 0", "right", "TwoNN (naive)"]
+    assert table["configuration"].tolist() == ["mountain_car"] and table["true"].tolist() == [1]
+    assert table["seed 0"].dtype.kind == "i"  # counts, not floats
+    scores = pd.read_csv(dis)
+    assert scores["features"].tolist() == list(FEATURE_SETS)
+    assert {"configuration", "dci_completeness", "ica_matched"} <= set(scores.columns)
 
 
 def test_the_configurations_are_checked():

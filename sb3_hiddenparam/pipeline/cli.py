@@ -133,6 +133,15 @@ def build_parser() -> argparse.ArgumentParser:
     mode.add_argument(
         "--summarize-only", action="store_true", help="run nothing: the tables of finished runs"
     )
+    count.add_argument(
+        "--csv", metavar="FILE", default=None, help="also write the count table there (CSV)"
+    )
+    count.add_argument(
+        "--disentanglement-csv",
+        metavar="FILE",
+        default=None,
+        help="also write the disentanglement table there (CSV, mean ± sd over the seeds)",
+    )
     sweep = commands.add_parser(
         "sweep",
         help="runs over envs x settings x env kwargs x training seeds, as Ray tasks (local "
@@ -460,6 +469,7 @@ def _explain(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
 
 def _count(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     """``hp-analyze count --out DIR (--configs FILE | --env ID) [--seeds ...]``."""
+    from sb3_hiddenparam.io import atomic_write_text
     from sb3_hiddenparam.pipeline.count_runs import count_configurations, load_configurations
 
     if args.configs is not None:
@@ -496,6 +506,11 @@ def _count(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     for title, table in tables.items():
         print(f"\n## {title}\n")
         print(table.to_markdown())
+    for path, title in ((args.csv, "count"), (args.disentanglement_csv, "disentanglement")):
+        if path and title in tables:
+            frame = tables[title].reset_index() if title == "count" else tables[title]
+            frame = frame.rename(columns={"config": "configuration", "truth": "true"})
+            atomic_write_text(path, frame.to_csv(index=False))
     return 0
 
 

@@ -168,6 +168,7 @@ def _count_tables(count: pd.DataFrame, names: Sequence[str]) -> dict[str, pd.Dat
     the naive TwoNN beside it), and of every feature set."""
     ours = count[count["features"] == "Time-Invariant + Embedding"]
     wide = ours.pivot_table(index=["config", "truth"], columns="seed", values="count")
+    wide = wide.astype("Int64")  # counts (a seed without its run stays empty)
     wide.columns = [f"seed {s}" for s in wide.columns]
     wide["right"] = [
         f"{int((ours[ours['config'] == c]['count'] == t).sum())}/{int((ours['config'] == c).sum())}"

@@ -73,6 +73,23 @@ RUNS: dict[str, tuple[str, str]] = {
         "--env HP-Pendulum-v0 --auto",
         "Pendulum-v1's mass and length, both hidden, automatic settings",
     ),
+    "cartpole_auto": (
+        "--env HP-CartPole-v0 --set horizon=10 --auto",
+        "CartPole-v1's pole length, automatic settings",
+    ),
+    "half_cheetah_gears_auto": (
+        "--env HalfCheetah-v5 --hidden 'bthigh_gear=uniform(0.5, 2, scale)' "
+        "'fthigh_gear=uniform(0.5, 2, scale)' --auto",
+        "HalfCheetah-v5's back- and front-thigh motor gears (scaled), automatic settings",
+    ),
+    "pendulum_length_gravity_auto": (
+        "--env Pendulum-v1 --hidden 'length=uniform(0.5, 1.5)@l' 'gravity=uniform(5, 15)@g' --auto",
+        "Pendulum-v1's length and gravity, both hidden, automatic settings",
+    ),
+    "mountain_car_continuous_power_auto": (
+        "--env MountainCarContinuous-v0 --hidden 'power=uniform(0.5, 2, scale)' --auto",
+        "MountainCarContinuous-v0's engine power (scaled), automatic settings",
+    ),
 }
 #: The estimation table's steps (besides the last).
 STEPS = (1, 5, 10, 20)
@@ -207,6 +224,10 @@ STANDARD = (
     "hopper_gear",
     "hopper_gear_auto",
     "pendulum_auto",
+    "cartpole_auto",
+    "half_cheetah_gears_auto",
+    "pendulum_length_gravity_auto",
+    "mountain_car_continuous_power_auto",
 )
 
 

@@ -240,6 +240,21 @@ def test_umap_is_asked_for_the_seed_metric_and_neighbours(monkeypatch):
     assert set(scores["method"]) == {"umap"} and len(coords) == N
 
 
+def test_iterations_are_each_methods_own(monkeypatch):
+    """``iterations`` is t-SNE's ``max_iter`` (at least 250) and UMAP's ``n_epochs``."""
+    np.testing.assert_array_equal(
+        _coords("tsne", 0, iterations=250), _coords("tsne", 0, method_kwargs={"max_iter": 250})
+    )
+    with pytest.raises(ValueError, match="iterations must be an integer >= 250"):
+        _coords("tsne", 0, iterations=100)
+    stub = types.ModuleType("umap")
+    stub.UMAP = _StubUMAP
+    monkeypatch.setitem(sys.modules, "umap", stub)
+    _StubUMAP.made.clear()
+    _coords("umap", 0, iterations=50)
+    assert _StubUMAP.made[0]["n_epochs"] == 50 and "max_iter" not in _StubUMAP.made[0]
+
+
 def test_tsne_seed_matters_with_random_init():
     random_init = {"method_kwargs": {"init": "random"}}
     assert not np.allclose(_coords("tsne", 0, **random_init), _coords("tsne", 1, **random_init))

@@ -96,6 +96,7 @@ def feature_maps(
     n_neighbors: int = 5,
     perplexity: float = 30.0,
     umap_neighbors: int = 15,
+    iterations: int | None = None,
     method_kwargs: Mapping[str, Any] | None = None,
     n_jobs: int = 1,
 ) -> tuple[pd.DataFrame, pd.DataFrame]:
@@ -121,6 +122,8 @@ def feature_maps(
     :param n_neighbors: k of the kNN scores and of the trustworthiness (clipped below N/2)
     :param perplexity: of t-SNE, clipped to at most (N - 1) / 3
     :param umap_neighbors: ``n_neighbors`` of UMAP, clipped to at most N - 1
+    :param iterations: iterations of each map (t-SNE's ``max_iter``, at least 250; UMAP's
+        ``n_epochs``), or ``None`` for the library's default
     :param method_kwargs: further keyword arguments of ``TSNE`` or ``umap.UMAP`` (they
         override the defaults above, e.g. ``{"init": "random"}``)
     :param n_jobs: t-SNE panels drawn at once, in threads (each panel is seeded, so the maps
@@ -144,7 +147,11 @@ def feature_maps(
     perplexity = check_float(perplexity, "perplexity", low=0.0, low_open=True)
     umap_neighbors = check_int(umap_neighbors, "umap_neighbors", low=2)
     metrics = {name: (metrics or KNN_METRICS).get(name, "euclidean") for name in arrays}
-    options = dict(method_kwargs or {})
+    options: dict[str, Any] = {}
+    if iterations is not None:
+        iterations = check_int(iterations, "iterations", low=250 if method == "tsne" else 1)
+        options["max_iter" if method == "tsne" else "n_epochs"] = iterations
+    options.update(method_kwargs or {})
     k = min(n_neighbors, math.ceil(n / 2) - 1)
     n_jobs = check_int(n_jobs, "n_jobs", low=1) if method == "tsne" else 1
 

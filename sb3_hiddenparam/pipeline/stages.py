@@ -429,7 +429,7 @@ def understanding_stage(
             method=config.map_method,
             parameter=name,
             n_jobs=STAGE_CPUS.get(),
-            method_kwargs=_map_iterations(config),
+            iterations=config.map_iterations,
         )
         figure = "maps.png" if len(parameters) == 1 else f"maps_{name}.png"
         plot_feature_maps(coords, scores, folder.file(figure), title=f"{config.env_id}: {name}")
@@ -453,14 +453,6 @@ def understanding_stage(
         parameter_value=value,
         parameter_gains=gains,
     )
-
-
-def _map_iterations(config: PipelineConfig) -> dict[str, int]:
-    """The maps' keyword arguments for ``config.map_iterations`` (none for the default)."""
-    if config.map_iterations is None:
-        return {}
-    key = "max_iter" if config.map_method == "tsne" else "n_epochs"
-    return {key: config.map_iterations}
 
 
 def _refuses_initial_state(config: PipelineConfig, data: TrajectoryDataset) -> str:

@@ -270,51 +270,52 @@ def ignores_reset_options_id() -> str:
 
 @dataclass
 class Finished:
-    """What :func:`run_experiment` saw: the exit status and what the script printed."""
+    """What :func:`run_experiment` or :func:`run_script` saw: the exit status and what the
+    script printed."""
 
     returncode: int
     stdout: str
     stderr: str
 
 
+def _finished(call):
+    """Run ``call()`` as a command line would end: the exit status (its return value, or a
+    ``SystemExit``'s code; argparse's usage errors give 2) and what it printed."""
+    import contextlib
+    import io
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = call()
+        except SystemExit as exit_info:
+            code = exit_info.code
+    return Finished(0 if code is None else int(code), out.getvalue(), err.getvalue())
+
+
 def run_experiment(name, argv):
     """Run ``experiments/<name>.py``'s ``main(argv)`` in this process (loaded by
     :func:`load_experiment`), as its command line would: the exit status (argparse's usage
     errors give 2) and what it printed."""
-    import contextlib
-    import io
-
     module = load_experiment(name)
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            code = module.main(list(argv))
-        except SystemExit as exit_info:
-            code = exit_info.code
-    return Finished(0 if code is None else int(code), out.getvalue(), err.getvalue())
+    return _finished(lambda: module.main(list(argv)))
 
 
 def run_script(path, argv):
     """Run the script at ``path`` (relative to the repository root) as ``python path *argv``
     would, but in this process (``runpy``, as ``__main__``; no second import of torch): the
     exit status and what it printed."""
-    import contextlib
-    import io
     import runpy
 
-    out, err = io.StringIO(), io.StringIO()
+    def as_main() -> None:
+        runpy.run_path(str(ROOT / path), run_name="__main__")
+
     saved = sys.argv
     sys.argv = [str(ROOT / path), *map(str, argv)]
     try:
-        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-            try:
-                runpy.run_path(str(ROOT / path), run_name="__main__")
-                code = 0
-            except SystemExit as exit_info:
-                code = exit_info.code
+        return _finished(as_main)
     finally:
         sys.argv = saved
-    return Finished(0 if code is None else int(code), out.getvalue(), err.getvalue())
 
 
 def copy_run(run: Path, to: Path) -> Path:

@@ -22,9 +22,10 @@ $(VENV)/.installed: setup.cfg pyproject.toml
 	$(call setup_venv,dev)
 	touch $@
 
+# The docs extra holds the dev one: one pass sets up both (`make test` then installs nothing).
 $(VENV)/.installed-docs: setup.cfg pyproject.toml
 	$(call setup_venv,dev$(comma)docs)
-	touch $@
+	touch $@ $(VENV)/.installed
 
 install: $(VENV)/.installed
 

@@ -5,11 +5,18 @@ import os
 # Rendering in the tests needs no display: set before pygame or MuJoCo is imported.
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")  # pygame "human" windows, offscreen
 os.environ.setdefault("MUJOCO_GL", "egl")  # MuJoCo offscreen rendering (else GLFW, a window)
+# One thread per library in each worker and in the subprocesses the tests start, set before
+# NumPy, torch or scikit-learn load their OpenMP and BLAS runtimes: two workers share two
+# cores, and threads beyond the cores spin (a t-SNE test took 5 times longer beside a busy core).
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 from types import MappingProxyType
 
 import pytest
 import torch as th
+from threadpoolctl import threadpool_limits
 
 import gym_hp_envs  # noqa: F401  (registers HP-MountainCar-v0)
 from sb3_hiddenparam import (
@@ -54,10 +61,12 @@ TINY_EMBEDDER = MappingProxyType(
 
 @pytest.fixture(autouse=True, scope="session")
 def _one_torch_thread():
-    """Keep torch on one thread: the tests share two cores with other work."""
+    """Keep torch and the libraries already loaded (``threadpoolctl``) on one thread: the
+    tests share two cores with other work."""
     previous = th.get_num_threads()
     th.set_num_threads(1)
-    yield
+    with threadpool_limits(limits=1):
+        yield
     th.set_num_threads(previous)
 
 

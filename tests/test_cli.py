@@ -331,8 +331,10 @@ def test_env_without_hidden_parameters_fails_before_training(tmp_path, capsys):
     ("env_id", "env_kwargs", "figure", "metric", "column"),
     [
         ("HP-Pusher-v0", [], "accuracy.png", "accuracy", "torque_strength"),
-        ("HP-UAV-v0", [], "error.png", "normalised_mae", "payload_mass"),
-        pytest.param(  # the same path as the payload's; both hidden: the test below
+        pytest.param(  # a continuous prior: the mountain car's below; both hidden: the UAV's
+            "HP-UAV-v0", [], "error.png", "normalised_mae", "payload_mass", marks=pytest.mark.slow
+        ),
+        pytest.param(  # the same path as the payload's
             "HP-UAV-v0",
             ["hidden=ambient_temperature"],
             "error.png",

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 import torch as th
+from env_helpers import run_script
 
 from sb3_hiddenparam import MLPWorldModel, TimeInvariantWorldModel
 from sb3_hiddenparam.models import check_device
@@ -85,10 +86,23 @@ def test_gpu_check_says_it_was_not_run_without_a_gpu(tmp_path):
 
 
 def test_gpu_check_compares_the_stage_times_and_tables(tmp_path):
-    """The script's own path, with the CPU standing in for the GPU (both runs on the CPU)."""
-    done = _gpu_check(tmp_path / "check", GPU_CHECK_DEVICE="cpu")
+    """The script's own path, with the CPU standing in for the GPU (both runs on the CPU), in
+    this process."""
+    out = tmp_path / "check"
+    done = run_script("scripts/gpu_check.py", [out, "cpu", *QUICK_NO_UNDERSTANDING])
     assert done.returncode == 0, done.stdout + done.stderr
     assert "Stage times" in done.stdout and "fit: time_invariant_world_model" in done.stdout
     assert "Time-Invariant + Embedding" in done.stdout
     for folder in ("accelerator", "cpu"):
-        assert (tmp_path / "check" / folder / "timings.csv").is_file()
+        assert (out / folder / "timings.csv").is_file()
+        assert "(mean ± sd over seeds)" in (out / f"{folder}.log").read_text()  # its printout
+
+
+def test_gpu_check_sh_hands_the_runs_to_the_python_script(tmp_path):
+    """Past the CUDA check, the shell script runs ``gpu_check.py`` with the folder, the device
+    and the extra options (``PY=echo`` prints the command instead of running it)."""
+    done = _gpu_check(tmp_path / "check", GPU_CHECK_DEVICE="cpu", PY="echo")
+    assert done.returncode == 0, done.stderr
+    script = ROOT / "scripts" / "gpu_check.py"
+    expected = [str(script), str(tmp_path / "check"), "cpu", *QUICK_NO_UNDERSTANDING]
+    assert done.stdout.split() == expected

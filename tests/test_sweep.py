@@ -1,4 +1,4 @@
-"""``hp-analyze sweep``: a grid of runs on local Ray (2 envs x 2 seeds, quick budget; 3 x 3 in
+"""``hp-analyze sweep``: a grid of runs on local Ray (1 env x 2 seeds, quick budget; 3 x 3 in
 ``make test-slow``), resumed after a kill without redoing finished cells; the executor's
 backends and failures; the pooled table's stratified-bootstrap interval."""
 
@@ -48,7 +48,7 @@ def _sweep_command(out: Path, envs: list[str], seeds: list[str], *extra: str) ->
 @pytest.fixture(
     scope="module",
     params=[
-        pytest.param((ENVS[:2], SEEDS[:2]), id="2x2"),
+        pytest.param((ENVS[:1], SEEDS[:2]), id="1x2"),
         pytest.param((ENVS, SEEDS), id="3x3", marks=pytest.mark.slow),
     ],
 )
@@ -236,6 +236,7 @@ def test_a_failing_cell_is_reported_and_the_others_go_on(backend):
         [2, -1, 3],
         ["a", "b", "c"],
         backend=backend,
+        max_workers=1,  # one spawned process: it imports the package once
         progress_bar=False,
         log=lines.append,
     )

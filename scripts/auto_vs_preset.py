@@ -52,6 +52,8 @@ def compare(preset: Path, auto: Path) -> pd.DataFrame:
             f"hidden {config['hidden_size']}, decoder {tuple(config['decoder_sizes'])}, "
             f"{config['n_epochs']} epochs of {config['batch_size']}"
             + (f", patience {config['patience']}" if config.get("patience") else "")
+            + (", permuted loss only" if config.get("ordinary_loss_weight") == 0 else "")
+            + _refit_note(meta.get("time_invariance") or {})
         )
     epochs = metas["auto"].get("epochs") or {}
     table["auto epochs (trained/kept)"] = "; ".join(
@@ -60,6 +62,16 @@ def compare(preset: Path, auto: Path) -> pd.DataFrame:
     table = table.reset_index()
     table.insert(0, "env", env_label(metas["preset"]["config"]))
     return table
+
+
+def _refit_note(check: dict) -> str:
+    """The time-invariance check's refit, where the run made one (``config.json``)."""
+    if check.get("kept") != "refit":
+        return ""
+    return (
+        f", refitted with the permuted loss only (ratio {check['ratio']:.2f} above "
+        f"{check['limit']:g}; after: {check['refit_ratio']:.2f})"
+    )
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -105,6 +105,7 @@ def test_auto_settings_follow_the_sizes_and_replace_the_preset():
         "n_epochs": 30,
         "patience": 10,
         "precision": "float32",
+        "time_invariance_limit": 1.4,
     }
     assert auto_settings(13, 4)["decoder_sizes"] == (256, 256)
     assert auto_settings(13, 4)["precision"] == "auto"

@@ -38,6 +38,11 @@ class PipelineConfig:
         time-invariant, the rest a regular memory (the paper's alternative; default: all units)
     :param ordinary_loss_weight: for the time-invariant model, the weight of the loss with the
         true memory beside the permuted-memory loss (the paper: 1; 0: permuted memories only)
+    :param time_invariance_limit: refit the time-invariant model with ``ordinary_loss_weight``
+        0 when its validation loss with permuted memories is more than this many times the
+        one with the true memories (at the kept epoch: the memory holds transient state, which
+        the ordinary loss rewards), and keep the fit whose permuted loss is lower (default
+        ``None``: never; :func:`auto_settings` sets :data:`AUTO_TIME_INVARIANCE_LIMIT`)
     :param decoder_sizes: hidden layers of the world models' decoder MLP
     :param n_epochs: world-model training epochs (with ``patience``: at most)
     :param patience: stop each world model's training after this many epochs without a new
@@ -103,6 +108,7 @@ class PipelineConfig:
     hidden_size: int = 32
     invariant_size: int | None = None
     ordinary_loss_weight: float = 1.0
+    time_invariance_limit: float | None = None
     decoder_sizes: tuple[int, ...] = (64, 64)
     n_epochs: int = 120
     patience: int | None = None
@@ -174,6 +180,10 @@ class PipelineConfig:
         if self.map_iterations is not None:
             check_int(self.map_iterations, name("map_iterations"), low=250)
         check_float(self.ordinary_loss_weight, name("ordinary_loss_weight"), low=0.0)
+        if self.time_invariance_limit is not None:
+            check_float(
+                self.time_invariance_limit, name("time_invariance_limit"), low=0.0, low_open=True
+            )
         self.decoder_sizes = check_sizes(
             self.decoder_sizes, name("decoder_sizes"), allow_empty=False
         )
@@ -390,6 +400,11 @@ AUTO_PATIENCE = 10
 #: The longest :func:`auto_settings` trains (epochs) and its batch (trajectories per step).
 AUTO_MAX_EPOCHS = 30
 AUTO_BATCH_SIZE = 64
+#: The :attr:`PipelineConfig.time_invariance_limit` of :func:`auto_settings`. Measured with
+#: ``--auto``: the envs it reads well end at 0.77-1.24 (CartPole, both mountain cars,
+#: HalfCheetah, the UAV, the Pusher); Pendulum (1.62-1.90) and Hopper (1.57) read worse, and
+#: better without the ordinary loss.
+AUTO_TIME_INVARIANCE_LIMIT = 1.4
 
 
 def auto_settings(obs_dim: int, act_dim: int) -> dict[str, Any]:
@@ -420,6 +435,7 @@ def auto_settings(obs_dim: int, act_dim: int) -> dict[str, Any]:
         "n_epochs": AUTO_MAX_EPOCHS,
         "patience": AUTO_PATIENCE,
         "precision": "auto" if width > 64 else "float32",
+        "time_invariance_limit": AUTO_TIME_INVARIANCE_LIMIT,
     }
 
 

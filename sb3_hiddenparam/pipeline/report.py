@@ -128,6 +128,7 @@ def write_report(
         last_epochs.drop(columns=["epoch"]).to_markdown(floatfmt=".4f", missingval="—"),
         "",
         *_stopping_lines(meta.get("epochs") or {}, config.get("patience")),
+        *_time_invariance_lines(meta.get("time_invariance")),
         "## Timings (seconds)",
         "",
         timings.round(2).to_markdown(),
@@ -151,6 +152,27 @@ def write_report(
         "",
     ]
     atomic_write_text(path, "\n".join(lines))
+
+
+def _time_invariance_lines(check: Mapping[str, Any] | None) -> list[str]:
+    """What the time-invariance check found (none without ``time_invariance_limit``)."""
+    if not check:
+        return []
+    line = (
+        f"Time-invariance check: the time-invariant model's validation loss with permuted "
+        f"memories is {check['ratio']:.2f} times the one with the true memories (limit "
+        f"{check['limit']:g})"
+    )
+    if "kept" not in check:
+        return [f"{line}: kept.", ""]
+    kept = "the refit" if check["kept"] == "refit" else "the first fit"
+    return [
+        f"{line}: its memory held transient state, so it was fitted again without the "
+        f"ordinary loss (ratio {check['refit_ratio']:.2f}; permuted validation loss "
+        f"{check['val_loss_permuted']:.4f} before, {check['refit_val_loss_permuted']:.4f} "
+        f"after): {kept} is kept.",
+        "",
+    ]
 
 
 def _stopping_lines(epochs: Mapping[str, Mapping[str, Any]], patience: int | None) -> list[str]:

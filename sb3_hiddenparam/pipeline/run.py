@@ -30,6 +30,7 @@ from sb3_hiddenparam.pipeline.report import package_versions, write_reports
 from sb3_hiddenparam.pipeline.run_folder import (
     EMBEDDER,
     STATELESS,
+    TIME_INVARIANT_REFIT,
     WORLD_MODELS,
     RunFolder,
     told_name,
@@ -164,6 +165,8 @@ def run_pipeline(
         for label, model in (("Baseline", baseline), ("Time-Invariant", time_invariant))
     }
     meta["fit_timings_s"] = run.fit_timings
+    if run.time_invariance:
+        meta["time_invariance"] = run.time_invariance
     meta["precision"] = resolve_precision(config.precision, time_invariant.device)
     meta["structure_timings_s"] = structure.timings
     if understanding is not None:
@@ -265,6 +268,9 @@ class _Run:
         #: seconds each model's fit took, by archive name (fitted side by side: they overlap)
         self.fit_timings: dict[str, float] = {}
         self._embedder: LatentBisimEmbedder | None = None
+        #: the time-invariance check (:meth:`_checked_ratio`): its limit, the ratio, and, after
+        #: a refit, the refit's ratio, both permuted losses and which fit was kept
+        self.time_invariance: dict[str, Any] = {}
 
     def training_data(self) -> TrajectoryDataset:
         """Collect the training data, or reuse the unfinished run's; check its hidden
@@ -321,23 +327,16 @@ class _Run:
                 fit_kwargs.append(told_options.get(name, {}))
                 stages[name] = "fitted"
         for name in WORLD_MODELS:
-            if folder.pending_model(name).is_file():
-                models[name] = RecurrentWorldModel.load(folder.pending_model(name))
-                stages[name] = "reused"
+            reused = self._reused_world_model(name)
+            if reused is not None:
+                models[name] = reused
                 continue
-            checkpoint = folder.fit_checkpoint(name)
-            resume_from = checkpoint if checkpoint.is_file() else None
-            stages[name] = "resumed" if resume_from is not None else "fitted"
             to_fit.append(name)
-            fit_kwargs.append(
-                {
-                    "checkpoint_path": checkpoint,
-                    "checkpoint_every": self.checkpoint_every,
-                    "resume_from": resume_from,
-                }
-            )
+            fit_kwargs.append(self._checkpoint_options(name))
             if name == WORLD_MODELS[1]:  # the embedder next, beside the models still fitting
-                fit_kwargs[-1]["then"] = lambda model: self.embedder(data, model)
+                fit_kwargs[-1]["then"] = lambda model: (
+                    None if self._needs_refit(model) else self.embedder(data, model)
+                )
         every: dict[str, Any] = {**models, **stateless}
         # the world models first: they take longest, so they start first on the cores
         order = sorted(to_fit, key=lambda name: name not in models)
@@ -353,12 +352,76 @@ class _Run:
             every[name].save(folder.pending_model(name))
             if name in models:
                 folder.fit_checkpoint(name).unlink(missing_ok=True)
+        time_invariant = models[WORLD_MODELS[1]]
+        ratio = self._checked_ratio(time_invariant)
+        if ratio is not None:
+            self.time_invariance = {"limit": self.config.time_invariance_limit, "ratio": ratio}
+            if self._needs_refit(time_invariant):
+                models[WORLD_MODELS[1]] = self._refit_time_invariant(data, time_invariant)
         told = {
             key: stateless.pop(told_name(key))
             for key in told_sets(parameters)
             if told_name(key) in stateless
         }
         return models[WORLD_MODELS[0]], models[WORLD_MODELS[1]], list(stateless.values()), told
+
+    def _reused_world_model(self, name: str) -> RecurrentWorldModel | None:
+        """The world model ``name`` an unfinished run saved (its stage ``"reused"``), or
+        ``None``."""
+        path = self.folder.pending_model(name)
+        if not path.is_file():
+            return None
+        self.stages[name] = "reused"
+        return RecurrentWorldModel.load(path)
+
+    def _checkpoint_options(self, name: str) -> dict[str, Any]:
+        """The fit options of the world model ``name``: its checkpoints, continued from the
+        unfinished run's (its stage ``"resumed"``, else ``"fitted"``)."""
+        checkpoint = self.folder.fit_checkpoint(name)
+        resume_from = checkpoint if checkpoint.is_file() else None
+        self.stages[name] = "resumed" if resume_from is not None else "fitted"
+        return {
+            "checkpoint_path": checkpoint,
+            "checkpoint_every": self.checkpoint_every,
+            "resume_from": resume_from,
+        }
+
+    def _checked_ratio(self, model: RecurrentWorldModel) -> float | None:
+        """The time-invariant model's :func:`permuted_loss_ratio` where the time-invariance
+        check applies (a limit is set and the model has the ordinary loss), else ``None``."""
+        if self.config.time_invariance_limit is None or model.ordinary_loss_weight == 0:
+            return None
+        return permuted_loss_ratio(model)
+
+    def _needs_refit(self, model: RecurrentWorldModel) -> bool:
+        """Whether the time-invariant model's memory held transient state: its checked ratio
+        above the config's limit (see :attr:`PipelineConfig.time_invariance_limit`)."""
+        ratio, limit = self._checked_ratio(model), self.config.time_invariance_limit
+        return ratio is not None and limit is not None and ratio > limit
+
+    def _refit_time_invariant(
+        self, data: TrajectoryDataset, first: RecurrentWorldModel
+    ) -> RecurrentWorldModel:
+        """Fit the time-invariant model again without the ordinary loss (or reuse the
+        unfinished run's refit); keep the fit whose permuted validation loss is lower."""
+        name = TIME_INVARIANT_REFIT
+        refit = self._reused_world_model(name)
+        if refit is None:
+            refit = type(first)(**{**first.get_params(), "ordinary_loss_weight": 0.0})
+            start = time.perf_counter()
+            refit.fit(data, **self._checkpoint_options(name))
+            self.fit_timings[name] = time.perf_counter() - start
+            refit.save(self.folder.pending_model(name))
+            self.folder.fit_checkpoint(name).unlink(missing_ok=True)
+        losses = [_kept_epoch(model)["val_loss_permuted"] for model in (first, refit)]
+        kept = refit if losses[1] < losses[0] else first
+        self.time_invariance.update(
+            refit_ratio=permuted_loss_ratio(refit),
+            val_loss_permuted=losses[0],
+            refit_val_loss_permuted=losses[1],
+            kept="refit" if kept is refit else "first",
+        )
+        return kept
 
     def embedder(
         self, data: TrajectoryDataset, time_invariant: RecurrentWorldModel
@@ -381,3 +444,25 @@ class _Run:
         self.stages[EMBEDDER] = "fitted"
         self._embedder = embedder
         return embedder
+
+
+def _kept_epoch(model: RecurrentWorldModel) -> pd.Series:
+    """The training history's row of the epoch whose weights ``model`` keeps."""
+    history = model.history_
+    assert history is not None
+    return history.set_index("epoch").loc[model.best_epoch_ or int(history["epoch"].max())]
+
+
+def permuted_loss_ratio(model: RecurrentWorldModel) -> float | None:
+    """
+    The time-invariant model's validation loss with permuted memories over the one with the
+    true memories, at the epoch whose weights it keeps (about 1 when the memory holds only
+    what is constant along a trajectory).
+
+    :param model: a fitted time-invariant world model
+    :return: the ratio (``None`` without a validation loss)
+    """
+    if model.history_ is None or "val_loss_permuted" not in model.history_:
+        return None
+    row = _kept_epoch(model)
+    return float(row["val_loss_permuted"] / row["val_loss"])

@@ -25,6 +25,9 @@ MODELS_DIR = "models"
 CHECKPOINT_DIR = "checkpoints"
 #: The world models the pipeline fits, by archive name (``models/<name>.safetensors``).
 WORLD_MODELS = ("baseline_world_model", "time_invariant_world_model")
+#: The archive name, in ``checkpoints/``, of the time-invariant model's refit without the
+#: ordinary loss (:attr:`~sb3_hiddenparam.pipeline.PipelineConfig.time_invariance_limit`).
+TIME_INVARIANT_REFIT = "time_invariant_world_model_refit"
 #: The embedder's archive name.
 EMBEDDER = "embedder"
 #: The archive name of the stateless model of seed ``s``.
@@ -271,8 +274,8 @@ class RunFolder:
         return [
             *stateless,
             self.pending_data,
-            *(self.fit_checkpoint(name) for name in WORLD_MODELS),
-            *(self.pending_model(name) for name in (*WORLD_MODELS, EMBEDDER)),
+            *(self.fit_checkpoint(name) for name in (*WORLD_MODELS, TIME_INVARIANT_REFIT)),
+            *(self.pending_model(name) for name in (*WORLD_MODELS, TIME_INVARIANT_REFIT, EMBEDDER)),
             self.pending_config,
         ]
 

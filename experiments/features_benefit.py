@@ -10,6 +10,15 @@ Trains, on HP-UAVHover-v0 (payload hidden) with the same env steps, settings and
   memory appended (``HiddenParamVecEnv(features="embedding", observation_layout="flat")``);
 - ``baseline_memory``: the ablation, PPO with the baseline world model's full memory appended.
 
+Not run by default (``--arms``): the diagnosis arms below, and ``rma``, the supervised baseline
+robotics teams use (Rapid Motor Adaptation, :mod:`sb3_hiddenparam.sb3.adaptation`): phase 1,
+PPO with z = encoder(true payload), on ``1 - rma_phase2_fraction`` of the budget (whole PPO
+rollouts, rounded down); phase 2, the adaptation module (a 1-D convolution over the last
+``rma_history`` transitions) regressing z on the phase-1 policy's rollouts acting with its
+estimate, on the rest of the env steps a PPO arm takes; evaluated deployed (policy + module,
+no labels). Its ``env_steps`` count both phases; a budget inside phase 1 evaluates the
+policy with the module as it then is (not yet trained).
+
 Every arm is SB3's ``MlpPolicy`` (``MlpLstmPolicy`` for RecurrentPPO) on ``make_vec_env``
 inside ``VecNormalize(norm_obs=True, norm_reward=True, clip_obs=10)``, the wrappers of each arm
 between them. The world models are those of ``hp-analyze run --env HP-UAVHover-v0 --out
@@ -88,7 +97,13 @@ PRETRAINED = {
 #: VecNormalize's norm_obs_keys of the Dict-layout arms: every feature arm but the two default
 #: ones, whose features are normalised with the observation (the others: all of a Box)
 NORM_OBS_KEYS = {arm: ["observation"] for arm in PRETRAINED if arm not in ARMS}
-ALL_ARMS = (*ARMS, *DIAGNOSIS_ARMS, *INTEGRAL_ARMS, "ours_recurrent", *DEEP_ARMS)
+ALL_ARMS = (*ARMS, *DIAGNOSIS_ARMS, *INTEGRAL_ARMS, "ours_recurrent", *DEEP_ARMS, "rma")
+
+
+def norm_obs_keys(arm: str) -> list[str] | None:
+    """VecNormalize's norm_obs_keys of an arm: the Dict arms' observation only (rma's Dict also
+    holds the true payload, its estimate and a flag), ``None`` for a Box."""
+    return ["observation"] if arm == "rma" else NORM_OBS_KEYS.get(arm)
 
 
 @dataclass
@@ -117,6 +132,12 @@ class Args:
     frame_stack: int = 8
     #: the LSTM size of the recurrent_ppo arm (sb3-contrib's default is 256)
     lstm_hidden_size: int = 64
+    #: the rma arm's share of the env steps for phase 2 (the adaptation module); phase 1 (PPO
+    #: with z of the true payload) takes the rest, rounded down to whole PPO rollouts
+    rma_phase2_fraction: float = 0.2
+    #: the size of the rma arm's z, and the transitions its adaptation module reads
+    rma_latent_dim: int = 8
+    rma_history: int = 50
     #: the report folder of ``hp-analyze run`` whose models/ the ours arms use
     pretrained: Path = Path("runs/uav_hover")
     eval_episodes: int = 20
@@ -138,6 +159,9 @@ class Args:
     summarize_only: bool = False
     #: train nothing: pool the CSVs of these earlier runs' folders into --out, and summarise
     summarize_from: tuple[str, ...] = ()
+    #: also write the final budget's table (the Markdown one, with each arm's slope over the
+    #: last 20 % of its training curve) as CSV to this file (e.g. a docs Results table)
+    table_csv: Path | None = None
 
 
 def parse_args(argv: Sequence[str] | None = None) -> Args:
@@ -151,13 +175,16 @@ def parse_args(argv: Sequence[str] | None = None) -> Args:
         elif isinstance(default, tuple):
             kind = type(default[0]) if default else str
             parser.add_argument(flag, type=kind, nargs="+", default=default)
-        else:
-            parser.add_argument(flag, type=type(default), default=default)
+        else:  # a field that defaults to None takes a path
+            kind = Path if default is None else type(default)
+            parser.add_argument(flag, type=kind, default=default)
     ns = vars(parser.parse_args(argv))
     args = Args(**{k: tuple(v) if isinstance(v, list) else v for k, v in ns.items()})
     unknown = set(args.arms) - set(ALL_ARMS)
     if unknown:
         parser.error(f"--arms: unknown {sorted(unknown)}; choose from {list(ALL_ARMS)}")
+    if not 0.0 < args.rma_phase2_fraction < 1.0:
+        parser.error(f"--rma-phase2-fraction: in (0, 1), got {args.rma_phase2_fraction}")
     if len(args.gap_reference) != 2 or not set(args.gap_reference) <= set(ALL_ARMS):
         parser.error(
             f"--gap-reference: two arms (blind, oracle) of {list(ALL_ARMS)}, got "
@@ -181,7 +208,33 @@ def parse_args(argv: Sequence[str] | None = None) -> Args:
             bootstrap_reps=50,
             pretrained=args.out / "pretrained",
         )
+    if "rma" in args.arms and rma_phase1_steps(args) >= ppo_env_steps(args):
+        parser.error(
+            f"--arms rma: {args.total_timesteps} env steps are {ppo_env_steps(args)} in whole "
+            f"PPO rollouts of {args.n_steps * args.n_envs}, all of them phase 1; phase 2 needs "
+            "more: raise --total-timesteps or --rma-phase2-fraction"
+        )
     return args
+
+
+def ppo_env_steps(args: Args) -> int:
+    """The env steps a PPO arm takes: ``learn(total_timesteps)`` runs whole rollouts."""
+    rollout = args.n_steps * args.n_envs
+    return -(-args.total_timesteps // rollout) * rollout
+
+
+def rma_phase1_steps(args: Args) -> int:
+    """The rma arm's phase-1 env steps: ``1 - rma_phase2_fraction`` of the budget, rounded
+    down to whole PPO rollouts (at least one); phase 2 takes the rest of
+    :func:`ppo_env_steps`."""
+    rollout = args.n_steps * args.n_envs
+    share = (1.0 - args.rma_phase2_fraction) * args.total_timesteps
+    return max(1, int(share // rollout)) * rollout
+
+
+def rma_bounds(args: Args) -> dict[str, tuple[float, float]]:
+    """What the rma arm normalises the true payload over: the training values' range."""
+    return {args.hidden: (min(args.train_values), max(args.train_values))}
 
 
 def recorded_pretrain(runs_csv: Path) -> dict[str, Any] | None:
@@ -209,7 +262,12 @@ def pretrain(args: Args) -> dict[str, float]:
     if args.quick and not report.is_file():
         from sb3_hiddenparam.pipeline import default_config, run_pipeline
 
-        config = default_config(args.env_id, quick=True, env_kwargs={"hidden": args.hidden})
+        config = default_config(  # the world models and the embedder: no understanding stage
+            args.env_id,
+            quick=True,
+            env_kwargs={"hidden": args.hidden},
+            overrides={"n_stateless_seeds": 0},
+        )
         run_pipeline(config, args.pretrained, progress_bar=False)
     if not report.is_file():
         raise FileNotFoundError(
@@ -233,6 +291,14 @@ def pretrain(args: Args) -> dict[str, float]:
     }
 
 
+def pretrain_facts(args: Args, arms: Any) -> dict[str, float]:
+    """:func:`pretrain`'s facts where one of ``arms`` uses the world models; else none are
+    fitted (nor needed): no pre-training."""
+    if set(arms) & set(PRETRAINED):
+        return pretrain(args)
+    return {"pretrain_transitions": 0, "pretrain_s": 0.0}
+
+
 @functools.cache
 def load_models(models: Path, name: str) -> tuple[Any, Any]:
     """The world model ``name`` of a report folder's ``models/`` and, for the time-invariant
@@ -248,8 +314,16 @@ def load_models(models: Path, name: str) -> tuple[Any, Any]:
     return world_model, embedder
 
 
-def make_venv(args: Args, arm: str, n_envs: int, seed: int, options: dict | None = None) -> Any:
-    """The arm's VecEnv, before VecNormalize: ``make_vec_env`` with the arm's wrappers."""
+def make_venv(
+    args: Args,
+    arm: str,
+    n_envs: int,
+    seed: int,
+    options: dict | None = None,
+    module: Any = None,
+) -> Any:
+    """The arm's VecEnv, before VecNormalize: ``make_vec_env`` with the arm's wrappers (rma:
+    the true payload for phase 1, or, given the adaptation ``module``, its estimate)."""
     from oracle_gap import env_kwargs
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import VecFrameStack
@@ -271,6 +345,12 @@ def make_venv(args: Args, arm: str, n_envs: int, seed: int, options: dict | None
         venv.set_options(options)
     if arm.startswith("frame_stack"):
         return VecFrameStack(venv, n_stack=args.frame_stack)
+    if arm == "rma":
+        from sb3_hiddenparam.sb3 import AdaptationVecEnv, PrivilegedParamsVecEnv
+
+        if module is None:
+            return PrivilegedParamsVecEnv(venv, args.rma_latent_dim, rma_bounds(args))
+        return AdaptationVecEnv(venv, module, rma_bounds(args))
     if arm in PRETRAINED:
         from sb3_hiddenparam.sb3 import HiddenParamVecEnv
 
@@ -286,9 +366,9 @@ def make_venv(args: Args, arm: str, n_envs: int, seed: int, options: dict | None
 
 def train(
     args: Args, arm: str, seed: int
-) -> tuple[list[dict[str, Any]], list[dict[str, float]], float]:
+) -> tuple[list[dict[str, Any]], list[dict[str, float]], float, int]:
     """Train one arm with one seed, evaluating it at each of ``eval_at``: ``(evaluated
-    episodes, learning curve, seconds spent evaluating)``."""
+    episodes, learning curve, seconds spent evaluating, env steps used)``."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecNormalize
@@ -299,8 +379,9 @@ def train(
         norm_reward=True,
         clip_obs=10.0,
         gamma=args.gamma,
-        norm_obs_keys=NORM_OBS_KEYS.get(arm),
+        norm_obs_keys=norm_obs_keys(arm),
     )
+    module = rma_module(args, venv) if arm == "rma" else None
     curve: list[dict[str, float]] = []
     episodes: list[dict[str, Any]] = []
     budgets = sorted({max(1, round(f * args.total_timesteps)) for f in args.eval_at})
@@ -309,7 +390,7 @@ def train(
     def evaluate_all(model: Any, env_steps: int) -> None:
         start = time.perf_counter()
         for split, value in splits(args):
-            for i, row in enumerate(evaluate(args, arm, model, venv, value)):
+            for i, row in enumerate(evaluate(args, arm, model, venv, value, module)):
                 episodes.append(
                     {"arm": arm, "seed": seed, "env_steps": env_steps, "split": split}
                     | {"value": value, "episode": i}
@@ -352,29 +433,98 @@ def train(
         policy_kwargs = {"log_std_init": args.log_std_init}
         if arm in DEEP_ARMS:
             policy_kwargs["net_arch"] = DEEP_NET_ARCH
-        policy = "MultiInputPolicy" if arm in NORM_OBS_KEYS else "MlpPolicy"
+        if arm == "rma":
+            from sb3_hiddenparam.sb3 import RMAFeaturesExtractor
+
+            policy_kwargs["features_extractor_class"] = RMAFeaturesExtractor
+        policy = "MultiInputPolicy" if norm_obs_keys(arm) else "MlpPolicy"
         model = PPO(policy, venv, policy_kwargs=policy_kwargs, **settings)
-    model.learn(total_timesteps=args.total_timesteps, callback=Curve())
+    phase1 = rma_phase1_steps(args) if arm == "rma" else args.total_timesteps
+    model.learn(total_timesteps=phase1, callback=Curve())
+    env_steps = model.num_timesteps
+    if arm == "rma":
+        env_steps += rma_phase2(args, model, venv, module, seed, budgets, evaluate_all, curve)
     if budgets:
         evaluate_all(model, args.total_timesteps)
-    return episodes, curve, eval_seconds[0]
+    return episodes, curve, eval_seconds[0], env_steps
 
 
-def evaluate(args: Args, arm: str, model: Any, trained_venv: Any, value: float) -> list[dict]:
+def rma_module(args: Args, venv: Any) -> Any:
+    """The rma arm's adaptation module (untrained) for the spaces of the env in ``venv``."""
+    from sb3_hiddenparam.sb3 import AdaptationModule
+
+    base = venv.unwrapped
+    return AdaptationModule(
+        base.observation_space,
+        base.action_space,
+        latent_dim=args.rma_latent_dim,
+        history=args.rma_history,
+    )
+
+
+def rma_phase2(
+    args: Args,
+    model: Any,
+    venv: Any,
+    module: Any,
+    seed: int,
+    budgets: list[int],
+    evaluate_all: Any,
+    curve: list[dict[str, float]],
+) -> int:
+    """Phase 2 of the rma arm: the module learns on the rollouts of the phase-1 policy acting
+    with its estimate (the same sub-envs, the phase-1 normalisation frozen), until the arm has
+    used the env steps of a PPO arm; evaluated at the budgets it passes, a learning-curve point
+    per rollout (Monitor's returns). Returns its env steps."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from sb3_hiddenparam.sb3 import AdaptationTrainer, AdaptationVecEnv
+
+    adapt = VecNormalize(
+        AdaptationVecEnv(venv.unwrapped, module, rma_bounds(args)),
+        training=False,
+        norm_obs=True,
+        norm_reward=False,
+        clip_obs=10.0,
+        norm_obs_keys=norm_obs_keys("rma"),
+    )
+    adapt.obs_rms = venv.obs_rms
+    trainer = AdaptationTrainer(
+        model, adapt, n_steps=args.n_steps, batch_size=args.batch_size, seed=seed
+    )
+    used, total = model.num_timesteps, ppo_env_steps(args)
+    while used < total:
+        stop = min(total, used + args.n_steps * args.n_envs)
+        if budgets and used < budgets[0] < min(stop, args.total_timesteps):
+            stop = budgets[0]  # the module evaluated at a budget has used no more
+        used += trainer.learn(stop - used)
+        if budgets and budgets[0] < args.total_timesteps and used >= budgets[0]:
+            evaluate_all(model, budgets.pop(0))
+        per_env = max(1, 100 // args.n_envs)  # about the 100 episodes of PPO's curve
+        returns = [r for rs in adapt.env_method("get_episode_rewards") for r in rs[-per_env:]]
+        if returns:
+            curve.append({"timesteps": used, "return": float(np.mean(returns))})
+    return used - model.num_timesteps
+
+
+def evaluate(
+    args: Args, arm: str, model: Any, trained_venv: Any, value: float, module: Any = None
+) -> list[dict]:
     """``eval_episodes`` episodes (one per sub-env) with the hidden parameter at ``value``,
-    through the arm's own wrappers, the trained normalisation frozen; one row per episode."""
+    through the arm's own wrappers (rma: deployed, the policy fed the adaptation ``module``'s
+    estimate), the trained normalisation frozen; one row per episode."""
     import gymnasium as gym
     from stable_baselines3.common.vec_env import VecNormalize
 
     n = args.eval_episodes
     options = {"hidden_params": {args.hidden: value}}
     venv = VecNormalize(
-        make_venv(args, arm, n, args.eval_seed, options),
+        make_venv(args, arm, n, args.eval_seed, options, module),
         training=False,
         norm_obs=True,
         norm_reward=False,
         clip_obs=10.0,
-        norm_obs_keys=NORM_OBS_KEYS.get(arm),
+        norm_obs_keys=norm_obs_keys(arm),
     )
     venv.obs_rms = trained_venv.obs_rms
     obs = venv.reset()
@@ -393,7 +543,7 @@ def evaluate(args: Args, arm: str, model: Any, trained_venv: Any, value: float) 
             raw = venv.get_original_obs()
             # the newest frame is last in VecFrameStack's window; the env's observation is
             # first in every other arm's
-            if arm in NORM_OBS_KEYS:
+            if isinstance(raw, dict):
                 position = raw["observation"][:, :3]
             else:
                 position = raw[:, -14:-11] if arm.startswith("frame_stack") else raw[:, :3]
@@ -432,12 +582,13 @@ def run_one(args: Args, arm: str, seed: int) -> dict[str, Any]:
 
     torch.set_num_threads(1)
     start = time.perf_counter()
-    episodes, curve, eval_s = train(args, arm, seed)
+    episodes, curve, eval_s, env_steps = train(args, arm, seed)
     total = time.perf_counter() - start
+    run = {"arm": arm, "seed": seed, "train_s": total - eval_s, "eval_s": eval_s}
     return {
         "episodes": episodes,
         "curve": [{"arm": arm, "seed": seed} | point for point in curve],
-        "run": {"arm": arm, "seed": seed, "train_s": total - eval_s, "eval_s": eval_s},
+        "run": run | {"env_steps_used": env_steps},
     }
 
 
@@ -566,11 +717,12 @@ def print_table(summary: Any, args: Args) -> None:
         )
 
 
-def markdown_table(
+def final_table(
     summary: Any, env_steps: int, reference: tuple[str, ...] = ("blind", "oracle")
-) -> str:
-    """The table of ``docs/sb3.md``: per arm at ``env_steps``, the return (mean ± sd over
-    seeds), the IQM and the gap closed with their intervals, per split."""
+) -> Any:
+    """Per arm at ``env_steps``: the return (mean ± sd over seeds), the IQM and the gap
+    closed with their intervals, per split (a DataFrame of formatted cells)."""
+    import pandas as pd
 
     def cell(row: Any, column: str) -> str:
         if column == "gap_closed" and row.arm in reference:
@@ -582,21 +734,57 @@ def markdown_table(
             else (f"{value:.1f} [{low:.1f}, {high:.1f}]")
         )
 
+    at = summary[summary.env_steps == env_steps].set_index(["split", "arm"], drop=False)
+    rows = []
+    for arm in dict.fromkeys(at.arm):
+        train, interp, extrap = (at.loc[(split, arm)] for split in ("train", "interp", "extrap"))
+        rows.append(
+            {
+                "arm": arm,
+                "seeds": int(train.n_seeds),
+                "training: return": f"{train.return_mean:.1f} ± {train.return_sd:.1f}",
+                "IQM [95 % CI]": cell(train, "iqm"),
+                "gap closed [95 % CI]": cell(train, "gap_closed"),
+                "interpolated: return": f"{interp.return_mean:.1f} ± {interp.return_sd:.1f}",
+                "interpolated: gap closed": cell(interp, "gap_closed"),
+                "extrapolated: return": f"{extrap.return_mean:.1f} ± {extrap.return_sd:.1f}",
+                "extrapolated: gap closed": cell(extrap, "gap_closed"),
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def markdown_table(
+    summary: Any, env_steps: int, reference: tuple[str, ...] = ("blind", "oracle")
+) -> str:
+    """The table of ``docs/sb3.md``: :func:`final_table` as Markdown."""
+    table = final_table(summary, env_steps, reference)
     lines = [
         "| arm | seeds | training: return | IQM [95 % CI] | gap closed [95 % CI] "
         "| interpolated: return | gap closed | extrapolated: return | gap closed |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
-    at = summary[summary.env_steps == env_steps].set_index(["split", "arm"], drop=False)
-    for arm in dict.fromkeys(at.arm):
-        train, interp, extrap = (at.loc[(split, arm)] for split in ("train", "interp", "extrap"))
-        lines.append(
-            f"| {arm} | {train.n_seeds} | {train.return_mean:.1f} ± {train.return_sd:.1f} "
-            f"| {cell(train, 'iqm')} | {cell(train, 'gap_closed')} "
-            f"| {interp.return_mean:.1f} ± {interp.return_sd:.1f} | {cell(interp, 'gap_closed')} "
-            f"| {extrap.return_mean:.1f} ± {extrap.return_sd:.1f} | {cell(extrap, 'gap_closed')} |"
-        )
+    lines += [
+        "| " + " | ".join(str(v) for v in row) + " |" for row in table.itertuples(index=False)
+    ]
     return "\n".join(lines)
+
+
+def curve_slopes(curves: Any, share: float = 0.2) -> Any:
+    """Per arm, the slope of the training return over the last ``share`` of the env steps
+    (a least-squares line per seed, in return per 100 k env steps): mean and sd over seeds.
+    Near 0: the curve has flattened."""
+    import pandas as pd
+
+    last = curves[curves.timesteps >= (1 - share) * curves.timesteps.max()]
+    slopes = {
+        key: 1e5 * np.polyfit(group.timesteps, group["return"], 1)[0]
+        for key, group in last.groupby(["arm", "seed"])
+        if group.timesteps.nunique() > 1
+    }
+    per_seed = pd.Series(slopes, dtype=float)
+    per_seed.index = pd.MultiIndex.from_tuples(per_seed.index, names=["arm", "seed"])
+    return per_seed.groupby("arm").agg(["mean", "std"])
 
 
 def plot_curves(curves: Any, path: Path) -> None:
@@ -634,8 +822,19 @@ def report(args: Args, facts: dict[str, float]) -> Any:
         table = markdown_table(summary, final, args.gap_reference)
         print(f"\nAt {final} env steps, as a Markdown table:\n" + table)
     curves_path = args.out / "learning_curves.csv"
-    if curves_path.is_file():
-        curves = pd.read_csv(curves_path)
+    curves = pd.read_csv(curves_path) if curves_path.is_file() else None
+    if args.table_csv is not None and set(args.gap_reference) <= set(summary.arm):
+        csv_table = final_table(summary, int(summary.env_steps.max()), args.gap_reference)
+        if curves is not None:
+            slopes = curve_slopes(curves)
+            csv_table["slope, last 20 % (per 100 k steps)"] = [
+                f"{slopes.loc[arm, 'mean']:.1f} ± {slopes.loc[arm, 'std']:.1f}"
+                if arm in slopes.index
+                else ""
+                for arm in csv_table.arm
+            ]
+        write_csv(args.table_csv, csv_table.to_dict("records"))
+    if curves is not None:
         plot_curves(curves, args.out / "learning_curves.png")
         final = curves[curves.timesteps > 0.9 * curves.timesteps.max()]
         last = final.groupby(["arm", "seed"])["return"].mean().groupby("arm").agg(["mean", "std"])
@@ -657,9 +856,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                 pooled = pd.concat([pd.read_csv(part) for part in parts], ignore_index=True)
                 write_csv(args.out / name, pooled.to_dict("records"))
     if args.summarize_only or args.summarize_from:
-        report(args, recorded_pretrain(args.out / "runs.csv") or pretrain(args))
+        episodes_csv = args.out / "episodes.csv"
+        arms = set(pd.read_csv(episodes_csv).arm) if episodes_csv.is_file() else args.arms
+        report(args, recorded_pretrain(args.out / "runs.csv") or pretrain_facts(args, arms))
         return 0
-    facts = pretrain(args)
+    facts = pretrain_facts(args, args.arms)
     # the longest runs first, so that parallel workers finish together
     jobs = sorted(
         ((arm, seed) for seed in args.seeds for arm in args.arms),

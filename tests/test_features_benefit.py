@@ -81,12 +81,32 @@ def test_quick_mode_runs_every_arm_and_writes_its_report(benefit, tmp_path):
     assert len(runs) == 12 and (runs.train_s > 0).all()
     # pooling the run's folder into another gives the same summary
     pooled = tmp_path / "pooled"
-    again = run_experiment(
-        "features_benefit", ["--quick", "--summarize-from", str(out), "--out", str(pooled)]
-    )
+    table_csv = tmp_path / "table.csv"
+    argv = ["--quick", "--summarize-from", str(out), "--out", str(pooled)]
+    again = run_experiment("features_benefit", [*argv, "--table-csv", str(table_csv)])
     assert again.returncode == 0, again.stderr
     pd.testing.assert_frame_equal(pd.read_csv(pooled / "summary.csv"), summary)
+    table = pd.read_csv(table_csv)  # the Markdown table's rows, with each arm's slope
+    assert set(table.arm) == arms and table.columns[-1].startswith("slope, last 20 %")
+    assert "| " + " | ".join(map(str, table.iloc[0, :-1])) + " |" in again.stdout
     assert not (pooled / "pretrained").exists()  # summarising fits nothing
+
+
+def test_curve_slopes_on_known_curves():
+    script = load_experiment("features_benefit")
+    steps = np.arange(0, 100_001, 10_000)
+    curves = pd.DataFrame(
+        [
+            {"arm": arm, "seed": seed, "timesteps": t, "return": r}
+            for seed in (0, 1)
+            for t in steps
+            for arm, r in (("rising", 10 + (2 + seed) * t / 1e5), ("flat", 5.0))
+        ]
+    )
+    slopes = script.curve_slopes(curves)  # per 100 k steps, over the last 20 %
+    assert slopes.loc["rising", "mean"] == pytest.approx(2.5)
+    assert slopes.loc["rising", "std"] == pytest.approx(np.std([2.0, 3.0], ddof=1))
+    assert slopes.loc["flat", "mean"] == pytest.approx(0.0, abs=1e-9)
 
 
 def test_position_integral_sums_the_error_clips_and_restarts_at_reset():
@@ -113,9 +133,9 @@ def test_quick_mode_runs_the_diagnosis_arms(benefit, tmp_path):
     copy_run(benefit[0] / "pretrained", out / "pretrained")  # its world models: not fitted again
     arms = ["blind", "oracle", "blind_integral", "oracle_integral", "ours_recurrent"]
     arms += ["oracle_deep", "ours_deep"]
-    done = run_experiment(
-        "features_benefit", ["--quick", "--seeds", "0", "--out", str(out), "--arms", *arms]
-    )
+    argv = ["--quick", "--seeds", "0", "--out", str(out), "--arms", *arms]
+    # in this process: the default arms' run above takes the runner's local processes
+    done = run_experiment("features_benefit", [*argv, "--backend", "serial"])
     assert done.returncode == 0, done.stderr
     summary = pd.read_csv(out / "summary.csv")
     assert set(summary.arm) == set(arms)

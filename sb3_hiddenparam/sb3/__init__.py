@@ -2,9 +2,24 @@
 
 - :class:`HiddenParamVecEnv`: a ``VecEnvWrapper`` that adds the features (computed online by a
   fitted world model, one batched memory step per vector step) to the observations;
-- :class:`HiddenParamFeaturesExtractor`: a ``BaseFeaturesExtractor`` for its Dict observations.
+- :class:`HiddenParamFeaturesExtractor`: a ``BaseFeaturesExtractor`` for its Dict observations;
+- a supervised baseline, RMA-style adaptation (:mod:`sb3_hiddenparam.sb3.adaptation`):
+  :class:`PrivilegedParamsVecEnv` and :class:`RMAFeaturesExtractor` (phase 1),
+  :class:`AdaptationModule` and :class:`AdaptationTrainer` (phase 2), :class:`AdaptationVecEnv`
+  (deployment).
 """
 
+from sb3_hiddenparam.sb3.adaptation import (
+    LATENT_GIVEN_KEY,
+    LATENT_KEY,
+    MODULE_KINDS,
+    PARAMS_KEY,
+    AdaptationModule,
+    AdaptationTrainer,
+    AdaptationVecEnv,
+    PrivilegedParamsVecEnv,
+    RMAFeaturesExtractor,
+)
 from sb3_hiddenparam.sb3.extractor import (
     ACTIVATIONS,
     FrozenEmbedder,
@@ -18,12 +33,21 @@ __all__ = [
     "ACTIVATIONS",
     "FEATURES",
     "FEATURES_KEY",
+    "LATENT_GIVEN_KEY",
+    "LATENT_KEY",
     "LAYOUTS",
+    "MODULE_KINDS",
     "OBSERVATION_KEY",
+    "PARAMS_KEY",
+    "AdaptationModule",
+    "AdaptationTrainer",
+    "AdaptationVecEnv",
     "FeaturesLayout",
     "FrozenEmbedder",
     "FrozenLinear",
     "HiddenParamFeaturesExtractor",
     "HiddenParamVecEnv",
+    "PrivilegedParamsVecEnv",
+    "RMAFeaturesExtractor",
     "check_venv_spaces",
 ]

@@ -1,43 +1,54 @@
 """Do our features help an SB3 policy? Six arms, the same env steps and seeds, per-value returns.
 
-Trains, on HP-UAVHover-v0 (payload hidden) with the same env steps, settings and seeds:
+Trains, on a task (``--task``, :data:`TASKS`: HP-UAVHover-v0 with its payload hidden, the
+default, or Pendulum-v1 with its length hidden) with the same env steps, settings and seeds:
 
 - ``blind``: PPO on the observations alone;
-- ``oracle``: PPO with the true payload appended (CARL's visible context);
+- ``oracle``: PPO with the true parameter appended (CARL's visible context);
 - ``frame_stack``: PPO on a window of the last ``frame_stack`` observations (``VecFrameStack``);
 - ``recurrent_ppo``: sb3-contrib's ``RecurrentPPO`` (``MlpLstmPolicy``);
 - ``ours``: PPO with the latent bisimulation embedding of the time-invariant world model's
-  memory appended (``HiddenParamVecEnv(features="embedding", observation_layout="flat")``);
-- ``baseline_memory``: the ablation, PPO with the baseline world model's full memory appended.
+  memory beside the observation (``HiddenParamVecEnv(features="embedding",
+  observation_layout="dict")``), left out of VecNormalize as the docs advise;
+- ``baseline_memory``: the ablation, PPO with the baseline world model's full memory beside it.
 
-Not run by default (``--arms``): the diagnosis arms below, and ``rma``, the supervised baseline
-robotics teams use (Rapid Motor Adaptation, :mod:`sb3_hiddenparam.sb3.adaptation`): phase 1,
-PPO with z = encoder(true payload), on ``1 - rma_phase2_fraction`` of the budget (whole PPO
-rollouts, rounded down); phase 2, the adaptation module (a 1-D convolution over the last
-``rma_history`` transitions) regressing z on the phase-1 policy's rollouts acting with its
-estimate, on the rest of the env steps a PPO arm takes; evaluated deployed (policy + module,
-no labels). Its ``env_steps`` count both phases; a budget inside phase 1 evaluates the
-policy with the module as it then is (not yet trained).
+Not run by default (``--arms``): the diagnosis arms below (``ours_normalised`` and
+``baseline_memory_normalised``: the features appended to the observation, inside
+VecNormalize), and ``rma``, the supervised baseline robotics teams use (Rapid Motor
+Adaptation, :mod:`sb3_hiddenparam.sb3.adaptation`): phase 1, PPO with z = encoder(true
+parameter), on ``1 - rma_phase2_fraction`` of the budget (whole PPO rollouts, rounded down);
+phase 2, the adaptation module (a 1-D convolution over the last ``rma_history`` transitions)
+regressing z on the phase-1 policy's rollouts acting with its estimate, on the rest of the env
+steps a PPO arm takes; evaluated deployed (policy + module, no labels). Its ``env_steps``
+count both phases; a budget inside phase 1 evaluates the policy with the module as it then is
+(not yet trained): a deployable policy needs phase 2.
 
-Every arm is SB3's ``MlpPolicy`` (``MlpLstmPolicy`` for RecurrentPPO) on ``make_vec_env``
-inside ``VecNormalize(norm_obs=True, norm_reward=True, clip_obs=10)``, the wrappers of each arm
-between them. The world models are those of ``hp-analyze run --env HP-UAVHover-v0 --out
-runs/uav_hover`` (5000 random-policy trajectories of 50 steps, the paper's scale), fitted
-before and frozen; their data and time are reported in their own columns.
+Every arm is SB3's ``MlpPolicy`` (``MultiInputPolicy`` for a Dict layout, ``MlpLstmPolicy``
+for RecurrentPPO) on ``make_vec_env`` inside ``VecNormalize(norm_obs=True, norm_reward=True,
+clip_obs=10)``, the wrappers of each arm between them. The world models are those of
+``hp-analyze run`` on the task (e.g. ``--env HP-UAVHover-v0 --out runs/uav_hover``: 5000
+random-policy trajectories, the paper's scale), fitted before and frozen; their data and time
+are reported in their own columns.
 
-Each trained policy is evaluated per payload: the training values, interpolated values and
-extrapolated values, ``eval_episodes`` episodes each, deterministic actions, frozen
-normalisation statistics, raw rewards, the same start states for every arm and seed, the
-arm's own wrappers (so ``ours`` runs through ``HiddenParamVecEnv`` online). Reported per arm
-and split: the mean return over seeds (± sd), the IQM over seeds x values with a 95 %
-stratified-bootstrap interval (``rliable``), and the fraction of the oracle gap closed,
-``(R - R_blind) / (R_oracle - R_blind)``, with a 95 % bootstrap interval over seeds. Writes to
-``--out``: ``episodes.csv``, ``runs.csv``, ``summary.csv``, ``learning_curves.csv`` and
-``learning_curves.png``. The arms x seeds run through the sweep's runner
+Each policy is evaluated at each of ``eval_at`` (fractions of the budget) per value of the
+parameter: the training values, interpolated values and extrapolated values,
+``eval_episodes`` episodes each, deterministic actions, frozen normalisation statistics, raw
+rewards, the same start states for every arm and seed, the arm's own wrappers (so ``ours``
+runs through ``HiddenParamVecEnv`` online). Reported per arm and split: the final return
+(mean ± sd over seeds), its IQM over seeds x values with a 95 % stratified-bootstrap interval
+(``rliable``), the same for the area under the evaluated curve (the mean return over the
+budgets), and the fraction of the oracle gap closed, ``(R - R_blind) / (R_oracle - R_blind)``,
+with a 95 % bootstrap interval over seeds; and each arm's slope over the last 20 % of its
+training curve (near 0: flattened). Writes to ``--out``: ``episodes.csv``, ``runs.csv``,
+``summary.csv``, ``learning_curves.csv``, ``learning_curves.png`` and ``experiment.json`` (the
+settings). The arms x seeds run through the sweep's runner
 (``sb3_hiddenparam.pipeline.executor.run_cells``: ``--backend processes``, the default, or
-``ray``); a failing job is reported and the others go on.
+``ray``); a failing job is reported and the others go on. A rerun on the same ``--out`` with
+the same settings keeps the finished (arm, seed) runs and trains the rest (more seeds or arms
+may be added); other settings are refused.
 
     python experiments/features_benefit.py --jobs 2       # 3 seeds x 6 arms, about 1 h
+    python experiments/features_benefit.py --task pendulum_length --jobs 2
     python experiments/features_benefit.py --jobs 2 --backend ray
     python experiments/features_benefit.py --quick --out /tmp/benefit   # a smoke test
 """
@@ -48,6 +59,7 @@ import argparse
 import dataclasses
 import functools
 import itertools
+import json
 import re
 import sys
 import time
@@ -66,50 +78,108 @@ from gym_hp_envs.wrappers import AppendHiddenParams, AppendPositionIntegral
 from sb3_hiddenparam.io import atomic_write_text, save_figure
 
 ARMS = ("blind", "oracle", "frame_stack", "recurrent_ppo", "ours", "baseline_memory")
-#: the diagnosis arms (not run by default): ``ours`` and ``baseline_memory`` with the features
-#: left out of VecNormalize (the Dict layout, ``norm_obs_keys=["observation"]``, SB3's
+#: the normalisation diagnosis arms (not run by default): ``ours`` and ``baseline_memory`` with
+#: the features inside VecNormalize (the flat layout, features appended to the observation;
+#: the default arms keep them out: the Dict layout, ``norm_obs_keys=["observation"]``, SB3's
 #: MultiInputPolicy with its CombinedExtractor, which flattens and concatenates the two keys)
-DIAGNOSIS_ARMS = ("ours_unnormalised", "baseline_memory_unnormalised")
+DIAGNOSIS_ARMS = ("ours_normalised", "baseline_memory_normalised")
 #: the integral-action diagnosis arms (not run by default): ``blind`` and ``oracle`` with the
 #: running integral of the position error appended (:class:`AppendPositionIntegral`), what a
 #: recurrent policy can compute and a memoryless one cannot
 INTEGRAL_ARMS = ("blind_integral", "oracle_integral")
 #: RecurrentPPO with our embedding beside the observation (Dict layout, the embedding left out
-#: of VecNormalize as in ``ours_unnormalised``; sb3-contrib's ``MultiInputLstmPolicy``)
+#: of VecNormalize as in ``ours``; sb3-contrib's ``MultiInputLstmPolicy``)
 RECURRENT_ARMS = ("recurrent_ppo", "ours_recurrent")
-#: the capacity diagnosis arms: ``blind``, ``oracle``, ``frame_stack``, ``ours_unnormalised``
-#: and ``baseline_memory_unnormalised`` with a third hidden layer (``net_arch=[64, 64, 64]``),
-#: as deep as RecurrentPPO's policy (an LSTM layer, then 64, 64)
+#: the capacity diagnosis arms: ``blind``, ``oracle``, ``frame_stack``, ``ours`` and
+#: ``baseline_memory`` with a third hidden layer (``net_arch=[64, 64, 64]``), as deep as
+#: RecurrentPPO's policy (an LSTM layer, then 64, 64)
 DEEP_ARMS = ("blind_deep", "oracle_deep", "frame_stack_deep", "ours_deep", "baseline_memory_deep")
 DEEP_NET_ARCH = [64, 64, 64]
 #: arms that use the pre-trained world models
 PRETRAINED = {
     "ours": "time_invariant_world_model",
-    "ours_unnormalised": "time_invariant_world_model",
+    "ours_normalised": "time_invariant_world_model",
     "ours_recurrent": "time_invariant_world_model",
     "ours_deep": "time_invariant_world_model",
-    "baseline_memory_deep": "baseline_world_model",
     "baseline_memory": "baseline_world_model",
-    "baseline_memory_unnormalised": "baseline_world_model",
+    "baseline_memory_normalised": "baseline_world_model",
+    "baseline_memory_deep": "baseline_world_model",
 }
 
 
-#: VecNormalize's norm_obs_keys of the Dict-layout arms: every feature arm but the two default
-#: ones, whose features are normalised with the observation (the others: all of a Box)
-NORM_OBS_KEYS = {arm: ["observation"] for arm in PRETRAINED if arm not in ARMS}
+#: VecNormalize's norm_obs_keys of the Dict-layout arms: the observation only. Every feature
+#: arm but the two normalisation diagnoses keeps its features out (the others: all of a Box);
+#: rma's Dict also holds the true parameter, its estimate and a flag.
+NORM_OBS_KEYS = {arm: ["observation"] for arm in (*PRETRAINED, "rma") if arm not in DIAGNOSIS_ARMS}
 ALL_ARMS = (*ARMS, *DIAGNOSIS_ARMS, *INTEGRAL_ARMS, "ours_recurrent", *DEEP_ARMS, "rma")
 
+#: The tasks (``--task``): the Args fields each one sets (a flag given on the command line
+#: wins). ``uav_hover``: HP-UAVHover-v0 with its payload hidden (the default);
+#: ``pendulum_length``: Pendulum-v1 with its length hidden through ``HP-Wrapped-v0``
+#: (``gym_hp_envs.HiddenParams``), trained on five lengths, the world models fitted on lengths
+#: uniform in [0.5, 1.5] (``hp-analyze run --env Pendulum-v1 --hidden 'length=uniform(0.5,
+#: 1.5)@l' --auto --out runs/pendulum_length``), PPO with the discount and learning rate of
+#: rl-baselines3-zoo's Pendulum-v1 settings.
+TASKS: dict[str, dict[str, Any]] = {
+    "uav_hover": {},
+    "pendulum_length": {
+        "env_id": "HP-Wrapped-v0",
+        "hidden": "length",
+        "train_values": (0.5, 0.75, 1.0, 1.25, 1.5),
+        "interp_values": (0.625, 1.125),
+        "extrap_values": (0.4, 1.75),
+        "pretrained": Path("runs/pendulum_length"),
+        "gamma": 0.9,
+        "learning_rate": 1e-3,
+        "out": Path("runs/features_benefit_pendulum"),
+    },
+}
 
-def norm_obs_keys(arm: str) -> list[str] | None:
-    """VecNormalize's norm_obs_keys of an arm: the Dict arms' observation only (rma's Dict also
-    holds the true payload, its estimate and a flag), ``None`` for a Box."""
-    return ["observation"] if arm == "rma" else NORM_OBS_KEYS.get(arm)
+
+def env_kwargs(args: Args) -> dict[str, Any]:
+    """The env kwargs of the task: the hidden parameter on its training values."""
+    values = {args.hidden: list(args.train_values)}
+    if args.task == "pendulum_length":
+        from gym_hp_envs.adapt.params import Uniform
+        from gym_hp_envs.adapt.spec import param_to_dict
+
+        length = param_to_dict(Uniform(0.5, 1.5, target="l"))
+        hidden = {args.hidden: length}
+        return {"env": "Pendulum-v1", "hidden": hidden, "hidden_param_values": values}
+    return {
+        "hidden": args.hidden,
+        "hidden_param_values": values,
+        "reward_length": args.reward_length,
+    }
+
+
+def oracle_bounds(args: Args) -> dict[str, tuple[float, float]] | None:
+    """The bounds of the oracle's appended entry: the UAV's physical limits, else none."""
+    return PHYSICAL_LIMITS if args.task == "uav_hover" else None
+
+
+def horizon(args: Args) -> int:
+    """The episodes' length (steps): the registered limit of the env id, or its inner env's."""
+    inner = env_kwargs(args).get("env")  # HP-Wrapped-v0's env
+    return gym.spec(inner or args.env_id).max_episode_steps or 0
+
+
+def steady_error(args: Args, observation: np.ndarray) -> np.ndarray:
+    """Per env, the task's steady-state error in ``observation`` (the env's own, one row per
+    env): the UAV's distance (m) from its set point (0, 0, 10), the pendulum's angle (rad)
+    from upright."""
+    if args.task == "pendulum_length":
+        return np.abs(np.arctan2(observation[:, 1], observation[:, 0]))
+    offset = observation[:, :3] - np.array([0.0, 0.0, 10.0])
+    return np.sqrt((offset**2).sum(axis=1))
 
 
 @dataclass
 class Args:
     """The experiment's arguments (CleanRL style: every field is a ``--flag``)."""
 
+    #: the task (:data:`TASKS`): it sets the env, the values and the folders below
+    task: str = "uav_hover"
     env_id: str = "HP-UAVHover-v0"
     hidden: str = "payload_mass"
     #: HP-UAVHover-v0's reward_length (m)
@@ -141,8 +211,9 @@ class Args:
     #: the report folder of ``hp-analyze run`` whose models/ the ours arms use
     pretrained: Path = Path("runs/uav_hover")
     eval_episodes: int = 20
-    #: evaluate each policy after these fractions of total_timesteps (1.0: the trained one)
-    eval_at: tuple[float, ...] = (0.5, 1.0)
+    #: evaluate each policy after these fractions of total_timesteps (1.0: the trained one);
+    #: the area under the curve is the mean return over them (equally spaced budgets)
+    eval_at: tuple[float, ...] = (0.2, 0.4, 0.6, 0.8, 1.0)
     eval_seed: int = 10_000
     bootstrap_reps: int = 2000
     #: the arms whose returns are 0 and 1 in the fraction of the gap closed (blind, oracle)
@@ -162,15 +233,24 @@ class Args:
     #: also write the final budget's table (the Markdown one, with each arm's slope over the
     #: last 20 % of its training curve) as CSV to this file (e.g. a docs Results table)
     table_csv: Path | None = None
+    #: also save the learning-curves figure to this file (e.g. a docs figure)
+    figure: Path | None = None
 
 
 def parse_args(argv: Sequence[str] | None = None) -> Args:
-    """An ``argparse`` parser made from the fields of :class:`Args`."""
+    """An ``argparse`` parser made from the fields of :class:`Args`, its defaults those of
+    ``--task`` (:data:`TASKS`)."""
+    task = argparse.ArgumentParser(add_help=False)
+    task.add_argument("--task", choices=list(TASKS), default=Args.task)
+    chosen = task.parse_known_args(argv)[0].task
+    defaults = dataclasses.replace(Args(), task=chosen, **TASKS[chosen])
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     for f in dataclasses.fields(Args):
         flag = "--" + f.name.replace("_", "-")
-        default = f.default
-        if isinstance(default, bool):
+        default = getattr(defaults, f.name)
+        if f.name == "task":
+            parser.add_argument(flag, choices=list(TASKS), default=default)
+        elif isinstance(default, bool):
             parser.add_argument(flag, action="store_true")
         elif isinstance(default, tuple):
             kind = type(default[0]) if default else str
@@ -205,6 +285,7 @@ def parse_args(argv: Sequence[str] | None = None) -> Args:
             frame_stack=2,
             lstm_hidden_size=8,
             eval_episodes=2,
+            eval_at=(0.5, 1.0),
             bootstrap_reps=50,
             pretrained=args.out / "pretrained",
         )
@@ -265,7 +346,7 @@ def pretrain(args: Args) -> dict[str, float]:
         config = default_config(  # the world models and the embedder: no understanding stage
             args.env_id,
             quick=True,
-            env_kwargs={"hidden": args.hidden},
+            env_kwargs=env_kwargs(args),
             overrides={"n_stateless_seeds": 0},
         )
         run_pipeline(config, args.pretrained, progress_bar=False)
@@ -324,14 +405,13 @@ def make_venv(
 ) -> Any:
     """The arm's VecEnv, before VecNormalize: ``make_vec_env`` with the arm's wrappers (rma:
     the true payload for phase 1, or, given the adaptation ``module``, its estimate)."""
-    from oracle_gap import env_kwargs
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import VecFrameStack
 
     oracle, integral = arm.startswith("oracle"), arm in INTEGRAL_ARMS
 
     def wrap(env: gym.Env) -> gym.Env:
-        env = AppendHiddenParams(env, args.hidden, PHYSICAL_LIMITS) if oracle else env
+        env = AppendHiddenParams(env, args.hidden, oracle_bounds(args)) if oracle else env
         return AppendPositionIntegral(env) if integral else env
 
     venv = make_vec_env(
@@ -379,7 +459,7 @@ def train(
         norm_reward=True,
         clip_obs=10.0,
         gamma=args.gamma,
-        norm_obs_keys=norm_obs_keys(arm),
+        norm_obs_keys=NORM_OBS_KEYS.get(arm),
     )
     module = rma_module(args, venv) if arm == "rma" else None
     curve: list[dict[str, float]] = []
@@ -437,7 +517,7 @@ def train(
             from sb3_hiddenparam.sb3 import RMAFeaturesExtractor
 
             policy_kwargs["features_extractor_class"] = RMAFeaturesExtractor
-        policy = "MultiInputPolicy" if norm_obs_keys(arm) else "MlpPolicy"
+        policy = "MultiInputPolicy" if arm in NORM_OBS_KEYS else "MlpPolicy"
         model = PPO(policy, venv, policy_kwargs=policy_kwargs, **settings)
     phase1 = rma_phase1_steps(args) if arm == "rma" else args.total_timesteps
     model.learn(total_timesteps=phase1, callback=Curve())
@@ -486,7 +566,7 @@ def rma_phase2(
         norm_obs=True,
         norm_reward=False,
         clip_obs=10.0,
-        norm_obs_keys=norm_obs_keys("rma"),
+        norm_obs_keys=NORM_OBS_KEYS["rma"],
     )
     adapt.obs_rms = venv.obs_rms
     trainer = AdaptationTrainer(
@@ -513,7 +593,6 @@ def evaluate(
     """``eval_episodes`` episodes (one per sub-env) with the hidden parameter at ``value``,
     through the arm's own wrappers (rma: deployed, the policy fed the adaptation ``module``'s
     estimate), the trained normalisation frozen; one row per episode."""
-    import gymnasium as gym
     from stable_baselines3.common.vec_env import VecNormalize
 
     n = args.eval_episodes
@@ -524,14 +603,14 @@ def evaluate(
         norm_obs=True,
         norm_reward=False,
         clip_obs=10.0,
-        norm_obs_keys=norm_obs_keys(arm),
+        norm_obs_keys=NORM_OBS_KEYS.get(arm),
     )
     venv.obs_rms = trained_venv.obs_rms
     obs = venv.reset()
     returns, done = np.zeros(n), np.zeros(n, dtype=bool)
-    distances: list[list[float]] = [[] for _ in range(n)]
+    errors: list[list[float]] = [[] for _ in range(n)]
     state, episode_start = None, np.ones(n, dtype=bool)
-    step, horizon = 0, gym.spec(args.env_id).max_episode_steps or 0
+    step, steps = 0, horizon(args)
     while not done.all():
         action, state = model.predict(
             obs, state=state, episode_start=episode_start, deterministic=True
@@ -539,17 +618,19 @@ def evaluate(
         obs, reward, dones, _ = venv.step(action)
         live = ~done
         returns[live] += reward[live]
-        if step >= horizon // 2:
+        if step >= steps // 2:
             raw = venv.get_original_obs()
-            # the newest frame is last in VecFrameStack's window; the env's observation is
-            # first in every other arm's
+            # the env's observation is first in every arm's but VecFrameStack's, whose newest
+            # frame is last in its window
             if isinstance(raw, dict):
-                position = raw["observation"][:, :3]
+                frame = raw["observation"]
+            elif arm.startswith("frame_stack"):
+                frame = raw[:, -(raw.shape[1] // args.frame_stack) :]
             else:
-                position = raw[:, -14:-11] if arm.startswith("frame_stack") else raw[:, :3]
+                frame = raw
+            error = steady_error(args, frame)
             for i in np.flatnonzero(live & ~dones):
-                x, y, z = (float(v) for v in position[i])
-                distances[i].append(float(np.sqrt(x * x + y * y + (z - 10.0) ** 2)))
+                errors[i].append(float(error[i]))
         done |= dones
         episode_start = dones
         step += 1
@@ -557,7 +638,7 @@ def evaluate(
     return [
         {
             "return": float(returns[i]),
-            "steady_distance": float(np.mean(distances[i])) if distances[i] else float("nan"),
+            "steady_error": float(np.mean(errors[i])) if errors[i] else float("nan"),
         }
         for i in range(n)
     ]
@@ -647,8 +728,22 @@ def iqm_interval(
     return stratified_bootstrap(scores, aggregate_iqm, reps=reps, seed=seed)
 
 
+def area_under_curve(episodes: Any, arm: str, split: str, env_steps: int) -> np.ndarray:
+    """``(n_seeds, n_values)``: the area under the evaluated learning curve up to
+    ``env_steps``, divided by it: the mean return over the evaluation budgets up to there
+    (equally spaced, :attr:`Args.eval_at`), per seed and value."""
+    upto = episodes[episodes.env_steps <= env_steps]
+    per_budget = [
+        per_seed_returns(upto[upto.env_steps == budget], arm, split)
+        for budget in sorted(set(upto.env_steps))
+    ]
+    return np.mean(per_budget, axis=0)
+
+
 def summarize(args: Args, episodes: Any, facts: dict[str, float]) -> Any:
-    """Per arm and split: mean ± sd over seeds, IQM with its interval, the gap closed."""
+    """Per arm, split and budget: the return (mean ± sd over seeds), its IQM and that of the
+    area under the curve so far (:func:`area_under_curve`) with their intervals, the gap
+    closed."""
     import pandas as pd
 
     arms = [arm for arm in ALL_ARMS if arm in set(episodes.arm)]
@@ -663,6 +758,8 @@ def summarize(args: Args, episodes: Any, facts: dict[str, float]) -> Any:
             continue
         for arm in arms:
             iqm, iqm_low, iqm_high = iqm_interval(scores[arm], args.bootstrap_reps, rng)
+            area = area_under_curve(episodes, arm, split, env_steps)
+            auc, auc_low, auc_high = iqm_interval(area, args.bootstrap_reps, rng)
             seed_means = scores[arm].mean(axis=1)
             row = {
                 "env_steps": int(env_steps),
@@ -674,7 +771,10 @@ def summarize(args: Args, episodes: Any, facts: dict[str, float]) -> Any:
                 "iqm": iqm,
                 "iqm_low": iqm_low,
                 "iqm_high": iqm_high,
-                "steady_distance": float(at[at.arm == arm]["steady_distance"].mean()),
+                "auc": auc,
+                "auc_low": auc_low,
+                "auc_high": auc_high,
+                "steady_error": float(at[at.arm == arm]["steady_error"].mean()),
             }
             if set(args.gap_reference) <= set(arms):
                 frac, low, high = gap_closed(
@@ -690,16 +790,18 @@ def summarize(args: Args, episodes: Any, facts: dict[str, float]) -> Any:
 
 def print_table(summary: Any, args: Args) -> None:
     print(
-        f"\n{args.env_id} ({args.hidden}, reward_length {args.reward_length} m), "
-        f"{args.total_timesteps} env steps per run, seeds {list(args.seeds)}, "
-        f"{args.eval_episodes} episodes per value. Return: mean ± sd over seeds; IQM over "
-        "seeds x values [95% stratified bootstrap]; gap closed: (R - R_blind) / (R_oracle - "
-        "R_blind) [95% bootstrap over seeds]; d: mean distance (m) from the set point over "
-        "the second half; pre-training: world-model data (transitions) and seconds"
+        f"\n{args.env_id} ({args.hidden}; task {args.task}), {args.total_timesteps} env steps "
+        f"per run, seeds {list(args.seeds)}, {args.eval_episodes} episodes per value. Return: "
+        "mean ± sd over seeds; IQM over seeds x values [95% stratified bootstrap], of the "
+        "return and of the area under the curve so far (AUC: the mean return over the "
+        "budgets up to there); gap closed: (R - R_blind) / (R_oracle - R_blind) [95% "
+        "bootstrap over seeds]; err: the steady-state error over the second half (UAV: m "
+        "from the set point; pendulum: rad from upright); pre-training: world-model data "
+        "(transitions) and seconds"
     )
     head = (
         f"{'steps':>7} {'split':6} {'arm':28} {'return':>14} {'IQM [95% CI]':>24}"
-        f" {'gap closed [95% CI]':>22} {'d m':>6} {'pre-training':>16}"
+        f" {'AUC IQM [95% CI]':>24} {'gap closed [95% CI]':>22} {'err':>6} {'pre-training':>16}"
     )
     print(head)
     for row in summary.itertuples():
@@ -712,16 +814,22 @@ def print_table(summary: Any, args: Args) -> None:
         print(
             f"{row.env_steps:7d} {row.split:6} {row.arm:28} "
             f"{row.return_mean:6.1f} ± {row.return_sd:5.1f} "
-            f"{row.iqm:7.1f} [{row.iqm_low:6.1f}, {row.iqm_high:6.1f}] {closed:>22}"
-            f" {row.steady_distance:6.3f} {pre:>16}"
+            f"{row.iqm:7.1f} [{row.iqm_low:6.1f}, {row.iqm_high:6.1f}] "
+            f"{row.auc:7.1f} [{row.auc_low:6.1f}, {row.auc_high:6.1f}] {closed:>22}"
+            f" {row.steady_error:6.3f} {pre:>16}"
         )
+
+
+#: The splits of the final table, and their names there.
+SPLIT_NAMES = {"train": "training", "interp": "interpolated", "extrap": "extrapolated"}
 
 
 def final_table(
     summary: Any, env_steps: int, reference: tuple[str, ...] = ("blind", "oracle")
 ) -> Any:
-    """Per arm at ``env_steps``: the return (mean ± sd over seeds), the IQM and the gap
-    closed with their intervals, per split (a DataFrame of formatted cells)."""
+    """Per arm at ``env_steps`` and per split: the return (mean ± sd over seeds), its IQM,
+    the IQM of the area under the curve and the gap closed, with their intervals (a
+    DataFrame of formatted cells)."""
     import pandas as pd
 
     def cell(row: Any, column: str) -> str:
@@ -737,33 +845,25 @@ def final_table(
     at = summary[summary.env_steps == env_steps].set_index(["split", "arm"], drop=False)
     rows = []
     for arm in dict.fromkeys(at.arm):
-        train, interp, extrap = (at.loc[(split, arm)] for split in ("train", "interp", "extrap"))
-        rows.append(
-            {
-                "arm": arm,
-                "seeds": int(train.n_seeds),
-                "training: return": f"{train.return_mean:.1f} ± {train.return_sd:.1f}",
-                "IQM [95 % CI]": cell(train, "iqm"),
-                "gap closed [95 % CI]": cell(train, "gap_closed"),
-                "interpolated: return": f"{interp.return_mean:.1f} ± {interp.return_sd:.1f}",
-                "interpolated: gap closed": cell(interp, "gap_closed"),
-                "extrapolated: return": f"{extrap.return_mean:.1f} ± {extrap.return_sd:.1f}",
-                "extrapolated: gap closed": cell(extrap, "gap_closed"),
+        row: dict[str, Any] = {"arm": arm, "seeds": int(at.loc[("train", arm)].n_seeds)}
+        for split, name in SPLIT_NAMES.items():
+            cells = at.loc[(split, arm)]
+            row |= {
+                f"{name}: return": f"{cells.return_mean:.1f} ± {cells.return_sd:.1f}",
+                f"{name}: IQM [95 % CI]": cell(cells, "iqm"),
+                f"{name}: AUC IQM [95 % CI]": cell(cells, "auc"),
+                f"{name}: gap closed [95 % CI]": cell(cells, "gap_closed"),
             }
-        )
+        rows.append(row)
     return pd.DataFrame(rows)
 
 
 def markdown_table(
     summary: Any, env_steps: int, reference: tuple[str, ...] = ("blind", "oracle")
 ) -> str:
-    """The table of ``docs/sb3.md``: :func:`final_table` as Markdown."""
+    """The table of the docs: :func:`final_table` as Markdown."""
     table = final_table(summary, env_steps, reference)
-    lines = [
-        "| arm | seeds | training: return | IQM [95 % CI] | gap closed [95 % CI] "
-        "| interpolated: return | gap closed | extrapolated: return | gap closed |",
-        "|---|---|---|---|---|---|---|---|---|",
-    ]
+    lines = ["| " + " | ".join(table.columns) + " |", "|" + "---|" * len(table.columns)]
     lines += [
         "| " + " | ".join(str(v) for v in row) + " |" for row in table.itertuples(index=False)
     ]
@@ -772,11 +872,13 @@ def markdown_table(
 
 def curve_slopes(curves: Any, share: float = 0.2) -> Any:
     """Per arm, the slope of the training return over the last ``share`` of the env steps
-    (a least-squares line per seed, in return per 100 k env steps): mean and sd over seeds.
-    Near 0: the curve has flattened."""
+    (a least-squares line per seed, in return per 100 k env steps): mean and sd over seeds;
+    and whether the curve has flattened there: the rise the mean slope makes over that share
+    is within the seeds' spread (the sd over seeds of their mean return there)."""
     import pandas as pd
 
-    last = curves[curves.timesteps >= (1 - share) * curves.timesteps.max()]
+    span = share * curves.timesteps.max()
+    last = curves[curves.timesteps >= curves.timesteps.max() - span]
     slopes = {
         key: 1e5 * np.polyfit(group.timesteps, group["return"], 1)[0]
         for key, group in last.groupby(["arm", "seed"])
@@ -784,10 +886,14 @@ def curve_slopes(curves: Any, share: float = 0.2) -> Any:
     }
     per_seed = pd.Series(slopes, dtype=float)
     per_seed.index = pd.MultiIndex.from_tuples(per_seed.index, names=["arm", "seed"])
-    return per_seed.groupby("arm").agg(["mean", "std"])
+    table = per_seed.groupby("arm").agg(["mean", "std"])
+    spread = last.groupby(["arm", "seed"])["return"].mean().groupby("arm").std()
+    rise = table["mean"].abs() * span / 1e5
+    table["flattened"] = (rise <= spread.reindex(table.index) + 1e-9).to_numpy()
+    return table
 
 
-def plot_curves(curves: Any, path: Path) -> None:
+def plot_curves(curves: Any, path: Path, title: str) -> None:
     """Training return (SB3's Monitor, stochastic actions) against env steps: the mean over
     seeds and a 95 % bootstrap band per arm (seaborn)."""
     import matplotlib
@@ -804,7 +910,7 @@ def plot_curves(curves: Any, path: Path) -> None:
     fig, ax = plt.subplots(figsize=(7, 4.2))
     sns.lineplot(data=data, x="env steps", y="return", hue="arm", errorbar=("ci", 95), ax=ax)
     ax.set_ylabel("training episode return")
-    ax.set_title("HP-UAVHover-v0 (payload hidden): mean over seeds, 95% CI")
+    ax.set_title(f"{title}: mean over seeds, 95% CI")
     fig.tight_layout()
     save_figure(fig, path, dpi=120)
     plt.close(fig)
@@ -827,21 +933,83 @@ def report(args: Args, facts: dict[str, float]) -> Any:
         csv_table = final_table(summary, int(summary.env_steps.max()), args.gap_reference)
         if curves is not None:
             slopes = curve_slopes(curves)
-            csv_table["slope, last 20 % (per 100 k steps)"] = [
-                f"{slopes.loc[arm, 'mean']:.1f} ± {slopes.loc[arm, 'std']:.1f}"
-                if arm in slopes.index
-                else ""
-                for arm in csv_table.arm
+            for column in ("slope, last 20 % (per 100 k steps)", "flattened"):
+                csv_table[column] = [
+                    (
+                        f"{slopes.loc[arm, 'mean']:.1f} ± {slopes.loc[arm, 'std']:.1f}"
+                        if column.startswith("slope")
+                        else ("yes" if slopes.loc[arm, "flattened"] else "no")
+                    )
+                    if arm in slopes.index
+                    else ""
+                    for arm in csv_table.arm
+                ]
+        runs_csv = args.out / "runs.csv"
+        if runs_csv.is_file():
+            seconds = pd.read_csv(runs_csv).groupby("arm")["train_s"].mean()
+            csv_table["train s per run"] = [
+                f"{seconds[arm]:.0f}" if arm in seconds.index else "" for arm in csv_table.arm
             ]
         write_csv(args.table_csv, csv_table.to_dict("records"))
     if curves is not None:
-        plot_curves(curves, args.out / "learning_curves.png")
+        env = env_kwargs(args).get("env", args.env_id)
+        plot_curves(curves, args.out / "learning_curves.png", f"{env} ({args.hidden} hidden)")
+        if args.figure is not None:
+            plot_curves(curves, args.figure, f"{env} ({args.hidden} hidden)")
         final = curves[curves.timesteps > 0.9 * curves.timesteps.max()]
         last = final.groupby(["arm", "seed"])["return"].mean().groupby("arm").agg(["mean", "std"])
         print("training return over the last 10% of steps, mean (sd) over seeds: " + ", ".join(
             f"{arm} {r['mean']:.1f} ({r['std']:.1f})" for arm, r in last.iterrows()
         ))  # fmt: skip
     return summary
+
+
+#: The fields of :class:`Args` that may differ between a run and the rerun that continues it
+#: (which runs, how, where); the rest must be the same.
+RESUMABLE_FIELDS = (
+    "seeds", "arms", "jobs", "backend", "out", "summarize_only", "table_csv", "figure",
+)  # fmt: skip
+
+
+def settings(args: Args) -> dict[str, Any]:
+    """The settings of ``args`` a rerun must share (JSON-able)."""
+    return {
+        f.name: list(v) if isinstance(v := getattr(args, f.name), tuple) else
+        (str(v) if isinstance(v, Path) else v)
+        for f in dataclasses.fields(Args)
+        if f.name not in (*RESUMABLE_FIELDS, "summarize_from")
+    }  # fmt: skip
+
+
+def resume(args: Args) -> tuple[list[dict], list[dict], list[dict]]:
+    """What an earlier run in ``--out`` finished (episodes, curve points, runs), kept and not
+    trained again, after checking that it had the same settings (``experiment.json``); a new
+    folder starts empty and records its settings.
+
+    :raises ValueError: if the folder's run had other settings (naming them)
+    """
+    record = args.out / "experiment.json"
+    ours = settings(args)
+    if record.is_file():
+        # a setting newer than the record: the record's run had its default
+        defaults = settings(dataclasses.replace(Args(), task=args.task, **TASKS[args.task]))
+        theirs = defaults | json.loads(record.read_text())
+        changed = sorted(k for k in ours.keys() | theirs.keys() if ours.get(k) != theirs.get(k))
+        if changed:
+            raise ValueError(
+                f"{args.out} holds a run with other settings ({', '.join(changed)}: "
+                + "; ".join(f"{k} was {theirs.get(k)!r}, now {ours.get(k)!r}" for k in changed)
+                + "): give another --out, or the same settings to continue it"
+            )
+    atomic_write_text(record, json.dumps(ours, indent=2) + "\n")
+    tables = []
+    for name in ("episodes.csv", "learning_curves.csv", "runs.csv"):
+        path = args.out / name
+        tables.append(pd.read_csv(path).to_dict("records") if path.is_file() else [])
+    episodes, curves, runs = tables
+    if runs:
+        print(f"{args.out}: kept {len(runs)} finished runs (arm x seed); the rest run now")
+    return episodes, curves, runs
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -861,14 +1029,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         report(args, recorded_pretrain(args.out / "runs.csv") or pretrain_facts(args, arms))
         return 0
     facts = pretrain_facts(args, args.arms)
+    try:
+        episodes, curves, runs = resume(args)
+    except ValueError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    done = {(run["arm"], int(run["seed"])) for run in runs}
     # the longest runs first, so that parallel workers finish together
     jobs = sorted(
-        ((arm, seed) for seed in args.seeds for arm in args.arms),
-        key=lambda job: (job[0] != "recurrent_ppo", job[1]),
+        ((arm, seed) for seed in args.seeds for arm in args.arms if (arm, seed) not in done),
+        key=lambda job: (job[0] not in RECURRENT_ARMS, job[1]),
     )
-    episodes: list[dict[str, Any]] = []
-    curves: list[dict[str, Any]] = []
-    runs: list[dict[str, Any]] = []
 
     def finished(outcome: Any) -> None:
         if outcome.status != "finished":  # reported by the runner; the other jobs go on
@@ -909,5 +1080,4 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.path.insert(0, str(Path(__file__).resolve().parent))  # oracle_gap, in spawned workers
     sys.exit(main())

@@ -53,7 +53,7 @@ def test_quick_mode_runs_every_arm_and_writes_its_report(benefit, tmp_path):
     out, done = benefit
     assert done.returncode == 0, done.stderr
     assert "gap closed" in done.stdout and "IQM" in done.stdout
-    assert "| ours_unnormalised |" not in done.stdout  # a default run has the six arms
+    assert "| ours_normalised |" not in done.stdout  # a default run has the six arms
     assert "as a Markdown table" in done.stdout and "| recurrent_ppo | 2 |" in done.stdout
     for name in ("episodes.csv", "summary.csv", "runs.csv", "learning_curves.csv"):
         assert (out / name).is_file(), name
@@ -86,9 +86,15 @@ def test_quick_mode_runs_every_arm_and_writes_its_report(benefit, tmp_path):
     again = run_experiment("features_benefit", [*argv, "--table-csv", str(table_csv)])
     assert again.returncode == 0, again.stderr
     pd.testing.assert_frame_equal(pd.read_csv(pooled / "summary.csv"), summary)
-    table = pd.read_csv(table_csv)  # the Markdown table's rows, with each arm's slope
-    assert set(table.arm) == arms and table.columns[-1].startswith("slope, last 20 %")
-    assert "| " + " | ".join(map(str, table.iloc[0, :-1])) + " |" in again.stdout
+    # the Markdown table's rows, with each arm's slope, whether it flattened, its seconds
+    table = pd.read_csv(table_csv, keep_default_na=False)
+    assert set(table.arm) == arms
+    extra = ["slope, last 20 % (per 100 k steps)", "flattened", "train s per run"]
+    assert list(table.columns[-3:]) == extra
+    # (the quick curves have one point in their last 20 %: no slope)
+    assert set(table.flattened) <= {"yes", "no", ""} and (table["train s per run"] != "").all()
+    assert "training: AUC IQM [95 % CI]" in table.columns
+    assert "| " + " | ".join(map(str, table.iloc[0, :-3])) + " |" in again.stdout
     assert not (pooled / "pretrained").exists()  # summarising fits nothing
 
 
@@ -100,13 +106,20 @@ def test_curve_slopes_on_known_curves():
             {"arm": arm, "seed": seed, "timesteps": t, "return": r}
             for seed in (0, 1)
             for t in steps
-            for arm, r in (("rising", 10 + (2 + seed) * t / 1e5), ("flat", 5.0))
+            for arm, r in (
+                ("rising", 10 + (2 + seed) * t / 1e5),
+                ("flat", 5.0),
+                ("steep", 100 * t / 1e5 + seed),
+            )
         ]
     )
     slopes = script.curve_slopes(curves)  # per 100 k steps, over the last 20 %
     assert slopes.loc["rising", "mean"] == pytest.approx(2.5)
     assert slopes.loc["rising", "std"] == pytest.approx(np.std([2.0, 3.0], ddof=1))
     assert slopes.loc["flat", "mean"] == pytest.approx(0.0, abs=1e-9)
+    # flattened: the rise over the last 20 % within the seeds' spread there
+    assert slopes.loc["flat", "flattened"] and slopes.loc["rising", "flattened"]  # 0.5 <= 0.64
+    assert not slopes.loc["steep", "flattened"]  # a rise of 20 against a spread of 0.7
 
 
 def test_position_integral_sums_the_error_clips_and_restarts_at_reset():
@@ -140,10 +153,10 @@ def test_quick_mode_runs_the_diagnosis_arms(benefit, tmp_path):
     summary = pd.read_csv(out / "summary.csv")
     assert set(summary.arm) == set(arms)
     assert set(summary[summary.pretrain_transitions > 0].arm) == {"ours_recurrent", "ours_deep"}
-    # every feature arm but the two default ones keeps its features out of VecNormalize
+    # every feature arm but the two normalisation diagnoses keeps its features out of
+    # VecNormalize (and rma its true parameter, estimate and flag)
     assert set(load_experiment("features_benefit").NORM_OBS_KEYS) == {
-        "ours_unnormalised", "baseline_memory_unnormalised", "ours_recurrent", "ours_deep",
-        "baseline_memory_deep",
+        "ours", "baseline_memory", "ours_recurrent", "ours_deep", "baseline_memory_deep", "rma",
     }  # fmt: skip
 
 
@@ -159,3 +172,24 @@ def test_gap_reference_must_name_two_arms():
     }
     reference = ("blind_deep", "oracle_deep")
     assert script.gap_closed(scores, "ours_deep", 20, rng, reference)[0] == pytest.approx(1.5)
+
+
+def test_a_rerun_keeps_the_finished_runs_and_refuses_other_settings(tmp_path):
+    out = tmp_path / "resumed"
+    argv = ["--quick", "--seeds", "0", "--out", str(out), "--backend", "serial"]
+    first = run_experiment("features_benefit", [*argv, "--arms", "blind"])
+    assert first.returncode == 0, first.stderr
+    blind = pd.read_csv(out / "episodes.csv")
+    again = run_experiment("features_benefit", [*argv, "--arms", "blind", "oracle"])
+    assert again.returncode == 0, again.stderr
+    assert "kept 1 finished runs" in again.stdout
+    assert "blind seed 0: trained" not in again.stdout  # only oracle trained
+    assert "oracle seed 0: trained" in again.stdout
+    runs = pd.read_csv(out / "runs.csv")
+    assert sorted(runs.arm) == ["blind", "oracle"]
+    episodes = pd.read_csv(out / "episodes.csv")
+    pd.testing.assert_frame_equal(episodes[episodes.arm == "blind"], blind)  # kept as it was
+    assert set(pd.read_csv(out / "summary.csv").arm) == {"blind", "oracle"}
+    other = run_experiment("features_benefit", [*argv, "--learning-rate", "0.001"])
+    assert other.returncode != 0
+    assert "learning_rate was 0.0003, now 0.001" in other.stderr

@@ -48,6 +48,16 @@ def test_oracle_wrapper_with_several_parameters_unbounded():
         AppendHiddenParams(gym.make("Blackjack-v1"), "x")
 
 
+def test_oracle_wrapper_reads_the_values_of_a_hidden_params_wrapper():
+    """On a standard env the values live on ``HiddenParams``, not on the env itself."""
+    env = AppendHiddenParams(gym.make("HP-Pendulum-v0"), "length")
+    obs, info = env.reset(seed=0, options={"hidden_params": {"length": 1.25}})
+    assert obs.shape == (4,) and obs[-1] == np.float32(1.25)
+    obs, *_ = env.step(env.action_space.sample())
+    assert obs[-1] == np.float32(1.25) == np.float32(info["hidden_params"]["length"])
+    env.close()
+
+
 def test_quick_mode_runs_and_writes_its_csvs(tmp_path):
     out = tmp_path / "gap"
     done = run_experiment("oracle_gap", ["--quick", "--out", str(out)])

@@ -51,6 +51,7 @@ class AppendHiddenParams(gym.ObservationWrapper):
         )
 
     def observation(self, observation: np.ndarray) -> np.ndarray:
-        params: dict[str, Any] = self.env.unwrapped.hidden_params  # type: ignore[attr-defined]
+        # the env's own (our envs) or a wrapper's (HiddenParams on any env)
+        params: dict[str, Any] = self.env.get_wrapper_attr("hidden_params")
         values = np.array([params[name] for name in self.names], dtype=np.float32)
         return np.append(observation, values).astype(np.float32)

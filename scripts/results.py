@@ -86,6 +86,10 @@ RUNS: dict[str, tuple[str, str]] = {
         "--env Pendulum-v1 --hidden 'length=uniform(0.5, 1.5)@l' 'gravity=uniform(5, 15)@g' --auto",
         "Pendulum-v1's length and gravity, both hidden, automatic settings",
     ),
+    "pendulum_length_auto": (
+        "--env Pendulum-v1 --hidden 'length=uniform(0.5, 1.5)@l' --auto",
+        "Pendulum-v1's length alone, automatic settings (the PPO study's second task)",
+    ),
     "mountain_car_continuous_power_auto": (
         "--env MountainCarContinuous-v0 --hidden 'power=uniform(0.5, 2, scale)' --auto",
         "MountainCarContinuous-v0's engine power (scaled), automatic settings",
@@ -227,6 +231,7 @@ STANDARD = (
     "cartpole_auto",
     "half_cheetah_gears_auto",
     "pendulum_length_gravity_auto",
+    "pendulum_length_auto",
     "mountain_car_continuous_power_auto",
 )
 

@@ -231,7 +231,8 @@ class Args:
     #: train nothing: pool the CSVs of these earlier runs' folders into --out, and summarise
     summarize_from: tuple[str, ...] = ()
     #: also write the final budget's table (the Markdown one, with each arm's slope over the
-    #: last 20 % of its training curve) as CSV to this file (e.g. a docs Results table)
+    #: last 20 % of its training curve) as CSV to this file (e.g. a docs Results table), and
+    #: each seed's final return per split beside it (``<name>_seeds.csv``)
     table_csv: Path | None = None
     #: also save the learning-curves figure to this file (e.g. a docs figure)
     figure: Path | None = None
@@ -858,6 +859,19 @@ def final_table(
     return pd.DataFrame(rows)
 
 
+def seed_table(episodes: Any) -> Any:
+    """Each arm's and seed's final return (the mean over the values and episodes of a split,
+    at the last budget), one column per split."""
+    final = episodes[episodes.env_steps == episodes.env_steps.max()]
+    table = final.groupby(["arm", "seed", "split"])["return"].mean().unstack("split")
+    order = [arm for arm in ALL_ARMS if arm in set(final.arm)]
+    table = table.reindex(columns=list(SPLIT_NAMES)).round(1)
+    table.columns = [f"{SPLIT_NAMES[split]}: return" for split in table.columns]
+    table = table.reset_index()
+    table["arm"] = pd.Categorical(table["arm"], order, ordered=True)
+    return table.sort_values(["arm", "seed"]).reset_index(drop=True)
+
+
 def markdown_table(
     summary: Any, env_steps: int, reference: tuple[str, ...] = ("blind", "oracle")
 ) -> str:
@@ -951,6 +965,8 @@ def report(args: Args, facts: dict[str, float]) -> Any:
                 f"{seconds[arm]:.0f}" if arm in seconds.index else "" for arm in csv_table.arm
             ]
         write_csv(args.table_csv, csv_table.to_dict("records"))
+        seeds_csv = args.table_csv.with_name(f"{args.table_csv.stem}_seeds.csv")
+        write_csv(seeds_csv, seed_table(episodes).to_dict("records"))
     if curves is not None:
         env = env_kwargs(args).get("env", args.env_id)
         plot_curves(curves, args.out / "learning_curves.png", f"{env} ({args.hidden} hidden)")

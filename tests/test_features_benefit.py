@@ -94,6 +94,12 @@ def test_quick_mode_runs_every_arm_and_writes_its_report(benefit, tmp_path):
     # (the quick curves have one point in their last 20 %: no slope)
     assert set(table.flattened) <= {"yes", "no", ""} and (table["train s per run"] != "").all()
     assert "training: AUC IQM [95 % CI]" in table.columns
+    seeds = pd.read_csv(tmp_path / "table_seeds.csv")  # each seed's final return per split
+    assert len(seeds) == 12 and set(seeds.arm) == arms and set(seeds.seed) == {0, 1}
+    final = episodes[(episodes.env_steps == 256) & (episodes.split == "extrap")]
+    ours0 = final[(final.arm == "ours") & (final.seed == 0)]["return"].mean()
+    row = seeds[(seeds.arm == "ours") & (seeds.seed == 0)].iloc[0]
+    assert row["extrapolated: return"] == pytest.approx(round(ours0, 1))
     assert "| " + " | ".join(map(str, table.iloc[0, :-3])) + " |" in again.stdout
     assert not (pooled / "pretrained").exists()  # summarising fits nothing
 

@@ -791,8 +791,8 @@ def summarize(args: Args, episodes: Any, facts: dict[str, float]) -> Any:
 
 def print_table(summary: Any, args: Args) -> None:
     print(
-        f"\n{args.env_id} ({args.hidden}; task {args.task}), {args.total_timesteps} env steps "
-        f"per run, seeds {list(args.seeds)}, {args.eval_episodes} episodes per value. Return: "
+        f"\n{args.env_id} ({args.hidden}; task {args.task}), {summary.env_steps.max()} env "
+        f"steps per run, {sorted(set(summary.n_seeds))} seeds per arm. Return: "
         "mean ± sd over seeds; IQM over seeds x values [95% stratified bootstrap], of the "
         "return and of the area under the curve so far (AUC: the mean return over the "
         "budgets up to there); gap closed: (R - R_blind) / (R_oracle - R_blind) [95% "
@@ -1032,8 +1032,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     if args.summarize_from:
-        import pandas as pd
-
         for name in ("episodes.csv", "learning_curves.csv", "runs.csv"):
             parts = [Path(d) / name for d in args.summarize_from if (Path(d) / name).is_file()]
             if parts:

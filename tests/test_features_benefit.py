@@ -196,6 +196,10 @@ def test_a_rerun_keeps_the_finished_runs_and_refuses_other_settings(tmp_path):
     episodes = pd.read_csv(out / "episodes.csv")
     pd.testing.assert_frame_equal(episodes[episodes.arm == "blind"], blind)  # kept as it was
     assert set(pd.read_csv(out / "summary.csv").arm) == {"blind", "oracle"}
+    summary = pd.read_csv(out / "summary.csv")
+    only = run_experiment("features_benefit", ["--quick", "--summarize-only", "--out", str(out)])
+    assert only.returncode == 0, only.stderr  # the folder's runs summarised again, alike
+    pd.testing.assert_frame_equal(pd.read_csv(out / "summary.csv"), summary)
     other = run_experiment("features_benefit", [*argv, "--learning-rate", "0.001"])
     assert other.returncode != 0
     assert "learning_rate was 0.0003, now 0.001" in other.stderr

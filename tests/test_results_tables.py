@@ -47,9 +47,12 @@ def test_script_tables_name_their_script_and_file(table, command):
         assert f"docs/results/{table}" in words, command
         return
     assert words[0] == "python" and (ROOT / words[1]).is_file(), command
-    # the command writes this very table: its path, or the folder with the file named
+    # the command writes this very table: its path, or the folder with the file named, or
+    # (features_benefit's --table-csv T.csv) the table beside which it writes T_seeds.csv
     target = f"docs/results/{table}"
-    assert target in words or ("docs/results" in words and table in (ROOT / words[1]).read_text())
+    beside = table.endswith("_seeds.csv") and f"{target[:-10]}.csv" in words
+    named = "docs/results" in words and table in (ROOT / words[1]).read_text()
+    assert target in words or beside or named, command
 
 
 def test_run_tables_are_written_by_the_results_script():

@@ -140,10 +140,8 @@ def env_kwargs(args: Args) -> dict[str, Any]:
     """The env kwargs of the task: the hidden parameter on its training values."""
     values = {args.hidden: list(args.train_values)}
     if args.task == "pendulum_length":
-        from gym_hp_envs.adapt.params import Uniform
-        from gym_hp_envs.adapt.spec import param_to_dict
-
-        length = param_to_dict(Uniform(0.5, 1.5, target="l"))
+        # HP-Wrapped-v0's JSON description of a parameter: Uniform(0.5, 1.5, target="l")
+        length = {"kind": "uniform", "low": 0.5, "high": 1.5, "target": "l", "scale": False}
         hidden = {args.hidden: length}
         return {"env": "Pendulum-v1", "hidden": hidden, "hidden_param_values": values}
     return {

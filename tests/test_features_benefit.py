@@ -203,3 +203,16 @@ def test_a_rerun_keeps_the_finished_runs_and_refuses_other_settings(tmp_path):
     other = run_experiment("features_benefit", [*argv, "--learning-rate", "0.001"])
     assert other.returncode != 0
     assert "learning_rate was 0.0003, now 0.001" in other.stderr
+
+
+def test_the_pendulum_task_runs_with_its_values_and_angle_error(tmp_path):
+    out = tmp_path / "pendulum"
+    argv = ["--task", "pendulum_length", "--quick", "--arms", "blind", "oracle", "--seeds", "0"]
+    done = run_experiment("features_benefit", [*argv, "--backend", "serial", "--out", str(out)])
+    assert done.returncode == 0, done.stderr
+    assert "task pendulum_length" in done.stdout
+    episodes = pd.read_csv(out / "episodes.csv")
+    # the task's lengths (quick: the ends of the training ones, one of each other split)
+    assert set(episodes.value) == {0.5, 1.5, 0.625, 0.4}
+    assert episodes.steady_error.between(0.0, np.pi).all()  # radians from upright
+    assert set(pd.read_csv(out / "summary.csv").arm) == {"blind", "oracle"}

@@ -236,13 +236,18 @@ class Args:
     figure: Path | None = None
 
 
+def task_defaults(task: str) -> Args:
+    """The default :class:`Args` of ``task``: the fields :data:`TASKS` sets on the others'."""
+    return dataclasses.replace(Args(), task=task, **TASKS[task])
+
+
 def parse_args(argv: Sequence[str] | None = None) -> Args:
     """An ``argparse`` parser made from the fields of :class:`Args`, its defaults those of
     ``--task`` (:data:`TASKS`)."""
     task = argparse.ArgumentParser(add_help=False)
     task.add_argument("--task", choices=list(TASKS), default=Args.task)
     chosen = task.parse_known_args(argv)[0].task
-    defaults = dataclasses.replace(Args(), task=chosen, **TASKS[chosen])
+    defaults = task_defaults(chosen)
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     for f in dataclasses.fields(Args):
         flag = "--" + f.name.replace("_", "-")
@@ -905,7 +910,7 @@ def curve_slopes(curves: Any, share: float = 0.2) -> Any:
     return table
 
 
-def plot_curves(curves: Any, path: Path, title: str) -> None:
+def plot_curves(curves: Any, paths: Sequence[Path], title: str) -> None:
     """Training return (SB3's Monitor, stochastic actions) against env steps: the mean over
     seeds and a 95 % bootstrap band per arm (seaborn)."""
     import matplotlib
@@ -924,7 +929,8 @@ def plot_curves(curves: Any, path: Path, title: str) -> None:
     ax.set_ylabel("training episode return")
     ax.set_title(f"{title}: mean over seeds, 95% CI")
     fig.tight_layout()
-    save_figure(fig, path, dpi=120)
+    for path in paths:  # one figure, saved to each path
+        save_figure(fig, path, dpi=120)
     plt.close(fig)
 
 
@@ -967,9 +973,8 @@ def report(args: Args, facts: dict[str, float]) -> Any:
         write_csv(seeds_csv, seed_table(episodes).to_dict("records"))
     if curves is not None:
         env = env_kwargs(args).get("env", args.env_id)
-        plot_curves(curves, args.out / "learning_curves.png", f"{env} ({args.hidden} hidden)")
-        if args.figure is not None:
-            plot_curves(curves, args.figure, f"{env} ({args.hidden} hidden)")
+        paths = [args.out / "learning_curves.png", *([args.figure] if args.figure else [])]
+        plot_curves(curves, paths, f"{env} ({args.hidden} hidden)")
         final = curves[curves.timesteps > 0.9 * curves.timesteps.max()]
         last = final.groupby(["arm", "seed"])["return"].mean().groupby("arm").agg(["mean", "std"])
         print("training return over the last 10% of steps, mean (sd) over seeds: " + ", ".join(
@@ -1006,7 +1011,7 @@ def resume(args: Args) -> tuple[list[dict], list[dict], list[dict]]:
     ours = settings(args)
     if record.is_file():
         # a setting newer than the record: the record's run had its default
-        defaults = settings(dataclasses.replace(Args(), task=args.task, **TASKS[args.task]))
+        defaults = settings(task_defaults(args.task))
         theirs = defaults | json.loads(record.read_text())
         changed = sorted(k for k in ours.keys() | theirs.keys() if ours.get(k) != theirs.get(k))
         if changed:

@@ -9,12 +9,15 @@ One table, every row measured in the same run:
    ``VecNormalize(HiddenParamVecEnv(..., observation_layout="flat"))``: the wrapper's cost on
    the same policy, which only gets ``embedding_dim`` more inputs), ``wrapper, dict (SB3's
    CombinedExtractor)`` (``MultiInputPolicy`` as it is: what SB3's Dict observations cost on
-   top, the Dict rollout buffer and per-key tensors) and ``wrapper, dict +
+   top, the Dict rollout buffer and per-key tensors), the two ways to keep the features out of
+   the normalisation as the guide advises (the Dict layout with
+   ``norm_obs_keys=["observation"]``, and the flat layout in ``HiddenParamVecNormalize`` on an
+   unchanged ``MlpPolicy``) and ``wrapper, dict +
    HiddenParamFeaturesExtractor`` with ``features_net_arch=()`` (the features as they are: the
    same network as ``CombinedExtractor``'s) and with the default ``(64,)`` (the whole recipe,
    whose policy also trains the 64-unit features MLP and a wider first layer). Repeats
    alternate between the arms; the median is reported. Target: the wrapper adds <= 10 % (the
-   ``flat`` row: the same policy with and without it).
+   ``flat`` row: the same policy with and without it; and the flat recipe row).
 2. **Vector step alone**: ``venv.step(actions)`` of the bare ``DummyVecEnv`` and of the
    wrapper around it (actions drawn before timing), per vector step, for 8 and 16 envs; and
    ``world_model.memory_step`` for 16 envs (median of single calls; target <= 0.2 ms).
@@ -24,7 +27,11 @@ MLP 128x128) but are fitted only briefly: the timings do not depend on their qua
 HP-MountainCar-v0 is the default env because it is the cheapest to step, so the wrapper's share
 is largest there (``--env HP-Pusher-v0`` for a MuJoCo env).
 
-Run: ``.venv/bin/python benchmarks/bench_sb3_wrapper.py [--quick] [--threads 1] [--out FILE]``.
+With ``--clock cpu`` PPO's times are this process's CPU time (with ``--threads 1``, what the
+wall time is on a quiet machine), which other processes on the cores disturb far less.
+
+Run: ``.venv/bin/python benchmarks/bench_sb3_wrapper.py [--quick] [--threads 1] [--clock cpu]
+[--out FILE]``.
 """
 
 from __future__ import annotations
@@ -48,9 +55,17 @@ from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 import gym_hp_envs  # noqa: F401  (registers the HP-* ids)
 from sb3_hiddenparam import LatentBisimEmbedder, TimeInvariantWorldModel, collect_trajectories
 from sb3_hiddenparam.io import atomic_write_text
-from sb3_hiddenparam.sb3 import HiddenParamFeaturesExtractor, HiddenParamVecEnv
+from sb3_hiddenparam.sb3 import (
+    HiddenParamFeaturesExtractor,
+    HiddenParamVecEnv,
+    HiddenParamVecNormalize,
+)
 
 TARGET_OVERHEAD = 0.10
+#: the guide's recipe: the features left out of the normalisation, on an unchanged MlpPolicy
+RECIPE = "wrapper, flat, features raw (HiddenParamVecNormalize)"
+#: the rows the overhead target applies to: the wrapper on the same policy, and the recipe
+TARGET_ROWS = ("wrapper, flat", RECIPE)
 TARGET_MEMORY_STEP_MS = 0.2
 
 
@@ -93,6 +108,14 @@ def ppo_arms(
         wrapped = HiddenParamVecEnv(venv(), world_model, embedder)
         return VecNormalize(wrapped), "MultiInputPolicy", {}
 
+    def dict_raw_features() -> tuple[VecEnv, str, dict[str, Any]]:
+        wrapped = HiddenParamVecEnv(venv(), world_model, embedder)
+        return VecNormalize(wrapped, norm_obs_keys=["observation"]), "MultiInputPolicy", {}
+
+    def flat_raw_features() -> tuple[VecEnv, str, dict[str, Any]]:
+        wrapped = HiddenParamVecEnv(venv(), world_model, embedder, observation_layout="flat")
+        return HiddenParamVecNormalize(wrapped), "MlpPolicy", {}
+
     def extractor(arch: tuple[int, ...]) -> Callable[[], tuple[VecEnv, str, dict[str, Any]]]:
         def build() -> tuple[VecEnv, str, dict[str, Any]]:
             wrapped = HiddenParamVecEnv(venv(), world_model, embedder)
@@ -108,20 +131,27 @@ def ppo_arms(
         "blind": blind,
         "wrapper, flat": flat,
         "wrapper, dict (SB3's CombinedExtractor)": combined,
+        "wrapper, dict, features raw (norm_obs_keys)": dict_raw_features,
+        RECIPE: flat_raw_features,
         "wrapper, dict + HiddenParamFeaturesExtractor, features_net_arch=()": extractor(()),
         "wrapper, dict + HiddenParamFeaturesExtractor (64,)": extractor((64,)),
     }
 
 
-def time_ppo(build: Callable[[], tuple[VecEnv, str, dict[str, Any]]], steps: int, n_steps: int):
-    """Seconds of ``PPO(...).learn(steps)`` (construction not timed)."""
+def time_ppo(
+    build: Callable[[], tuple[VecEnv, str, dict[str, Any]]],
+    steps: int,
+    n_steps: int,
+    clock: Callable[[], float] = time.perf_counter,
+) -> float:
+    """Seconds of ``PPO(...).learn(steps)`` on ``clock`` (construction not timed)."""
     env, policy, policy_kwargs = build()
     model = PPO(
         policy, env, n_steps=n_steps, policy_kwargs=policy_kwargs, seed=0, device="cpu", verbose=0
     )
-    start = time.perf_counter()
+    start = clock()
     model.learn(steps)
-    seconds = time.perf_counter() - start
+    seconds = clock() - start
     env.close()
     return seconds
 
@@ -166,6 +196,14 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--repeats", type=int, default=3, help="PPO runs per arm (median)")
     parser.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
+    parser.add_argument(
+        "--clock",
+        choices=("wall", "cpu"),
+        default="wall",
+        help="PPO's time: wall clock (default), or this process's CPU time, which another "
+        "process on the cores disturbs less (with --threads 1 it is the wall time of a quiet "
+        "machine)",
+    )
     parser.add_argument("--quick", action="store_true", help="tiny sizes (a smoke test)")
     parser.add_argument("--out", type=Path, help="also write the table as Markdown here")
     parser.add_argument("--csv", metavar="FILE", help="also write the table as CSV")
@@ -181,15 +219,16 @@ def main(argv: list[str] | None = None) -> int:
         f"torch {th.__version__} ({th.get_num_threads()} threads), numpy {np.__version__}, "
         f"{os.cpu_count()} CPUs, {platform.processor() or platform.machine()}, "
         f"Python {platform.python_version()}; env {args.env}, PPO {steps} steps x {repeats} "
-        f"with {args.n_envs} envs"
+        f"with {args.n_envs} envs, {args.clock} clock"
     )
+    clock = time.process_time if args.clock == "cpu" else time.perf_counter
     world_model, embedder = fit_models(args.env, args.quick)
     rows = []
     arms = ppo_arms(args.env, world_model, embedder, args.n_envs)
     seconds: dict[str, list[float]] = {name: [] for name in arms}
     for _ in range(repeats):
         for name, build in arms.items():
-            seconds[name].append(time_ppo(build, steps, n_steps))
+            seconds[name].append(time_ppo(build, steps, n_steps, clock))
     blind = statistics.median(seconds["blind"])
     for name, values in seconds.items():
         median = statistics.median(values)
@@ -197,12 +236,12 @@ def main(argv: list[str] | None = None) -> int:
         rows.append(
             {
                 "measure": f"PPO learn: {name}",
-                "time": f"{median:.2f} s",
+                "time": f"{median:.2f} s" + (" CPU" if args.clock == "cpu" else ""),
                 "rate": f"{steps / median:,.0f} steps/s",
                 "vs blind": "" if name == "blind" else f"{overhead:+.1%}",
-                "target": f"<= +{TARGET_OVERHEAD:.0%}" if name == "wrapper, flat" else "",
+                "target": f"<= +{TARGET_OVERHEAD:.0%}" if name in TARGET_ROWS else "",
                 "met": ("yes" if overhead <= TARGET_OVERHEAD else "no")
-                if name == "wrapper, flat"
+                if name in TARGET_ROWS
                 else "",
             }
         )

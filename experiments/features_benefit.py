@@ -14,7 +14,8 @@ default, or Pendulum-v1 with its length hidden) with the same env steps, setting
 
 Not run by default (``--arms``): the diagnosis arms below (``ours_normalised`` and
 ``baseline_memory_normalised``: the features appended to the observation, inside
-VecNormalize), and ``rma``, the supervised baseline robotics teams use (Rapid Motor
+VecNormalize), ``ours_flat`` (``ours`` on the flat layout and ``MlpPolicy``, the features kept
+out of the normalisation by ``HiddenParamVecNormalize``: no Dict observations), and ``rma``, the supervised baseline robotics teams use (Rapid Motor
 Adaptation, :mod:`sb3_hiddenparam.sb3.adaptation`): phase 1, PPO with z = encoder(true
 parameter), on ``1 - rma_phase2_fraction`` of the budget (whole PPO rollouts, rounded down);
 phase 2, the adaptation module (a 1-D convolution over the last ``rma_history`` transitions)
@@ -95,9 +96,13 @@ RECURRENT_ARMS = ("recurrent_ppo", "ours_recurrent")
 #: RecurrentPPO's policy (an LSTM layer, then 64, 64)
 DEEP_ARMS = ("blind_deep", "oracle_deep", "frame_stack_deep", "ours_deep", "baseline_memory_deep")
 DEEP_NET_ARCH = [64, 64, 64]
+#: ``ours`` on the flat layout (one Box, ``MlpPolicy``: no Dict observations) with the features
+#: left out of the normalisation by ``HiddenParamVecNormalize`` (not run by default)
+FLAT_ARMS = ("ours_flat",)
 #: arms that use the pre-trained world models
 PRETRAINED = {
     "ours": "time_invariant_world_model",
+    "ours_flat": "time_invariant_world_model",
     "ours_normalised": "time_invariant_world_model",
     "ours_recurrent": "time_invariant_world_model",
     "ours_deep": "time_invariant_world_model",
@@ -110,8 +115,12 @@ PRETRAINED = {
 #: VecNormalize's norm_obs_keys of the Dict-layout arms: the observation only. Every feature
 #: arm but the two normalisation diagnoses keeps its features out (the others: all of a Box);
 #: rma's Dict also holds the true parameter, its estimate and a flag.
-NORM_OBS_KEYS = {arm: ["observation"] for arm in (*PRETRAINED, "rma") if arm not in DIAGNOSIS_ARMS}
-ALL_ARMS = (*ARMS, *DIAGNOSIS_ARMS, *INTEGRAL_ARMS, "ours_recurrent", *DEEP_ARMS, "rma")
+NORM_OBS_KEYS = {
+    arm: ["observation"]
+    for arm in (*PRETRAINED, "rma")
+    if arm not in DIAGNOSIS_ARMS and arm not in FLAT_ARMS
+}
+ALL_ARMS = (*ARMS, *DIAGNOSIS_ARMS, *INTEGRAL_ARMS, "ours_recurrent", *DEEP_ARMS, "rma", *FLAT_ARMS)
 
 #: The tasks (``--task``): the Args fields each one sets (a flag given on the command line
 #: wins). ``uav_hover``: HP-UAVHover-v0 with its payload hidden (the default);
@@ -448,6 +457,18 @@ def make_venv(
     return venv
 
 
+def normalized(arm: str, venv: Any, **kwargs: Any) -> Any:
+    """The arm's ``venv`` in its VecNormalize: ``HiddenParamVecNormalize`` for the flat arms,
+    else SB3's with the arm's ``norm_obs_keys``."""
+    if arm in FLAT_ARMS:
+        from sb3_hiddenparam.sb3 import HiddenParamVecNormalize
+
+        return HiddenParamVecNormalize(venv, **kwargs)
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    return VecNormalize(venv, norm_obs_keys=NORM_OBS_KEYS.get(arm), **kwargs)
+
+
 def train(
     args: Args, arm: str, seed: int
 ) -> tuple[list[dict[str, Any]], list[dict[str, float]], float, int]:
@@ -455,15 +476,14 @@ def train(
     episodes, learning curve, seconds spent evaluating, env steps used)``."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
-    from stable_baselines3.common.vec_env import VecNormalize
 
-    venv = VecNormalize(
+    venv = normalized(
+        arm,
         make_venv(args, arm, args.n_envs, seed),
         norm_obs=True,
         norm_reward=True,
         clip_obs=10.0,
         gamma=args.gamma,
-        norm_obs_keys=NORM_OBS_KEYS.get(arm),
     )
     module = rma_module(args, venv) if arm == "rma" else None
     curve: list[dict[str, float]] = []
@@ -597,17 +617,16 @@ def evaluate(
     """``eval_episodes`` episodes (one per sub-env) with the hidden parameter at ``value``,
     through the arm's own wrappers (rma: deployed, the policy fed the adaptation ``module``'s
     estimate), the trained normalisation frozen; one row per episode."""
-    from stable_baselines3.common.vec_env import VecNormalize
 
     n = args.eval_episodes
     options = {"hidden_params": {args.hidden: value}}
-    venv = VecNormalize(
+    venv = normalized(
+        arm,
         make_venv(args, arm, n, args.eval_seed, options, module),
         training=False,
         norm_obs=True,
         norm_reward=False,
         clip_obs=10.0,
-        norm_obs_keys=NORM_OBS_KEYS.get(arm),
     )
     venv.obs_rms = trained_venv.obs_rms
     obs = venv.reset()

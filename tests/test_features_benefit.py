@@ -151,16 +151,18 @@ def test_quick_mode_runs_the_diagnosis_arms(benefit, tmp_path):
     out = tmp_path / "diagnosis"
     copy_run(benefit[0] / "pretrained", out / "pretrained")  # its world models: not fitted again
     arms = ["blind", "oracle", "blind_integral", "oracle_integral", "ours_recurrent"]
-    arms += ["oracle_deep", "ours_deep"]
+    arms += ["oracle_deep", "ours_deep", "ours_flat"]
     argv = ["--quick", "--seeds", "0", "--out", str(out), "--arms", *arms]
     # in this process: the default arms' run above takes the runner's local processes
     done = run_experiment("features_benefit", [*argv, "--backend", "serial"])
     assert done.returncode == 0, done.stderr
     summary = pd.read_csv(out / "summary.csv")
     assert set(summary.arm) == set(arms)
-    assert set(summary[summary.pretrain_transitions > 0].arm) == {"ours_recurrent", "ours_deep"}
-    # every feature arm but the two normalisation diagnoses keeps its features out of
-    # VecNormalize (and rma its true parameter, estimate and flag)
+    pretrained = set(summary[summary.pretrain_transitions > 0].arm)
+    assert pretrained == {"ours_recurrent", "ours_deep", "ours_flat"}
+    # every Dict-layout feature arm but the two normalisation diagnoses keeps its features out
+    # of VecNormalize (and rma its true parameter, estimate and flag); ours_flat keeps them out
+    # with HiddenParamVecNormalize
     assert set(load_experiment("features_benefit").NORM_OBS_KEYS) == {
         "ours", "baseline_memory", "ours_recurrent", "ours_deep", "baseline_memory_deep", "rma",
     }  # fmt: skip

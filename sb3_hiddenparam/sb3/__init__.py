@@ -3,6 +3,8 @@
 - :class:`HiddenParamVecEnv`: a ``VecEnvWrapper`` that adds the features (computed online by a
   fitted world model, one batched memory step per vector step) to the observations;
 - :class:`HiddenParamFeaturesExtractor`: a ``BaseFeaturesExtractor`` for its Dict observations;
+- :class:`HiddenParamVecNormalize`: SB3's ``VecNormalize`` around it that leaves the features at
+  their own scale, in either layout (the flat one needs no Dict observations);
 - a supervised baseline, RMA-style adaptation (:mod:`sb3_hiddenparam.sb3.adaptation`):
   :class:`PrivilegedParamsVecEnv` and :class:`RMAFeaturesExtractor` (phase 1),
   :class:`AdaptationModule` and :class:`AdaptationTrainer` (phase 2), :class:`AdaptationVecEnv`
@@ -27,6 +29,7 @@ from sb3_hiddenparam.sb3.extractor import (
     HiddenParamFeaturesExtractor,
 )
 from sb3_hiddenparam.sb3.layout import FEATURES_KEY, LAYOUTS, OBSERVATION_KEY, FeaturesLayout
+from sb3_hiddenparam.sb3.normalize import HiddenParamVecNormalize, features_layout_of
 from sb3_hiddenparam.sb3.wrapper import FEATURES, HiddenParamVecEnv, check_venv_spaces
 
 __all__ = [
@@ -47,7 +50,9 @@ __all__ = [
     "FrozenLinear",
     "HiddenParamFeaturesExtractor",
     "HiddenParamVecEnv",
+    "HiddenParamVecNormalize",
     "PrivilegedParamsVecEnv",
     "RMAFeaturesExtractor",
     "check_venv_spaces",
+    "features_layout_of",
 ]

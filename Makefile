@@ -61,6 +61,7 @@ bench: install
 	$(PY) benchmarks/bench_online_memory.py --csv docs/results/benchmarks_online_memory.csv
 	$(PY) benchmarks/bench_pipeline.py --csv docs/results/benchmarks_pipeline.csv
 	$(PY) benchmarks/bench_sb3_wrapper.py --threads 1 --csv docs/results/benchmarks_sb3_wrapper.csv
+	$(PY) benchmarks/bench_sb3_wrapper.py --env HP-UAVHover-v0 --threads 1 --csv docs/results/benchmarks_sb3_wrapper_uav_hover.csv
 
 # The Sphinx site, warnings as errors (-E: a fresh read, so no warning hides in a cached page);
 # the environment pages and the API reference are generated from the code at every build.

@@ -15,8 +15,9 @@ default, or Pendulum-v1 with its length hidden) with the same env steps, setting
 Not run by default (``--arms``): the diagnosis arms below (``ours_normalised`` and
 ``baseline_memory_normalised``: the features appended to the observation, inside
 VecNormalize), ``ours_flat`` (``ours`` on the flat layout and ``MlpPolicy``, the features kept
-out of the normalisation by ``HiddenParamVecNormalize``: no Dict observations), and ``rma``, the supervised baseline robotics teams use (Rapid Motor
-Adaptation, :mod:`sb3_hiddenparam.sb3.adaptation`): phase 1, PPO with z = encoder(true
+out of the normalisation by ``HiddenParamVecNormalize``: no Dict observations), and ``rma``,
+the supervised baseline robotics teams use (Rapid Motor Adaptation,
+:mod:`sb3_hiddenparam.sb3.adaptation`): phase 1, PPO with z = encoder(true
 parameter), on ``1 - rma_phase2_fraction`` of the budget (whole PPO rollouts, rounded down);
 phase 2, the adaptation module (a 1-D convolution over the last ``rma_history`` transitions)
 regressing z on the phase-1 policy's rollouts acting with its estimate, on the rest of the env
@@ -122,37 +123,10 @@ NORM_OBS_KEYS = {
 }
 ALL_ARMS = (*ARMS, *DIAGNOSIS_ARMS, *INTEGRAL_ARMS, "ours_recurrent", *DEEP_ARMS, "rma", *FLAT_ARMS)
 
-#: The tasks (``--task``): the Args fields each one sets (a flag given on the command line
-#: wins). ``uav_hover``: HP-UAVHover-v0 with its payload hidden (the default);
-#: ``pendulum_length``: Pendulum-v1 with its length hidden through ``HP-Wrapped-v0``
-#: (``gym_hp_envs.HiddenParams``), trained on five lengths, the world models fitted on lengths
-#: uniform in [0.5, 1.5] (``hp-analyze run --env Pendulum-v1 --hidden 'length=uniform(0.5,
-#: 1.5)@l' --auto --out runs/pendulum_length``), PPO with the discount and learning rate of
-#: rl-baselines3-zoo's Pendulum-v1 settings.
-TASKS: dict[str, dict[str, Any]] = {
-    "uav_hover": {},
-    "pendulum_length": {
-        "env_id": "HP-Wrapped-v0",
-        "hidden": "length",
-        "train_values": (0.5, 0.75, 1.0, 1.25, 1.5),
-        "interp_values": (0.625, 1.125),
-        "extrap_values": (0.4, 1.75),
-        "pretrained": Path("runs/pendulum_length"),
-        "gamma": 0.9,
-        "learning_rate": 1e-3,
-        "out": Path("runs/features_benefit_pendulum"),
-    },
-}
 
-
-def env_kwargs(args: Args) -> dict[str, Any]:
-    """The env kwargs of the task: the hidden parameter on its training values."""
+def uav_env_kwargs(args: Args) -> dict[str, Any]:
+    """HP-UAVHover-v0's kwargs: the hidden parameter on its training values."""
     values = {args.hidden: list(args.train_values)}
-    if args.task == "pendulum_length":
-        # HP-Wrapped-v0's JSON description of a parameter: Uniform(0.5, 1.5, target="l")
-        length = {"kind": "uniform", "low": 0.5, "high": 1.5, "target": "l", "scale": False}
-        hidden = {args.hidden: length}
-        return {"env": "Pendulum-v1", "hidden": hidden, "hidden_param_values": values}
     return {
         "hidden": args.hidden,
         "hidden_param_values": values,
@@ -160,9 +134,73 @@ def env_kwargs(args: Args) -> dict[str, Any]:
     }
 
 
+def pendulum_env_kwargs(args: Args) -> dict[str, Any]:
+    """HP-Wrapped-v0's kwargs for Pendulum-v1 with its length hidden, on the training values."""
+    values = {args.hidden: list(args.train_values)}
+    # HP-Wrapped-v0's JSON description of a parameter: Uniform(0.5, 1.5, target="l")
+    length = {"kind": "uniform", "low": 0.5, "high": 1.5, "target": "l", "scale": False}
+    return {"env": "Pendulum-v1", "hidden": {args.hidden: length}, "hidden_param_values": values}
+
+
+def set_point_distance(observation: np.ndarray) -> np.ndarray:
+    """The UAV's distance (m) from its set point (0, 0, 10), per env."""
+    offset = observation[:, :3] - np.array([0.0, 0.0, 10.0])
+    return np.sqrt((offset**2).sum(axis=1))
+
+
+def angle_from_upright(observation: np.ndarray) -> np.ndarray:
+    """The pendulum's angle (rad) from upright, per env (its observation: cos, sin, velocity)."""
+    return np.abs(np.arctan2(observation[:, 1], observation[:, 0]))
+
+
+@dataclass(frozen=True)
+class Task:
+    """
+    What differs between the tasks of ``--task``: the :class:`Args` fields the task sets (a
+    flag given on the command line wins), the env's kwargs, the steady-state error an
+    evaluation reports, and the bounds of the oracle's appended entry (``None``: unbounded).
+    """
+
+    defaults: dict[str, Any]
+    env_kwargs: Any  # Callable[[Args], dict[str, Any]]
+    steady_error: Any  # Callable[[np.ndarray], np.ndarray]
+    oracle_bounds: dict[str, tuple[float, float]] | None = None
+
+
+#: The tasks (``--task``). ``uav_hover``: HP-UAVHover-v0 with its payload hidden (the default);
+#: ``pendulum_length``: Pendulum-v1 with its length hidden through ``HP-Wrapped-v0``
+#: (``gym_hp_envs.HiddenParams``), trained on five lengths, the world models fitted on lengths
+#: uniform in [0.5, 1.5] (``hp-analyze run --env Pendulum-v1 --hidden 'length=uniform(0.5,
+#: 1.5)@l' --auto --out runs/pendulum_length``), PPO with the discount and learning rate of
+#: rl-baselines3-zoo's Pendulum-v1 settings.
+TASKS: dict[str, Task] = {
+    "uav_hover": Task({}, uav_env_kwargs, set_point_distance, PHYSICAL_LIMITS),
+    "pendulum_length": Task(
+        {
+            "env_id": "HP-Wrapped-v0",
+            "hidden": "length",
+            "train_values": (0.5, 0.75, 1.0, 1.25, 1.5),
+            "interp_values": (0.625, 1.125),
+            "extrap_values": (0.4, 1.75),
+            "pretrained": Path("runs/pendulum_length"),
+            "gamma": 0.9,
+            "learning_rate": 1e-3,
+            "out": Path("runs/features_benefit_pendulum"),
+        },
+        pendulum_env_kwargs,
+        angle_from_upright,
+    ),
+}
+
+
+def env_kwargs(args: Args) -> dict[str, Any]:
+    """The env kwargs of the task: the hidden parameter on its training values."""
+    return TASKS[args.task].env_kwargs(args)
+
+
 def oracle_bounds(args: Args) -> dict[str, tuple[float, float]] | None:
-    """The bounds of the oracle's appended entry: the UAV's physical limits, else none."""
-    return PHYSICAL_LIMITS if args.task == "uav_hover" else None
+    """The bounds of the oracle's appended entry (the UAV's physical limits), or none."""
+    return TASKS[args.task].oracle_bounds
 
 
 def horizon(args: Args) -> int:
@@ -173,12 +211,8 @@ def horizon(args: Args) -> int:
 
 def steady_error(args: Args, observation: np.ndarray) -> np.ndarray:
     """Per env, the task's steady-state error in ``observation`` (the env's own, one row per
-    env): the UAV's distance (m) from its set point (0, 0, 10), the pendulum's angle (rad)
-    from upright."""
-    if args.task == "pendulum_length":
-        return np.abs(np.arctan2(observation[:, 1], observation[:, 0]))
-    offset = observation[:, :3] - np.array([0.0, 0.0, 10.0])
-    return np.sqrt((offset**2).sum(axis=1))
+    env): the UAV's distance (m) from its set point, the pendulum's angle (rad) from upright."""
+    return TASKS[args.task].steady_error(observation)
 
 
 @dataclass
@@ -247,7 +281,7 @@ class Args:
 
 def task_defaults(task: str) -> Args:
     """The default :class:`Args` of ``task``: the fields :data:`TASKS` sets on the others'."""
-    return dataclasses.replace(Args(), task=task, **TASKS[task])
+    return dataclasses.replace(Args(), task=task, **TASKS[task].defaults)
 
 
 def parse_args(argv: Sequence[str] | None = None) -> Args:

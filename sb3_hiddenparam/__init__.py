@@ -10,7 +10,11 @@ from sb3_hiddenparam.models import (
     RecurrentWorldModel,
     TimeInvariantWorldModel,
 )
-from sb3_hiddenparam.sb3 import HiddenParamFeaturesExtractor, HiddenParamVecEnv
+from sb3_hiddenparam.sb3 import (
+    HiddenParamFeaturesExtractor,
+    HiddenParamVecEnv,
+    HiddenParamVecNormalize,
+)
 from sb3_hiddenparam.version import __version__
 
 _install_aliases()  # the module paths of 0.1 (sb3_hiddenparam.world_model, ...) still import
@@ -19,6 +23,7 @@ __all__ = [
     "FeatureModels",
     "HiddenParamFeaturesExtractor",
     "HiddenParamVecEnv",
+    "HiddenParamVecNormalize",
     "LatentBisimEmbedder",
     "MLPWorldModel",
     "NotFittedError",

@@ -65,7 +65,7 @@ import json
 import re
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -162,8 +162,8 @@ class Task:
     """
 
     defaults: dict[str, Any]
-    env_kwargs: Any  # Callable[[Args], dict[str, Any]]
-    steady_error: Any  # Callable[[np.ndarray], np.ndarray]
+    env_kwargs: Callable[[Args], dict[str, Any]]
+    steady_error: Callable[[np.ndarray], np.ndarray]
     oracle_bounds: dict[str, tuple[float, float]] | None = None
 
 

@@ -140,13 +140,13 @@ class HiddenParamVecNormalize(VecNormalize):
             saved = FeaturesLayout(**metadata["features_layout"])
             settings = dict(metadata["settings"])
             counts = dict(metadata["counts"])
-        layout = features_layout_of(venv)
-        if layout != saved:
+        normalize = cls(venv, **settings)
+        if normalize.features_layout != saved:
             raise ValueError(
                 f"{load_path} was saved around features_layout {saved}, but the venv's is "
-                f"{layout}: wrap a HiddenParamVecEnv of the same layout and sizes"
+                f"{normalize.features_layout}: wrap a HiddenParamVecEnv of the same layout and "
+                "sizes"
             )
-        normalize = cls(venv, **settings)
         with archive_errors(load_path, _ARCHIVE_KIND):
             normalize.ret_rms.mean = np.asarray(arrays["ret_mean"], dtype=np.float64)
             normalize.ret_rms.var = np.asarray(arrays["ret_var"], dtype=np.float64)

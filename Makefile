@@ -49,7 +49,7 @@ test-slow: install
 
 lint: install
 	$(VENV)/bin/ruff check .
-	$(VENV)/bin/ruff format --check sb3_hiddenparam gym_hp_envs tests benchmarks examples scripts docs experiments
+	$(VENV)/bin/ruff format --check sb3_hiddenparam gym_hp_envs tests benchmarks examples scripts docs experiments README.md
 
 type: install
 	$(VENV)/bin/mypy

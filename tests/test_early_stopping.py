@@ -125,3 +125,21 @@ def test_cli_auto_runs(tmp_path):
     assert meta["config"]["patience"] == 10
     assert meta["epochs"]["Time-Invariant"]["kept"] <= meta["epochs"]["Time-Invariant"]["trained"]
     assert "Early stopping (patience 10" in (out / "report.md").read_text()
+
+
+def test_report_names_the_models_the_epoch_cap_ended():
+    from sb3_hiddenparam.pipeline.report import _stopping_lines
+
+    epochs = {
+        "Baseline": {"trained": 30, "kept": 30},
+        "Time-Invariant": {"trained": 30, "kept": 24},
+    }
+    text = "\n".join(_stopping_lines(epochs, 10, 30))
+    assert "The epoch cap (30), not early stopping, ended Baseline:" in text
+    assert "`--set n_epochs=60`" in text
+    stopped = {
+        "Baseline": {"trained": 18, "kept": 8},
+        "Time-Invariant": {"trained": 30, "kept": 24},
+    }
+    assert "epoch cap" not in "\n".join(_stopping_lines(stopped, 10, 30))
+    assert _stopping_lines(epochs, None, 30) == []

@@ -127,7 +127,7 @@ def write_report(
         "",
         last_epochs.drop(columns=["epoch"]).to_markdown(floatfmt=".4f", missingval="—"),
         "",
-        *_stopping_lines(meta.get("epochs") or {}, config.get("patience")),
+        *_stopping_lines(meta.get("epochs") or {}, config.get("patience"), config.get("n_epochs")),
         *_time_invariance_lines(meta.get("time_invariance")),
         "## Timings (seconds)",
         "",
@@ -175,19 +175,31 @@ def _time_invariance_lines(check: Mapping[str, Any] | None) -> list[str]:
     ]
 
 
-def _stopping_lines(epochs: Mapping[str, Mapping[str, Any]], patience: int | None) -> list[str]:
-    """Where early stopping ended each world model's training (none without ``patience``)."""
+def _stopping_lines(
+    epochs: Mapping[str, Mapping[str, Any]], patience: int | None, cap: int | None
+) -> list[str]:
+    """Where early stopping ended each world model's training (none without ``patience``),
+    and which models the epoch cap ended while their validation loss still fell."""
     if not patience or not epochs:
         return []
     told = ", ".join(
         f"{name} trained {e['trained']} epochs and kept epoch {e['kept']}"
         for name, e in epochs.items()
     )
-    return [
+    lines = [
         f"Early stopping (patience {patience}, the lowest validation loss's weights kept; the "
         f"table shows the last epoch trained): {told}.",
         "",
     ]
+    capped = [name for name, e in epochs.items() if cap and e["trained"] == e["kept"] == cap]
+    if capped:
+        lines += [
+            f"The epoch cap ({cap}), not early stopping, ended {' and '.join(capped)}: the "
+            f"lowest validation loss was the last epoch's, so the models were still learning. "
+            f"A longer budget (`--set n_epochs={2 * cap}`) may read the parameters better.",
+            "",
+        ]
+    return lines
 
 
 def write_reports(

@@ -977,10 +977,23 @@ def plot_curves(curves: Any, paths: Sequence[Path], title: str) -> None:
     step = max(1, int(data.timesteps.diff().abs().median() or 1)) * 4
     data["env steps"] = (data.timesteps // step + 1) * step
     data = data.groupby(["arm", "seed", "env steps"], as_index=False)["return"].mean()
-    fig, ax = plt.subplots(figsize=(7, 4.2))
-    sns.lineplot(data=data, x="env steps", y="return", hue="arm", errorbar=("ci", 95), ax=ax)
+    # dashed: the policies one layer deeper (the deep arms, and RecurrentPPO's LSTM + 64-64)
+    deep = set(DEEP_ARMS) | set(RECURRENT_ARMS)
+    data["hidden layers"] = ["3" if arm in deep else "2" for arm in data.arm]
+    fig, ax = plt.subplots(figsize=(8.5, 4.2))
+    sns.lineplot(
+        data=data,
+        x="env steps",
+        y="return",
+        hue="arm",
+        style="hidden layers",
+        style_order=["2", "3"],
+        errorbar=("ci", 95),
+        ax=ax,
+    )
     ax.set_ylabel("training episode return")
     ax.set_title(f"{title}: mean over seeds, 95% CI")
+    sns.move_legend(ax, "upper left", bbox_to_anchor=(1.01, 1), fontsize=8, frameon=False)
     fig.tight_layout()
     for path in paths:  # one figure, saved to each path
         save_figure(fig, path, dpi=120)

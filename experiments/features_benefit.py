@@ -977,15 +977,19 @@ def plot_curves(curves: Any, paths: Sequence[Path], title: str) -> None:
     step = max(1, int(data.timesteps.diff().abs().median() or 1)) * 4
     data["env steps"] = (data.timesteps // step + 1) * step
     data = data.groupby(["arm", "seed", "env steps"], as_index=False)["return"].mean()
-    # dashed: the policies one layer deeper (the deep arms, and RecurrentPPO's LSTM + 64-64)
+    # an arm and its deep version share a colour; dashed: the policies one layer deeper (the
+    # deep arms, and RecurrentPPO's LSTM + 64-64)
     deep = set(DEEP_ARMS) | set(RECURRENT_ARMS)
     data["hidden layers"] = ["3" if arm in deep else "2" for arm in data.arm]
+    data["arm "] = [arm.removesuffix("_deep") for arm in data.arm]
+    present = set(data["arm "])
     fig, ax = plt.subplots(figsize=(8.5, 4.2))
     sns.lineplot(
         data=data,
         x="env steps",
         y="return",
-        hue="arm",
+        hue="arm ",
+        hue_order=[arm for arm in ALL_ARMS if arm in present],
         style="hidden layers",
         style_order=["2", "3"],
         errorbar=("ci", 95),

@@ -191,8 +191,8 @@ def _stopping_lines(
         f"table shows the last epoch trained): {told}.",
         "",
     ]
-    capped = [name for name, e in epochs.items() if cap and e["trained"] == e["kept"] == cap]
-    if capped:
+    capped = [name for name, e in epochs.items() if e["trained"] == e["kept"] == cap]
+    if capped and cap:
         lines += [
             f"The epoch cap ({cap}), not early stopping, ended {' and '.join(capped)}: the "
             f"lowest validation loss was the last epoch's, so the models were still learning. "

@@ -981,18 +981,18 @@ def plot_curves(curves: Any, paths: Sequence[Path], title: str) -> None:
     # deep arms, and RecurrentPPO's LSTM + 64-64)
     deep = set(DEEP_ARMS) | set(RECURRENT_ARMS)
     data["hidden layers"] = ["3" if arm in deep else "2" for arm in data.arm]
-    data["arm "] = [arm.removesuffix("_deep") for arm in data.arm]
-    present = set(data["arm "])
+    data["arm"] = data.arm.str.removesuffix("_deep")
     fig, ax = plt.subplots(figsize=(8.5, 4.2))
     sns.lineplot(
         data=data,
         x="env steps",
         y="return",
-        hue="arm ",
-        hue_order=[arm for arm in ALL_ARMS if arm in present],
+        hue="arm",
+        hue_order=[arm for arm in ALL_ARMS if arm in set(data.arm)],
         style="hidden layers",
         style_order=["2", "3"],
         errorbar=("ci", 95),
+        seed=0,  # the bootstrap of the bands: the same figure from the same runs
         ax=ax,
     )
     ax.set_ylabel("training episode return")

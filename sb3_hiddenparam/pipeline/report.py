@@ -192,7 +192,7 @@ def _stopping_lines(
         "",
     ]
     capped = [name for name, e in epochs.items() if e["trained"] == e["kept"] == cap]
-    if capped and cap:
+    if cap is not None and capped:
         lines += [
             f"The epoch cap ({cap}), not early stopping, ended {' and '.join(capped)}: the "
             f"lowest validation loss was the last epoch's, so the models were still learning. "
